@@ -1,0 +1,100 @@
+"""The ``kinteach`` command.
+
+Each subcommand lives in its own module, which provides
+``configure_parser(parser)`` (arguments, with units and defaults in the help)
+and ``run(args) -> int``. Bad input of any kind (a ValueError or TOPPError
+raised at a boundary, an unreadable or unwritable file, an invalid option)
+ends the command with exit code 2 and one line on stderr, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from kinteach_drake import __version__
+
+# name -> (module, one-line help). Modules are imported only when needed.
+COMMANDS = {
+    "demo": ("kinteach_drake.commands.demo",
+             "the whole framework end to end in simulation"),
+    "model": ("kinteach_drake.commands.model",
+              "print a summary of the FR3 model and its limits"),
+}
+
+# `kinteach experiment NAME`: name -> (module, one-line help).
+EXPERIMENTS: dict[str, tuple[str, str]] = {}
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line (no usage block)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _formatter(prog):
+    return argparse.ArgumentDefaultsHelpFormatter(prog, max_help_position=36)
+
+
+def _add_commands(subparsers, table, dest_prefix=""):
+    for name, (module, help_text) in table.items():
+        sub = subparsers.add_parser(name, help=help_text,
+                                    description=help_text,
+                                    formatter_class=_formatter)
+        sub.set_defaults(_module=module)
+        importlib.import_module(module).configure_parser(sub)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _OneLineParser(
+        prog="kinteach",
+        description="Kinesthetic teaching with contact transitions and "
+                    "time-optimized execution for the Franka FR3 (Drake).",
+        formatter_class=_formatter)
+    parser.add_argument("--version", action="version",
+                        version=f"kinteach {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND",
+                                       parser_class=_OneLineParser)
+    subparsers.required = True
+    _add_commands(subparsers, COMMANDS)
+    if EXPERIMENTS:
+        experiment = subparsers.add_parser(
+            "experiment", help="run one of the paper's experiments",
+            description="Run one of the paper's experiments; each writes "
+                        "DIR/summary.json and its figures.",
+            formatter_class=_formatter)
+        names = experiment.add_subparsers(dest="experiment", metavar="NAME",
+                                          parser_class=_OneLineParser)
+        names.required = True
+        _add_commands(names, EXPERIMENTS)
+    return parser
+
+
+def _fail(message: str) -> int:
+    first_line = str(message).strip().splitlines()[0] if str(message).strip() \
+        else "failed"
+    print(f"kinteach: error: {first_line}", file=sys.stderr)
+    return 2
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    module = importlib.import_module(args._module)
+    from kinteach_drake.errors import KinteachError
+    try:
+        return int(module.run(args) or 0)
+    except (ValueError, KinteachError) as error:
+        return _fail(str(error))
+    except OSError as error:
+        where = f" {error.filename}" if error.filename else ""
+        return _fail(f"{error.strerror or error}{':' if where else ''}{where}")
+    except KeyboardInterrupt:
+        print("kinteach: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Subcommands of the ``kinteach`` CLI (see kinteach_drake.cli)."""

@@ -1,0 +1,193 @@
+"""The FR3 arm and its tools as Drake models, and the limits read from them.
+
+Every model lives in the repository's ``models/`` folder, reachable as
+``package://kinteach_drake/...`` once :func:`ConfigureParser` has added the
+package map; nothing is downloaded.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JointActuatorIndex, ModelInstanceIndex
+
+MODELS_DIR = pathlib.Path(__file__).resolve().parents[1] / "models"
+PACKAGE_NAME = "kinteach_drake"
+FR3_URL = f"package://{PACKAGE_NAME}/fr3.urdf"
+WIPING_TOOL_URL = f"package://{PACKAGE_NAME}/wiping_tool.sdf"
+
+FR3_MODEL_NAME = "fr3"
+TOOL_MODEL_NAME = "wiping_tool"
+FLANGE_FRAME = "fr3_link8"
+TCP_FRAME = "tcp"
+NUM_JOINTS = 7
+
+# Franka's "ready" pose (franka_description SRDF group_state "ready"), rad.
+FR3_READY_Q = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2,
+                        np.pi / 4])
+
+# Published FCI joint limits that URDF cannot hold (Franka docs,
+# control-parameters-joint-fr3.csv); equal for all seven joints.
+FR3_ACCELERATION_LIMIT = 10.0  # rad/s²
+FR3_JERK_LIMIT = 5000.0  # rad/s³
+FR3_TORQUE_RATE_LIMIT = 1000.0  # N·m/s
+
+
+def ConfigureParser(parser: Parser) -> Parser:
+    """Adds the ``kinteach_drake`` package (our ``models/``) to ``parser``."""
+    package_map = parser.package_map()
+    if not package_map.Contains(PACKAGE_NAME):
+        package_map.AddPackageXml(str(MODELS_DIR / "package.xml"))
+    return parser
+
+
+def AddFr3(plant: MultibodyPlant, *, with_tool: bool = True,
+           base_pose: RigidTransform | None = None,
+           **unknown) -> ModelInstanceIndex:
+    """Adds the FR3 arm (and, by default, the wiping tool) to ``plant``.
+
+    The base ``fr3_link0`` is welded to the world at ``base_pose`` (X_WB,
+    identity by default). With ``with_tool`` the rigid wiping tool is welded to
+    the flange ``fr3_link8``; its frame ``tcp`` is the tool-centre point at
+    the centre of the spherical tip (0.1034 m beyond the flange).
+
+    Returns the FR3's model instance. Call before ``plant.Finalize()``.
+    Raises ValueError for an unknown keyword, a non-RigidTransform base pose,
+    a finalized plant, or a plant that already holds an FR3.
+    """
+    if unknown:
+        name = sorted(unknown)[0]
+        raise ValueError(
+            f"AddFr3: unknown option {name!r}; the options are with_tool and "
+            "base_pose")
+    if not isinstance(plant, MultibodyPlant):
+        raise ValueError(
+            f"AddFr3: plant must be a pydrake MultibodyPlant, got "
+            f"{type(plant).__name__}")
+    if plant.is_finalized():
+        raise ValueError(
+            "AddFr3: plant is already finalized; add the FR3 before calling "
+            "plant.Finalize()")
+    if plant.HasModelInstanceNamed(FR3_MODEL_NAME):
+        raise ValueError(
+            "AddFr3: plant already holds a model named 'fr3'; add one FR3 per "
+            "plant")
+    if base_pose is None:
+        base_pose = RigidTransform()
+    if not isinstance(base_pose, RigidTransform):
+        raise ValueError(
+            f"AddFr3: base_pose must be a pydrake RigidTransform (X_WB), got "
+            f"{type(base_pose).__name__}")
+    if not isinstance(with_tool, bool):
+        raise ValueError(
+            f"AddFr3: with_tool must be True or False, got {with_tool!r}")
+
+    parser = ConfigureParser(Parser(plant))
+    (fr3,) = parser.AddModels(url=FR3_URL)
+    plant.WeldFrames(plant.world_frame(),
+                     plant.GetFrameByName("fr3_link0", fr3), base_pose)
+    if with_tool:
+        (tool,) = parser.AddModels(url=WIPING_TOOL_URL)
+        plant.WeldFrames(plant.GetFrameByName(FLANGE_FRAME, fr3),
+                         plant.GetFrameByName(TOOL_MODEL_NAME, tool))
+    return fr3
+
+
+def GetTcpFrame(plant: MultibodyPlant):
+    """The wiping tool's TCP frame (centre of the spherical tip)."""
+    return plant.GetFrameByName(
+        TCP_FRAME, plant.GetModelInstanceByName(TOOL_MODEL_NAME))
+
+
+def GetFlangeFrame(plant: MultibodyPlant):
+    """The FR3 flange frame ``fr3_link8``."""
+    return plant.GetFrameByName(
+        FLANGE_FRAME, plant.GetModelInstanceByName(FR3_MODEL_NAME))
+
+
+@dataclasses.dataclass(frozen=True)
+class Fr3Limits:
+    """FR3 joint limits, read from a finalized plant (never retyped).
+
+    Attributes (arrays of 7, joint order 1..7):
+        position_lower, position_upper: rad (franka_description 1.0.1).
+        velocity: rad/s, symmetric.
+        effort: N·m, symmetric (actuator effort limits).
+        acceleration: rad/s² (FCI, documented constant).
+        jerk: rad/s³ (FCI, documented constant).
+        torque_rate: N·m/s (FCI, documented constant).
+    """
+
+    position_lower: np.ndarray
+    position_upper: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+    torque_rate: np.ndarray
+
+    @classmethod
+    def from_plant(cls, plant: MultibodyPlant,
+                   model_instance: ModelInstanceIndex | None = None
+                   ) -> "Fr3Limits":
+        """Reads the limits of the FR3 in ``plant`` (must be finalized)."""
+        if not plant.is_finalized():
+            raise ValueError(
+                "Fr3Limits.from_plant: plant must be finalized first "
+                "(plant.Finalize())")
+        if model_instance is None:
+            if not plant.HasModelInstanceNamed(FR3_MODEL_NAME):
+                raise ValueError(
+                    "Fr3Limits.from_plant: plant holds no model named 'fr3'; "
+                    "add one with AddFr3")
+            model_instance = plant.GetModelInstanceByName(FR3_MODEL_NAME)
+        joints = [plant.get_joint(j)
+                  for j in plant.GetJointIndices(model_instance)]
+        joints = [j for j in joints if j.num_velocities() == 1]
+        actuators = [plant.get_joint_actuator(JointActuatorIndex(i))
+                     for i in range(plant.num_actuators())]
+        effort_by_joint = {a.joint().index(): a.effort_limit()
+                           for a in actuators}
+        if len(joints) != NUM_JOINTS or any(
+                j.index() not in effort_by_joint for j in joints):
+            raise ValueError(
+                "Fr3Limits.from_plant: expected 7 actuated FR3 joints; does "
+                "the URDF still have its <transmission> elements?")
+        ones = np.ones(NUM_JOINTS)
+        return cls(
+            position_lower=np.array(
+                [j.position_lower_limits()[0] for j in joints]),
+            position_upper=np.array(
+                [j.position_upper_limits()[0] for j in joints]),
+            velocity=np.array([j.velocity_upper_limits()[0] for j in joints]),
+            effort=np.array([effort_by_joint[j.index()] for j in joints]),
+            acceleration=FR3_ACCELERATION_LIMIT * ones,
+            jerk=FR3_JERK_LIMIT * ones,
+            torque_rate=FR3_TORQUE_RATE_LIMIT * ones,
+        )
+
+
+def MakeFr3Plant(*, with_tool: bool = True, time_step: float = 0.0
+                 ) -> MultibodyPlant:
+    """A finalized, stand-alone FR3 plant (no SceneGraph) for computations:
+    kinematics, dynamics, limits. ``time_step`` 0 gives a continuous plant."""
+    plant = MultibodyPlant(time_step)
+    AddFr3(plant, with_tool=with_tool)
+    plant.Finalize()
+    return plant
+
+
+_FR3_LIMITS: Fr3Limits | None = None
+
+
+def GetFr3Limits() -> Fr3Limits:
+    """The FR3 limits of our model (read once from a plant, then cached)."""
+    global _FR3_LIMITS
+    if _FR3_LIMITS is None:
+        _FR3_LIMITS = Fr3Limits.from_plant(MakeFr3Plant(with_tool=False))
+    return _FR3_LIMITS
