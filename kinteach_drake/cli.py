@@ -24,7 +24,13 @@ COMMANDS = {
 }
 
 # `kinteach experiment NAME`: name -> (module, one-line help).
-EXPERIMENTS: dict[str, tuple[str, str]] = {}
+EXPERIMENTS: dict[str, tuple[str, str]] = {
+    "damping-law": ("kinteach_drake.experiments.damping_law",
+                    "1-D damping law: Fig. 2 and the stop of a point mass"),
+    "free-motion": ("kinteach_drake.experiments.free_motion",
+                    "Experiment A: free motion toward a virtual plane "
+                    "(Fig. 4)"),
+}
 
 
 class _OneLineParser(argparse.ArgumentParser):

@@ -1,0 +1,630 @@
+"""Controllers: the impact-aware Cartesian compliance law for teaching
+(paper §III-B, §IV-B–D, eq. 3) and its baselines.
+
+Task-space quantities use the paper's order, translation first:
+ẋ = J q̇ = (v_WT, ω_WT) with J the 6×7 Jacobian of the TCP frame T of the
+wiping tool, measured and expressed in the world frame W.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from scipy.linalg import lapack
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from kinteach_drake import damping
+from kinteach_drake.models import Fr3Limits, GetTcpFrame, NUM_JOINTS
+from kinteach_drake.surfaces import Surface
+
+METHODS = ("free", "constant", "potential_field", "state_dependent")
+INERTIA_MODELS = ("paper", "constrained")
+
+# Layout of the diagnostics vector held in discrete state.
+DIAGNOSTICS = ("zeta", "zeta_dot", "d_star", "f_imp", "rho", "fault",
+               "saturated")
+_DIAG = {name: i for i, name in enumerate(DIAGNOSTICS)}
+_NO_SURFACE = [math.inf] + [0.0] * (len(DIAGNOSTICS) - 1)
+# Drake's spatial vectors are (rotation, translation); the paper's task
+# vectors are (translation, rotation).
+_PAPER_ORDER = np.array([3, 4, 5, 0, 1, 2])
+
+
+@dataclasses.dataclass(frozen=True)
+class ImpactAwareParams:
+    """Parameters of :class:`ImpactAwareComplianceController`.
+
+    Attributes:
+        method: the damping term near the surface — ``"state_dependent"``
+            (ours, eq. 13: d* from ``damping.closed_loop_damping``),
+            ``"constant"`` (d* = constant_damping, same activation),
+            ``"potential_field"`` (Khatib-style repulsive force, no damping),
+            ``"free"`` (gravity compensation only, no surface term).
+        profile: force profile h (a ``damping.ForceProfile`` or a key of
+            ``damping.PROFILES``); h5 is the paper's choice.
+        surfaces: the surfaces to protect (``surfaces.Surface``), world frame.
+        p_ths: distance threshold, m (> 0); the law acts for ζ ≤ p_ths.
+        v_ths: speed threshold, m/s (< 0); target approach speed at contact,
+            and the law acts only while ζ̇ < v_ths.
+        eps: distance safeguard ζ ← max(eps, ζ), m.
+        d_max: upper clip of d*, N·s/m (None: no clip). The default keeps
+            d*·T/ϱ < 1 at the 1 kHz rate for ϱ ≥ 1 kg.
+        constant_damping: d for ``method="constant"``, N·s/m.
+        potential_gain: η of the potential field F = η(1/ζ − 1/p_ths)/ζ², N·m².
+        potential_force_max: cap of the potential-field force, N.
+        inertia: effective inertia along n: ``"paper"`` (eq. 11, other task
+            directions free), ``"constrained"`` (Schur complement with the
+            directions the virtual stiffness holds), or None: constrained
+            whenever the law holds directions, else paper.
+        translational_stiffness: K of the held world axes x, y, z, N/m
+            (0 = free). Default: translation free.
+        rotational_stiffness: K holding the tool orientation, N·m/rad
+            (0 = free).
+        damping_ratio: damping ratio of the held directions; D is matched
+            to the task inertia in the matrix sense (see ``_HeldDirections``).
+        null_space_damping: joint damping projected into the null space,
+            N·m·s/rad.
+        null_space_stiffness: joint stiffness toward the initial posture,
+            projected into the null space, N·m/rad.
+        torque_rate_limit: |Δτ|/T bound on the commanded torque, N·m/s
+            (None: no limit; the FR3 allows 1000 N·m/s).
+        period: control period T, s (1 kHz like the FR3's loop).
+    """
+
+    method: str = "state_dependent"
+    profile: damping.ForceProfile | str = "h5"
+    surfaces: tuple[Surface, ...] = ()
+    p_ths: float = 0.15
+    v_ths: float = -0.002
+    eps: float = 1e-4
+    d_max: float | None = 1000.0
+    constant_damping: float = 60.0
+    potential_gain: float = 1e-4
+    potential_force_max: float = 40.0
+    inertia: str | None = None
+    translational_stiffness: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rotational_stiffness: float = 10.0
+    damping_ratio: float = 1.0
+    null_space_damping: float = 0.5
+    null_space_stiffness: float = 0.0
+    torque_rate_limit: float | None = None
+    period: float = 0.001
+
+    def validated(self) -> "ImpactAwareParams":
+        """Checks every field; returns a copy with the profile resolved and
+        the surfaces as a tuple. Raises ValueError naming the field."""
+        if self.method not in METHODS:
+            raise ValueError(
+                f"method: must be one of {METHODS}, got {self.method!r}")
+        profile = self.profile
+        if isinstance(profile, str):
+            if profile not in damping.PROFILES:
+                raise ValueError(
+                    f"profile: unknown name {profile!r}; choose one of "
+                    f"{sorted(damping.PROFILES)}")
+            profile = damping.PROFILES[profile]
+        elif not isinstance(profile, damping.ForceProfile):
+            raise ValueError(
+                "profile: must be a damping.ForceProfile or a name in "
+                f"damping.PROFILES, got {type(profile).__name__}")
+        surfaces = self.surfaces
+        if isinstance(surfaces, Surface):
+            surfaces = (surfaces,)
+        surfaces = tuple(surfaces)
+        if not all(isinstance(s, Surface) for s in surfaces):
+            raise ValueError(
+                "surfaces: each must be a kinteach_drake.surfaces.Surface "
+                "(e.g. Hyperplane)")
+
+        def positive(name, allow_zero=False, allow_none=False):
+            value = getattr(self, name)
+            if value is None and allow_none:
+                return
+            ok = isinstance(value, (int, float)) and math.isfinite(value) and (
+                value >= 0 if allow_zero else value > 0)
+            if not ok:
+                bound = "≥ 0" if allow_zero else "> 0"
+                raise ValueError(f"{name}: must be finite and {bound}, got "
+                                 f"{value!r}")
+
+        positive("p_ths")
+        if not (isinstance(self.v_ths, (int, float)) and
+                math.isfinite(self.v_ths) and self.v_ths < 0):
+            raise ValueError(
+                f"v_ths: must be a negative speed (approach), got "
+                f"{self.v_ths!r}; e.g. -0.002 m/s")
+        positive("eps")
+        positive("d_max", allow_none=True)
+        positive("constant_damping", allow_zero=True)
+        positive("potential_gain", allow_zero=True)
+        positive("potential_force_max")
+        positive("rotational_stiffness", allow_zero=True)
+        positive("damping_ratio", allow_zero=True)
+        positive("null_space_damping", allow_zero=True)
+        positive("null_space_stiffness", allow_zero=True)
+        positive("torque_rate_limit", allow_none=True)
+        positive("period")
+        stiffness = np.asarray(self.translational_stiffness, dtype=float)
+        if stiffness.shape != (3,) or not np.all(np.isfinite(stiffness)) \
+                or np.any(stiffness < 0):
+            raise ValueError(
+                "translational_stiffness: must be 3 finite values ≥ 0 (N/m, "
+                f"world x, y, z), got {self.translational_stiffness!r}")
+        if self.inertia is not None and self.inertia not in INERTIA_MODELS:
+            raise ValueError(
+                f"inertia: must be one of {INERTIA_MODELS} or None, got "
+                f"{self.inertia!r}")
+        return dataclasses.replace(
+            self, profile=profile, surfaces=surfaces,
+            translational_stiffness=tuple(float(k) for k in stiffness))
+
+
+class _HeldDirections:
+    """The task directions the virtual stiffness K holds (K > 0), with the
+    matching damping D.
+
+    D follows the factorization design of Albu-Schäffer et al. (2003), per
+    block (translation, rotation): D_b = ζ(Λ_b^½ K_b^½ + K_b^½ Λ_b^½), which
+    is critical damping in the matrix sense (2ζ√k·Λ_b^½ for K_b = k·I). Λ_b
+    is the inertia the block feels while the other directions move freely,
+    (Λ⁻¹)_bb⁻¹; it is the smaller choice, so D·T/Λ stays below the discrete
+    stability limit. A scalar D would diverge at 1 kHz about the tool axis
+    (inertia ≈ 1.5e-4 kg·m²).
+    """
+
+    def __init__(self, params: ImpactAwareParams):
+        k_t = np.asarray(params.translational_stiffness)
+        self.trans_axes = [int(i) for i in np.flatnonzero(k_t > 0)]
+        self.k_trans = [float(k_t[i]) for i in self.trans_axes]
+        self.sqrt_k_trans = [math.sqrt(k) for k in self.k_trans]
+        self.k_rot = float(params.rotational_stiffness)
+        self.ratio = float(params.damping_ratio)
+        self._rot_gain = 2 * self.ratio * math.sqrt(self.k_rot)
+        columns = [np.eye(6)[:, i] for i in self.trans_axes]
+        if self.k_rot > 0:
+            columns += [np.eye(6)[:, 3 + i] for i in range(3)]
+        self.S = np.array(columns).T.reshape(6, len(columns))
+        self.any = self.S.shape[1] > 0
+
+    def force(self, Lambda_inv, xdot, p_WT, R_WT, hold):
+        """−D·ẋ − K·x̃ (6; N and N·m) for the current Λ⁻¹ (6×6), TCP
+        velocity ẋ (6) and pose (p_WT, R_WT), toward the held pose
+        ``hold`` = (p (3), R row-major (9)). Small blocks in plain floats:
+        numpy's per-call overhead dominates at this size."""
+        L = Lambda_inv.tolist()
+        xd = xdot.tolist()
+        F = [0.0] * 6
+        axes = self.trans_axes
+        if axes:
+            A = [[L[i][j] for j in axes] for i in axes]
+            y = [xd[i] for i in axes]
+            k = self.sqrt_k_trans
+            # D·y = ζ(Λ_b^½ K^½ + K^½ Λ_b^½)·y with Λ_b^½ = (Λ⁻¹)_bb^-½.
+            first = _inverse_sqrt_times(A, [ki * yi for ki, yi in zip(k, y)])
+            second = _inverse_sqrt_times(A, y)
+            for a, i in enumerate(axes):
+                F[i] = -self.ratio * (first[a] + k[a] * second[a]) \
+                    - self.k_trans[a] * (float(p_WT[i]) - hold[i])
+        if self.k_rot > 0:
+            A = [row[3:] for row in L[3:]]
+            damping_term = _inverse_sqrt_times(A, xd[3:])
+            error = _rotation_error(R_WT.tolist(), hold[3:12])
+            for a in range(3):
+                F[3 + a] = -self._rot_gain * damping_term[a] \
+                    - self.k_rot * error[a]
+        return F
+
+
+def _inverse_sqrt_times(A, y):
+    """A^-½·y for a symmetric positive definite A of size 1, 2 or 3 (nested
+    lists of floats), in closed form: the controller's hot path.
+
+    A^-½ is a polynomial in A, k0·I + k1·A + k2·A². For size 3 the
+    eigenvalues come from Smith (1961), U = A^½ from Franca's (1989)
+    formula in the invariants I1, I2, I3 of U, and U⁻¹ = (A − I1·U +
+    I2·I)/I3 by Cayley–Hamilton; size 2 uses U = (A + r·I)/s with
+    r = √det A, s = √(tr A + 2r), and U⁻¹ = (tr U·I − U)/r.
+    """
+    m = len(y)
+    if m == 1:
+        return [y[0] / math.sqrt(A[0][0])]
+    if m == 2:
+        (a00, a01), (_, a11) = A
+        y0, y1 = y
+        trace = a00 + a11
+        r = math.sqrt(max(a00 * a11 - a01 * a01, 1e-300))
+        s = math.sqrt(trace + 2 * r)
+        k0 = (trace + r) / (s * r)
+        k1 = -1.0 / (s * r)
+        return [k0 * y0 + k1 * (a00 * y0 + a01 * y1),
+                k0 * y1 + k1 * (a01 * y0 + a11 * y1)]
+    (a00, a01, a02), (_, a11, a12), (_, _, a22) = A
+    y0, y1, y2 = y
+    l1, l2, l3 = _sym3_eigenvalues(A)
+    s1, s2, s3 = (math.sqrt(l1 if l1 > 1e-300 else 1e-300),
+                  math.sqrt(l2 if l2 > 1e-300 else 1e-300),
+                  math.sqrt(l3 if l3 > 1e-300 else 1e-300))
+    I1, I2, I3 = s1 + s2 + s3, s1 * s2 + s1 * s3 + s2 * s3, s1 * s2 * s3
+    d = I1 * I2 - I3
+    c0, c1, c2 = I1 * I3 / d, (I1 * I1 - I2) / d, -1.0 / d
+    k0, k1, k2 = (I2 - I1 * c0) / I3, (1.0 - I1 * c1) / I3, -I1 * c2 / I3
+    z0 = a00 * y0 + a01 * y1 + a02 * y2  # A·y
+    z1 = a01 * y0 + a11 * y1 + a12 * y2
+    z2 = a02 * y0 + a12 * y1 + a22 * y2
+    return [k0 * y0 + k1 * z0 + k2 * (a00 * z0 + a01 * z1 + a02 * z2),
+            k0 * y1 + k1 * z1 + k2 * (a01 * z0 + a11 * z1 + a12 * z2),
+            k0 * y2 + k1 * z2 + k2 * (a02 * z0 + a12 * z1 + a22 * z2)]
+
+
+def _rotation_error(R, R_d):
+    """θ·k (rad, world frame) of R·R_dᵀ for R (3×3 nested lists) and R_d
+    (9 floats, row-major): the rotation from the held to the current
+    orientation, as an axis-angle vector (θ < π)."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+    d00, d01, d02, d10, d11, d12, d20, d21, d22 = R_d
+    # E = R·R_dᵀ; only its trace and skew part are needed.
+    e01 = r00 * d10 + r01 * d11 + r02 * d12
+    e02 = r00 * d20 + r01 * d21 + r02 * d22
+    e10 = r10 * d00 + r11 * d01 + r12 * d02
+    e12 = r10 * d20 + r11 * d21 + r12 * d22
+    e20 = r20 * d00 + r21 * d01 + r22 * d02
+    e21 = r20 * d10 + r21 * d11 + r22 * d12
+    trace = (r00 * d00 + r01 * d01 + r02 * d02 + r10 * d10 + r11 * d11
+             + r12 * d12 + r20 * d20 + r21 * d21 + r22 * d22)
+    sx, sy, sz = 0.5 * (e21 - e12), 0.5 * (e02 - e20), 0.5 * (e10 - e01)
+    sin_theta = math.sqrt(sx * sx + sy * sy + sz * sz)
+    cos_theta = 0.5 * (trace - 1.0)
+    if sin_theta < 1e-12:
+        return [sx, sy, sz]
+    scale = math.atan2(sin_theta, cos_theta) / sin_theta
+    return [scale * sx, scale * sy, scale * sz]
+
+
+def _sym3_eigenvalues(A):
+    """The eigenvalues of a symmetric 3×3 matrix (nested lists; Smith
+    1961), largest first."""
+    (a00, a01, a02), (_, a11, a12), (_, _, a22) = A
+    p1 = a01 * a01 + a02 * a02 + a12 * a12
+    q = (a00 + a11 + a22) / 3.0
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1
+    if p2 <= 1e-30 * q * q:
+        return q, q, q
+    p = math.sqrt(p2 / 6.0)
+    det_b = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02)
+             + a02 * (a01 * a12 - b11 * a02)) / p ** 3
+    phi = math.acos(min(1.0, max(-1.0, 0.5 * det_b))) / 3.0
+    largest = q + 2.0 * p * math.cos(phi)
+    smallest = q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+    return largest, 3.0 * q - largest - smallest, smallest
+
+
+_EYE6 = np.eye(6)
+
+
+def _spd_solve(A, B, what):
+    """A⁻¹B for symmetric positive definite A by LAPACK's dposv."""
+    _, X, info = lapack.dposv(A, B)
+    if info != 0:
+        raise ValueError(f"{what} is not positive definite (LAPACK info "
+                         f"{info}); the configuration is singular")
+    return X
+
+
+def _free_basis(S, n):
+    """An orthonormal basis Q (6×q) of the task directions that are neither
+    (n, 0) nor held (span S): the directions left free besides n."""
+    n6 = np.concatenate([n, np.zeros(3)])
+    taken = np.column_stack([n6, S])
+    u, sigma, _ = np.linalg.svd(taken, full_matrices=True)
+    rank = int(np.sum(sigma > 1e-9))
+    return u[:, rank:]
+
+
+def effective_inertia(Lambda_inv, n, S=None) -> float:
+    """Effective inertia ϱ (kg) along the unit translational direction n.
+
+    Without ``S`` it is eq. 11, ϱ = [(n,0)ᵀ Λ⁻¹ (n,0)]⁻¹: the inertia felt
+    along n when every other task direction is free. With held directions
+    ``S`` (6×m, orthonormal columns orthogonal to (n, 0)) it is the Schur
+    complement ϱ_S = [nᵀΛ⁻¹n − nᵀΛ⁻¹S (SᵀΛ⁻¹S)⁻¹ SᵀΛ⁻¹n]⁻¹, the inertia felt
+    along n while the virtual constraints hold S (= Λ_nn when all five
+    other directions are held).
+    """
+    L_n = Lambda_inv[:, :3] @ n
+    inverse = float(n @ L_n[:3])
+    if S is not None and S.shape[1]:
+        b = S.T @ L_n
+        inverse -= float(b @ np.linalg.solve(S.T @ Lambda_inv @ S, b))
+    return 1.0 / inverse
+
+
+def _constrained_inertia(Lambda, n, Q) -> float:
+    """ϱ_S of :func:`effective_inertia`, computed from Λ instead of Λ⁻¹:
+    by the block-inverse identity, ϱ_S = Λ_nn − Λ_nQ Λ_QQ⁻¹ Λ_Qn with Q the
+    directions left free (``_free_basis``); q = dim Q ≤ 2 in the usual
+    cases, which makes this the cheap form for the 1 kHz loop."""
+    L_n = Lambda[:, :3] @ n
+    rho = float(n @ L_n[:3])
+    q = Q.shape[1]
+    if q == 0:
+        return rho
+    b = Q.T @ L_n
+    C = Q.T @ (Lambda @ Q)
+    if q == 1:
+        return rho - b[0] * b[0] / C[0, 0]
+    if q == 2:
+        c00, c01, c11 = C[0, 0], C[0, 1], C[1, 1]
+        b0, b1 = b[0], b[1]
+        return rho - (c11 * b0 * b0 - 2 * c01 * b0 * b1 + c00 * b1 * b1) / (
+            c00 * c11 - c01 * c01)
+    return rho - float(b @ np.linalg.solve(C, b))
+
+
+class ImpactAwareComplianceController(LeafSystem):
+    """The impact-aware Cartesian compliance controller of the paper, eq. 3:
+
+        τ = g(q) + τ_null + JᵀΛ(JM⁻¹C − J̇)q̇
+            + Jᵀ[−(Γ + D + diag(D_IMP, 0))·ẋ̃ − K·x̃],
+
+    with Λ = (JM⁻¹Jᵀ)⁻¹ and Γ = Λ(JM⁻¹C − J̇)M⁻¹JᵀΛ (eq. 2), ẋ̃ = ẋ (no
+    desired velocity while teaching), x̃ the pose error to the pose held by
+    K (captured at initialization), τ_null a joint damping (and optional
+    stiffness) torque projected into ker(JM⁻¹) with the dynamically
+    consistent projector I − JᵀΛJM⁻¹, and D_IMP = d*·nnᵀ (eq. 13).
+
+    Ports: input ``fr3.state`` (q rad, v rad/s: 14); output
+    ``fr3.actuation`` (7 N·m, the commanded torque, held between updates);
+    ``diagnostics`` (7: ζ m, ζ̇ m/s, d* N·s/m, f_IMP N (surface force along
+    n), ϱ kg (effective inertia used), fault (1 while the state input is
+    not finite), saturated (1 when a torque hit its effort limit)), the same
+    values one per port (``zeta``, ``zeta_dot``, ``d_star``, ``f_imp``,
+    ``rho``, ``fault``, ``saturated``), and ``tcp_state`` (9: p_WT m, v_WT
+    m/s, ω_WT rad/s). With several surfaces the diagnostics describe the
+    nearest one; with none, ζ is +inf.
+
+    The law runs as a periodic discrete update (period T, 1 kHz by default)
+    with its own plant context; the torque is held in discrete state like
+    the real robot's 1 kHz loop. Commanded torques are clipped to the
+    plant's effort limits (and rate-limited when asked).
+    """
+
+    def __init__(self, plant: MultibodyPlant,
+                 params: ImpactAwareParams = ImpactAwareParams(), *,
+                 tcp_frame=None):
+        LeafSystem.__init__(self)
+        if not isinstance(plant, MultibodyPlant) or not plant.is_finalized():
+            raise ValueError("plant: must be a finalized MultibodyPlant")
+        if plant.num_positions() != NUM_JOINTS or \
+                plant.num_velocities() != NUM_JOINTS:
+            raise ValueError(
+                "plant: expected the 7-DoF FR3 alone (7 positions, 7 "
+                f"velocities), got {plant.num_positions()} positions")
+        if not isinstance(params, ImpactAwareParams):
+            raise ValueError("params: must be an ImpactAwareParams")
+        self.params = params = params.validated()
+        self._plant = plant
+        self._context = plant.CreateDefaultContext()
+        self._tcp = tcp_frame if tcp_frame is not None else GetTcpFrame(plant)
+        self._world = plant.world_frame()
+        self._effort = Fr3Limits.from_plant(plant).effort
+        self._held = _HeldDirections(params)
+        self._use_constrained = (params.inertia == "constrained" or (
+            params.inertia is None and self._held.any))
+        self.inertia_model = "constrained" if self._use_constrained \
+            else "paper"
+        self._free_by_normal = {}
+        self._null_stiffness = params.null_space_stiffness
+        self._null_damping = params.null_space_damping
+        self._max_step = (None if params.torque_rate_limit is None
+                          else params.torque_rate_limit * params.period)
+        self._zero3 = np.zeros(3)
+
+        self._state = self.DeclareVectorInputPort("fr3.state", 2 * NUM_JOINTS)
+        self._tau = self.DeclareDiscreteState(NUM_JOINTS)
+        self._diag = self.DeclareDiscreteState(len(DIAGNOSTICS))
+        self._tcp_state = self.DeclareDiscreteState(9)
+        # The last valid q and its gravity torque (the fallback for a bad
+        # input), and the held pose (p_WT, R_WT row-major) and posture.
+        self._memory = self.DeclareDiscreteState(2 * NUM_JOINTS)
+        self._hold = self.DeclareDiscreteState(3 + 9 + NUM_JOINTS)
+        # State output ports are copied in C++: no Python per logged sample.
+        self.DeclareStateOutputPort("fr3.actuation", self._tau)
+        self.DeclareStateOutputPort("diagnostics", self._diag)
+        self.DeclareStateOutputPort("tcp_state", self._tcp_state)
+        ticket = {self.discrete_state_ticket(self._diag)}
+        for index, name in enumerate(DIAGNOSTICS):
+            self.DeclareVectorOutputPort(
+                name, 1, lambda context, out, i=index: out.SetAtIndex(
+                    0, context.get_discrete_state(self._diag)[i]),
+                prerequisites_of_calc=ticket)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0,
+                                                self._update)
+
+    def SetHeldPose(self, context, X_WT, q_posture=None):
+        """Sets the TCP pose X_WT the virtual stiffness K holds (and the
+        posture the null-space stiffness pulls toward, rad) in this
+        system's ``context``; the initialization event sets both from the
+        initial state."""
+        q_posture = (context.get_discrete_state(self._hold).value()[12:]
+                     if q_posture is None else np.asarray(q_posture, float))
+        if q_posture.shape != (NUM_JOINTS,):
+            raise ValueError("q_posture: expected 7 joint positions (rad)")
+        context.SetDiscreteState(self._hold, np.concatenate([
+            X_WT.translation(), X_WT.rotation().matrix().ravel(),
+            q_posture]))
+
+    # -- events -----------------------------------------------------------
+
+    def _initialize(self, context, discrete_state):
+        x = self._state.Eval(context)
+        if not np.all(np.isfinite(x)):
+            raise ValueError(
+                "fr3.state: the initial state must be finite (got NaN/inf)")
+        q = x[:NUM_JOINTS]
+        self._plant.SetPositions(self._context, q)
+        X_WT = self._tcp.CalcPoseInWorld(self._context)
+        hold = np.concatenate([X_WT.translation(),
+                               X_WT.rotation().matrix().ravel(), q])
+        discrete_state.set_value(self._hold, hold)
+        self._store(discrete_state, None, *self._law(q, x[NUM_JOINTS:], hold))
+
+    def _update(self, context, discrete_state):
+        x = self._state.Eval(context)
+        tau_prev = context.get_discrete_state(self._tau).value()
+        if math.isfinite(x.sum()):
+            hold = context.get_discrete_state(self._hold).value()
+            self._store(discrete_state, tau_prev,
+                        *self._law(x[:NUM_JOINTS], x[NUM_JOINTS:], hold))
+        else:
+            self._store_fault(context, discrete_state, tau_prev, x)
+
+    def _store(self, discrete_state, tau_prev, tau, diag, tcp_state, q, g):
+        discrete_state.set_value(self._tau, self._clip(tau, tau_prev, diag))
+        discrete_state.set_value(self._diag, diag)
+        discrete_state.set_value(self._tcp_state, tcp_state)
+        discrete_state.set_value(self._memory, np.concatenate([q, g]))
+
+    def _store_fault(self, context, discrete_state, tau_prev, x):
+        """Bad (non-finite) state: gravity compensation at the last valid q
+        plus joint damping on the finite velocities; flags the fault and
+        recovers by itself once the input is valid again."""
+        memory = context.get_discrete_state(self._memory).value()
+        v = np.where(np.isfinite(x[NUM_JOINTS:]), x[NUM_JOINTS:], 0.0)
+        tau = memory[NUM_JOINTS:] - self._null_damping * v
+        diag = [math.nan, math.nan, 0.0, 0.0, math.nan, 1.0, 0.0]
+        discrete_state.set_value(self._tau, self._clip(tau, tau_prev, diag))
+        discrete_state.set_value(self._diag, diag)
+        discrete_state.set_value(self._tcp_state, np.full(9, math.nan))
+
+    # -- the law ------------------------------------------------------------
+
+    def _law(self, q, v, hold):
+        """Eq. 3 at (q, v); returns (τ, diagnostics (list), TCP state (9),
+        q, g(q))."""
+        plant, ctx, tcp = self._plant, self._context, self._tcp
+        plant.SetPositions(ctx, q)
+        M = plant.CalcMassMatrix(ctx)
+        J = plant.CalcJacobianSpatialVelocity(
+            ctx, JacobianWrtVariable.kV, tcp, self._zero3, self._world,
+            self._world)[_PAPER_ORDER]
+        X_WT = tcp.CalcPoseInWorld(ctx)
+        p_WT = X_WT.translation()
+        g = -plant.CalcGravityGeneralizedForces(ctx)
+
+        # LAPACK's Cholesky solves directly: numpy.linalg costs several
+        # times more per call at this size.
+        M_inv_Jt = _spd_solve(M, J.T, "the mass matrix M")
+        Lambda_inv = J @ M_inv_Jt
+        Lambda = _spd_solve(Lambda_inv, _EYE6, "JM⁻¹Jᵀ")  # Λ (eq. 2)
+        J_bar = M_inv_Jt @ Lambda  # dynamically consistent inverse M⁻¹JᵀΛ
+        xdot = J @ v
+
+        # JᵀΛ(JM⁻¹C − J̇)q̇ − JᵀΓẋ̃ = JᵀΛ(JM⁻¹C − J̇)u, u = q̇ − M⁻¹JᵀΛẋ̃:
+        # only the null-space part of q̇ (Ju = 0) is left to compensate.
+        u = v - J_bar @ xdot
+        C_u4, Jdot_u4 = self._coriolis_products(v, u)
+        F = 0.25 * (J_bar.T @ C_u4 - Lambda @ Jdot_u4)
+        if self._held.any:  # −D·ẋ̃ − K·x̃
+            F += self._held.force(Lambda_inv, xdot, p_WT,
+                                  X_WT.rotation().matrix(), hold.tolist())
+        diag = list(_NO_SURFACE)
+        if self.params.surfaces:  # −diag(D_IMP, 0)·ẋ̃ (or a baseline)
+            F[:3] += self._surface_force(p_WT, xdot, Lambda_inv, Lambda,
+                                         diag)
+
+        # Null-space torque τ_null = Nᵀτ₀ with Nᵀ = I − JᵀΛJM⁻¹ = I − JᵀJ̄ᵀ.
+        tau_0 = -self._null_damping * v
+        if self._null_stiffness > 0:
+            tau_0 -= self._null_stiffness * (q - hold[12:])
+        tau = g + tau_0 + J.T @ (F - J_bar.T @ tau_0)
+        return tau, diag, np.concatenate([p_WT, xdot]), q, g
+
+    def _coriolis_products(self, v, u):
+        """4·C(q, v)·u and 4·J̇(q, v)·u from two bias evaluations.
+
+        Drake gives C(q, w)·w (``CalcBiasTerm``) and J̇(q, w)·w
+        (``CalcBiasSpatialAcceleration``), both quadratic in w. With the
+        Christoffel-symbol C, C(q, v)u is the symmetric bilinear form of the
+        bias, ¼[b(v+u) − b(v−u)]. J̇(q, v)u is the same polarisation plus an
+        antisymmetric part that only the rotation rows have, ½ ω_v × ω_u
+        (for revolute joints J̇_ω(v)u − J̇_ω(u)v = ω_v × ω_u); it vanishes
+        here because u = (I − J̄J)q̇ lies in the null space of J (ω_u = 0).
+        The translation rows (a Hessian of p_WT) are symmetric anyway. The
+        factor ¼ is left to the caller.
+        """
+        plant, ctx, tcp, world = (self._plant, self._context, self._tcp,
+                                  self._world)
+        plant.SetVelocities(ctx, v + u)
+        b1 = plant.CalcBiasTerm(ctx)
+        A1 = plant.CalcBiasSpatialAcceleration(
+            ctx, JacobianWrtVariable.kV, tcp, self._zero3, world,
+            world).get_coeffs()
+        plant.SetVelocities(ctx, v - u)
+        b2 = plant.CalcBiasTerm(ctx)
+        A2 = plant.CalcBiasSpatialAcceleration(
+            ctx, JacobianWrtVariable.kV, tcp, self._zero3, world,
+            world).get_coeffs()
+        return b1 - b2, (A1 - A2)[_PAPER_ORDER]
+
+    def _surface_force(self, p_WT, xdot, Lambda_inv, Lambda, diag):
+        """F_IMP = −D_IMP·ẋ = −d*·n nᵀẋ (eq. 13), or the baseline's force,
+        summed over the surfaces; fills the diagnostics of the nearest."""
+        params = self.params
+        total = np.zeros(3)
+        for surface in params.surfaces:
+            zeta, zeta_dot, n = surface.evaluate(p_WT, xdot[:3])
+            d_star = f = 0.0
+            rho = self._effective_inertia(Lambda_inv, Lambda, n)
+            if params.method == "potential_field":
+                f = self._potential_field(zeta)
+            elif params.method != "free":
+                if params.method == "state_dependent":
+                    d_star = damping.closed_loop_damping(
+                        zeta, zeta_dot, rho, params.p_ths, params.v_ths,
+                        params.profile, eps=params.eps, d_max=params.d_max)
+                elif zeta <= params.p_ths and zeta_dot < params.v_ths:
+                    d_star = params.constant_damping
+                f = -d_star * zeta_dot
+            total += f * n
+            if zeta < diag[_DIAG["zeta"]]:
+                diag[_DIAG["zeta"]] = zeta
+                diag[_DIAG["zeta_dot"]] = zeta_dot
+                diag[_DIAG["d_star"]] = d_star
+                diag[_DIAG["f_imp"]] = f
+                diag[_DIAG["rho"]] = rho
+        return total
+
+    def _potential_field(self, zeta):
+        """Khatib's FIRAS repulsion η(1/ζ − 1/p_ths)/ζ², capped (N)."""
+        params = self.params
+        if zeta > params.p_ths:
+            return 0.0
+        zeta = max(zeta, params.eps)
+        f = params.potential_gain * (1 / zeta - 1 / params.p_ths) / zeta ** 2
+        return min(f, params.potential_force_max)
+
+    def _effective_inertia(self, Lambda_inv, Lambda, n):
+        if not self._use_constrained:
+            return effective_inertia(Lambda_inv, n)  # eq. 11
+        key = n.tobytes()
+        Q = self._free_by_normal.get(key)
+        if Q is None:
+            Q = _free_basis(self._held.S, n)
+            self._free_by_normal[key] = Q
+        return _constrained_inertia(Lambda, n, Q)
+
+    def _clip(self, tau, tau_prev, diag):
+        """Rate limit (if any), then the effort limits; flags saturation."""
+        if self._max_step is not None and tau_prev is not None:
+            tau = np.minimum(np.maximum(tau, tau_prev - self._max_step),
+                             tau_prev + self._max_step)
+        if (np.abs(tau) > self._effort).any():
+            diag[_DIAG["saturated"]] = 1.0
+            return np.minimum(np.maximum(tau, -self._effort), self._effort)
+        return tau

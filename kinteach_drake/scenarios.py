@@ -1,0 +1,284 @@
+"""Diagram builders: the simulated world for teaching (and, later,
+execution) — MultibodyPlant with the FR3 and wiping tool, SceneGraph,
+an optional rigid environment, the controller, the operator's hand force,
+loggers and optional Meshcat.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import (AddMultibodyPlantSceneGraph, ContactModel,
+                                     ContactResults,
+                                     ExternallyAppliedSpatialForce)
+from pydrake.multibody.math import SpatialForce
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LogVectorOutput
+from pydrake.common.value import AbstractValue
+
+from kinteach_drake import models
+from kinteach_drake.controllers import (DIAGNOSTICS,
+                                        ImpactAwareComplianceController,
+                                        ImpactAwareParams)
+from kinteach_drake.surfaces import Hyperplane, TangentPlaneAboveCylinder
+
+# The pipe of the wiping task (models/pipe.sdf): axis along world y through
+# PIPE_AXIS_POINT, radius PIPE_RADIUS. The tool tip radius is the tip sphere
+# of models/wiping_tool.sdf.
+PIPE_AXIS_POINT = np.array([0.5, 0.0, 0.20])  # m
+PIPE_RADIUS = 0.05  # m
+PIPE_LENGTH = 0.6  # m
+TOOL_TIP_RADIUS = 0.01  # m
+TABLE_TOP_HEIGHT = 0.10  # m, models/table.sdf placed with its top here
+TABLE_CENTER = np.array([0.5, 0.0, TABLE_TOP_HEIGHT])
+ENVIRONMENTS = (None, "table", "pipe")
+
+# A TCP pose that points the tool straight down (flange z = −world z).
+R_WT_DOWN = RotationMatrix(np.diag([1.0, -1.0, -1.0]))
+
+
+def PipeSurface() -> Hyperplane:
+    """The damping surface of the pipe task: the plane tangent to the top
+    of the pipe, raised by the tool-tip radius (ζ = 0 at touch-down)."""
+    return TangentPlaneAboveCylinder(PIPE_AXIS_POINT, PIPE_RADIUS,
+                                     tip_radius=TOOL_TIP_RADIUS)
+
+
+def TableSurface() -> Hyperplane:
+    """The damping surface of the table: its top raised by the tip radius."""
+    return Hyperplane([0.0, 0.0, 1.0],
+                      TABLE_CENTER + [0.0, 0.0, TOOL_TIP_RADIUS])
+
+
+def AddEnvironment(plant, environment: str | None):
+    """Welds the rigid ``environment`` (None, "table" or "pipe") from
+    models/ into the plant; returns its model instance (or None)."""
+    if environment not in ENVIRONMENTS:
+        raise ValueError(
+            f"environment: must be one of {ENVIRONMENTS}, got {environment!r}")
+    if environment is None:
+        return None
+    parser = models.ConfigureParser(Parser(plant))
+    (instance,) = parser.AddModels(
+        url=f"package://{models.PACKAGE_NAME}/{environment}.sdf")
+    X_WE = RigidTransform(PIPE_AXIS_POINT if environment == "pipe"
+                          else TABLE_CENTER)
+    plant.WeldFrames(plant.world_frame(),
+                     plant.GetFrameByName(environment, instance), X_WE)
+    return instance
+
+
+class TcpForceSource(LeafSystem):
+    """A scripted hand force on the TCP: ``force(t)`` (N, world frame, 3)
+    applied at the TCP of the wiping tool, as the plant's
+    ``ExternallyAppliedSpatialForce`` input wants it (port
+    ``spatial_forces``). The full simulated operator lives in
+    ``kinteach_drake.operator``."""
+
+    def __init__(self, plant, force):
+        LeafSystem.__init__(self)
+        if not callable(force):
+            raise ValueError("force: must be a callable t -> (3,) N")
+        self._force = force
+        self._template = _tcp_force_template(plant)
+        self.DeclareAbstractOutputPort(
+            "spatial_forces",
+            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            self._calc, prerequisites_of_calc={self.time_ticket()})
+
+    def _calc(self, context, output):
+        f = np.asarray(self._force(context.get_time()), dtype=float)
+        output.set_value([_tcp_force(self._template, f)])
+
+
+def _tcp_force_template(plant):
+    tool = plant.GetBodyByName(models.TOOL_MODEL_NAME)
+    tcp = models.GetTcpFrame(plant)
+    force = ExternallyAppliedSpatialForce()
+    force.body_index = tool.index()
+    force.p_BoBq_B = tcp.GetFixedPoseInBodyFrame().translation()
+    return force
+
+
+def _tcp_force(template, f_W):
+    force = ExternallyAppliedSpatialForce()
+    force.body_index = template.body_index
+    force.p_BoBq_B = template.p_BoBq_B
+    force.F_Bq_W = SpatialForce(np.zeros(3), f_W)
+    return force
+
+
+class ToolContactWrench(LeafSystem):
+    """The contact wrench the environment exerts on the wiping tool, world
+    frame, force first: (f (N), m about the TCP (N·m)), summed over the
+    tool body's point contacts (our plants use point contact only)."""
+
+    def __init__(self, plant):
+        LeafSystem.__init__(self)
+        self._tool = plant.GetBodyByName(models.TOOL_MODEL_NAME).index()
+        self._p_BT = models.GetTcpFrame(plant).GetFixedPoseInBodyFrame() \
+            .translation()
+        self._results = self.DeclareAbstractInputPort(
+            "contact_results", AbstractValue.Make(ContactResults()))
+        self._poses = self.DeclareAbstractInputPort(
+            "body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclareVectorOutputPort("wrench", 6, self._calc)
+
+    def _calc(self, context, output):
+        results = self._results.Eval(context)
+        X_WB = self._poses.Eval(context)[int(self._tool)]
+        p_WT = X_WB.multiply(self._p_BT)
+        f = np.zeros(3)
+        m = np.zeros(3)
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            if info.bodyB_index() == self._tool:
+                sign = 1.0
+            elif info.bodyA_index() == self._tool:
+                sign = -1.0
+            else:
+                continue
+            f_i = sign * info.contact_force()
+            f += f_i
+            m += np.cross(info.contact_point() - p_WT, f_i)
+        output.SetFromVector(np.concatenate([f, m]))
+
+
+@dataclasses.dataclass
+class TeachingDiagram:
+    """Handles to the parts of a teaching diagram.
+
+    ``loggers`` maps a signal name to its ``VectorLogSink``: ``state``
+    (q, v), ``torque`` (commanded, N·m), ``tcp_state`` (p_WT m, v_WT m/s,
+    ω_WT rad/s), ``diagnostics`` (ζ, ζ̇, d*, f_IMP, ϱ, fault, saturated;
+    see the controller), ``wrench`` (contact wrench on the tool, world
+    frame, force first), ``hand_force`` (operator force, N, when an operator
+    is present).
+    """
+
+    diagram: object
+    plant: object
+    scene_graph: object
+    controller: ImpactAwareComplianceController
+    operator: object | None
+    loggers: dict
+    meshcat: object | None = None
+    visualizer: object | None = None
+
+    def logs(self, root_context) -> dict:
+        """{name: (t (N,), data (N, n))} of every logger; the diagnostics
+        are also split into one entry per name (``zeta``, ``d_star``, ...,
+        each (t, (N,)))."""
+        out = {}
+        for name, sink in self.loggers.items():
+            log = sink.FindLog(root_context)
+            out[name] = (log.sample_times().copy(), log.data().T.copy())
+        t, values = out["diagnostics"]
+        for i, name in enumerate(DIAGNOSTICS):
+            out[name] = (t, values[:, i].copy())
+        return out
+
+    def SetInitialState(self, root_context, q, v=None):
+        """Sets the arm's initial joint positions q (rad) and velocities v
+        (rad/s, default zero)."""
+        q = np.asarray(q, dtype=float)
+        v = np.zeros(7) if v is None else np.asarray(v, dtype=float)
+        if q.shape != (7,) or v.shape != (7,) or not np.all(
+                np.isfinite(q)) or not np.all(np.isfinite(v)):
+            raise ValueError("q, v: expected 7 finite values each")
+        plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
+        self.plant.SetPositions(plant_context, q)
+        self.plant.SetVelocities(plant_context, v)
+
+
+def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
+                        environment: str | None = None,
+                        operator=None, hand_force=None,
+                        meshcat=None, time_step: float = 0.001,
+                        log_period: float = 0.001) -> TeachingDiagram:
+    """Builds the teaching world.
+
+    Args:
+        params: the controller's parameters (surfaces, method, gains).
+        environment: None, "table" or "pipe" (rigid, with contact geometry).
+        operator: a factory ``plant -> LeafSystem`` for the hand-force
+            source; the system must have an abstract output port
+            ``spatial_forces`` (list of ExternallyAppliedSpatialForce) and may
+            have an input port ``tcp_state`` (connected to the controller's
+            TCP state, 9) and a vector output ``hand_force`` (logged).
+        hand_force: shorthand for a scripted force ``t -> (3,) N`` on the TCP
+            (``TcpForceSource``); give at most one of operator, hand_force.
+        meshcat: a ``pydrake.geometry.Meshcat`` to visualise in, or None.
+        time_step: plant step, s (discrete plant; 1 ms like the FR3 loop).
+        log_period: logger sampling period, s.
+    """
+    if operator is not None and hand_force is not None:
+        raise ValueError("operator, hand_force: give at most one of them")
+    if not (np.isfinite(time_step) and time_step > 0):
+        raise ValueError(f"time_step: must be > 0 s, got {time_step}")
+    if not (np.isfinite(log_period) and log_period > 0):
+        raise ValueError(f"log_period: must be > 0 s, got {log_period}")
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
+    plant.set_contact_model(ContactModel.kPoint)
+    models.AddFr3(plant)
+    AddEnvironment(plant, environment)
+    plant.Finalize()
+
+    controller = builder.AddNamedSystem(
+        "controller", ImpactAwareComplianceController(plant, params))
+    builder.Connect(plant.get_state_output_port(),
+                    controller.GetInputPort("fr3.state"))
+    builder.Connect(controller.GetOutputPort("fr3.actuation"),
+                    plant.get_actuation_input_port())
+
+    loggers = {
+        "state": LogVectorOutput(plant.get_state_output_port(), builder,
+                                 log_period),
+        "torque": LogVectorOutput(controller.GetOutputPort("fr3.actuation"),
+                                  builder, log_period),
+        "tcp_state": LogVectorOutput(controller.GetOutputPort("tcp_state"),
+                                     builder, log_period),
+    }
+    loggers["diagnostics"] = LogVectorOutput(
+        controller.GetOutputPort("diagnostics"), builder, log_period)
+
+    wrench = builder.AddNamedSystem("tool_contact_wrench",
+                                    ToolContactWrench(plant))
+    builder.Connect(plant.get_contact_results_output_port(),
+                    wrench.GetInputPort("contact_results"))
+    builder.Connect(plant.get_body_poses_output_port(),
+                    wrench.GetInputPort("body_poses"))
+    loggers["wrench"] = LogVectorOutput(wrench.GetOutputPort("wrench"),
+                                        builder, log_period)
+
+    source = None
+    if hand_force is not None:
+        source = TcpForceSource(plant, hand_force)
+    elif operator is not None:
+        source = operator(plant)
+    if source is not None:
+        builder.AddNamedSystem("operator", source)
+        builder.Connect(source.GetOutputPort("spatial_forces"),
+                        plant.get_applied_spatial_force_input_port())
+        if source.HasInputPort("tcp_state"):
+            builder.Connect(controller.GetOutputPort("tcp_state"),
+                            source.GetInputPort("tcp_state"))
+        if source.HasOutputPort("hand_force"):
+            loggers["hand_force"] = LogVectorOutput(
+                source.GetOutputPort("hand_force"), builder, log_period)
+
+    visualizer = None
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer
+        visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph,
+                                                    meshcat)
+    diagram = builder.Build()
+    diagram.set_name("teaching")
+    return TeachingDiagram(diagram=diagram, plant=plant,
+                           scene_graph=scene_graph, controller=controller,
+                           operator=source, loggers=loggers, meshcat=meshcat,
+                           visualizer=visualizer)
