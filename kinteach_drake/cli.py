@@ -21,6 +21,8 @@ COMMANDS = {
              "the whole framework end to end in simulation"),
     "model": ("kinteach_drake.commands.model",
               "print a summary of the FR3 model and its limits"),
+    "inspect": ("kinteach_drake.commands.inspect",
+                "summary and contact transitions of a recording"),
 }
 
 # `kinteach experiment NAME`: name -> (module, one-line help).

@@ -114,9 +114,14 @@ def _tcp_force(template, f_W):
 class ToolContactWrench(LeafSystem):
     """The contact wrench the environment exerts on the wiping tool, world
     frame, force first: (f (N), m about the TCP (N·m)), summed over the
-    tool body's point contacts (our plants use point contact only)."""
+    tool body's point contacts (our plants use point contact only).
 
-    def __init__(self, plant):
+    Sampled every ``period`` s into discrete state (like a 1 kHz F/T
+    reading), so that its consumers (loggers, the operator) share one
+    evaluation per sample.
+    """
+
+    def __init__(self, plant, period: float = 0.001):
         LeafSystem.__init__(self)
         self._tool = plant.GetBodyByName(models.TOOL_MODEL_NAME).index()
         self._p_BT = models.GetTcpFrame(plant).GetFixedPoseInBodyFrame() \
@@ -125,15 +130,18 @@ class ToolContactWrench(LeafSystem):
             "contact_results", AbstractValue.Make(ContactResults()))
         self._poses = self.DeclareAbstractInputPort(
             "body_poses", AbstractValue.Make([RigidTransform()]))
-        self.DeclareVectorOutputPort("wrench", 6, self._calc)
+        self._wrench = self.DeclareDiscreteState(6)
+        self.DeclareStateOutputPort("wrench", self._wrench)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
-    def _calc(self, context, output):
+    def _update(self, context, discrete_state):
         results = self._results.Eval(context)
-        X_WB = self._poses.Eval(context)[int(self._tool)]
-        p_WT = X_WB.multiply(self._p_BT)
-        f = np.zeros(3)
-        m = np.zeros(3)
-        for i in range(results.num_point_pair_contacts()):
+        fx = fy = fz = mx = my = mz = 0.0
+        count = results.num_point_pair_contacts()
+        if count:
+            X_WB = self._poses.Eval(context)[int(self._tool)]
+            tx, ty, tz = X_WB.multiply(self._p_BT)
+        for i in range(count):
             info = results.point_pair_contact_info(i)
             if info.bodyB_index() == self._tool:
                 sign = 1.0
@@ -141,10 +149,15 @@ class ToolContactWrench(LeafSystem):
                 sign = -1.0
             else:
                 continue
-            f_i = sign * info.contact_force()
-            f += f_i
-            m += np.cross(info.contact_point() - p_WT, f_i)
-        output.SetFromVector(np.concatenate([f, m]))
+            f = info.contact_force()
+            px, py, pz = info.contact_point()
+            ax, ay, az = sign * f[0], sign * f[1], sign * f[2]
+            rx, ry, rz = px - tx, py - ty, pz - tz
+            fx, fy, fz = fx + ax, fy + ay, fz + az
+            mx += ry * az - rz * ay
+            my += rz * ax - rx * az
+            mz += rx * ay - ry * ax
+        discrete_state.set_value(self._wrench, [fx, fy, fz, mx, my, mz])
 
 
 @dataclasses.dataclass
@@ -153,7 +166,7 @@ class TeachingDiagram:
 
     ``loggers`` maps a signal name to its ``VectorLogSink``: ``state``
     (q, v), ``torque`` (commanded, N·m), ``tcp_state`` (p_WT m, v_WT m/s,
-    ω_WT rad/s), ``diagnostics`` (ζ, ζ̇, d*, f_IMP, ϱ, fault, saturated;
+    ω_WT rad/s, R_WT row-major), ``diagnostics`` (ζ, ζ̇, d*, f_IMP, ϱ, fault, saturated;
     see the controller), ``wrench`` (contact wrench on the tool, world
     frame, force first), ``hand_force`` (operator force, N, when an operator
     is present).
@@ -208,7 +221,8 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
             source; the system must have an abstract output port
             ``spatial_forces`` (list of ExternallyAppliedSpatialForce) and may
             have an input port ``tcp_state`` (connected to the controller's
-            TCP state, 9) and a vector output ``hand_force`` (logged).
+            TCP state, 18: p_WT, v_WT, ω_WT, R_WT) and ``contact_wrench``
+            (the tool's contact wrench, 6) and a vector output ``hand_force`` (logged).
         hand_force: shorthand for a scripted force ``t -> (3,) N`` on the TCP
             (``TcpForceSource``); give at most one of operator, hand_force.
         meshcat: a ``pydrake.geometry.Meshcat`` to visualise in, or None.
@@ -267,6 +281,9 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
         if source.HasInputPort("tcp_state"):
             builder.Connect(controller.GetOutputPort("tcp_state"),
                             source.GetInputPort("tcp_state"))
+        if source.HasInputPort("contact_wrench"):
+            builder.Connect(wrench.GetOutputPort("wrench"),
+                            source.GetInputPort("contact_wrench"))
         if source.HasOutputPort("hand_force"):
             loggers["hand_force"] = LogVectorOutput(
                 source.GetOutputPort("hand_force"), builder, log_period)
