@@ -1,0 +1,264 @@
+"""Execution of a time-optimal reference (paper §V-D, §VI-C): a joint-space
+PD+ controller, the execution diagram, and what to report about a run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.multibody.plant import (AddMultibodyPlantSceneGraph, ContactModel,
+                                     MultibodyPlant)
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LogVectorOutput
+
+from kinteach_drake import models, scenarios
+from kinteach_drake.kinematics import tcp_jacobian
+from kinteach_drake.models import NUM_JOINTS, Fr3Limits
+
+# Franka's joint-impedance example stiffness, N·m/rad.
+DEFAULT_KP = (600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0)
+
+
+def CriticalDampingGains(plant: MultibodyPlant, kp, q=None) -> np.ndarray:
+    """K_d,i = 2·√(K_p,i·M_ii(q)) (N·m·s/rad): critical damping of each
+    joint on the diagonal of the mass matrix at q (default: the ready pose).
+
+    Franka's example damping (50, 50, 50, 20, 20, 20, 10) assumes the real
+    drives' reflected rotor inertia, which our model (like the URDF) does
+    not have; on joints 5–7 (M_ii ≈ 1.7e-4–3.9e-2 kg·m²) it would make the
+    1 kHz loop unstable.
+    """
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, models.FR3_READY_Q if q is None else q)
+    M = plant.CalcMassMatrix(context)
+    return 2.0 * np.sqrt(np.asarray(kp, dtype=float) * np.diag(M))
+
+
+def _gains(values, name):
+    gains = np.asarray(values, dtype=float)
+    if gains.shape != (NUM_JOINTS,) or not np.all(np.isfinite(gains)) or \
+            np.any(gains < 0):
+        raise ValueError(f"{name}: expected 7 finite gains ≥ 0, got "
+                         f"{values!r}")
+    return gains
+
+
+class JointPdPlusController(LeafSystem):
+    """PD+ joint control (Paden & Panja 1988) at a fixed rate:
+
+        τ = M(q)q̈_ref + C(q, q̇)q̇_ref + g(q) + K_p(q_ref − q) + K_d(q̇_ref − q̇).
+
+    Ports: input ``fr3.state`` (q, v: 14), input ``reference`` (21: q_ref
+    rad, q̇_ref rad/s, q̈_ref rad/s²), output ``fr3.actuation`` (7 N·m, held
+    between updates; clipped to the effort limits). C(q, q̇)q̇_ref comes from
+    two bias terms, ¼[b(q̇ + q̇_ref) − b(q̇ − q̇_ref)] (Christoffel C).
+    """
+
+    def __init__(self, plant: MultibodyPlant, kp=DEFAULT_KP, kd=None, *,
+                 period: float = 0.001):
+        LeafSystem.__init__(self)
+        if not isinstance(plant, MultibodyPlant) or not plant.is_finalized():
+            raise ValueError("plant: must be a finalized MultibodyPlant")
+        kp = _gains(kp, "kp")
+        kd = CriticalDampingGains(plant, kp) if kd is None else \
+            _gains(kd, "kd")
+        if not (math.isfinite(period) and period > 0):
+            raise ValueError(f"period: must be > 0 s, got {period!r}")
+        self.kp, self.kd = kp, kd
+        self._plant = plant
+        self._context = plant.CreateDefaultContext()
+        self._effort = Fr3Limits.from_plant(plant).effort
+        self._state = self.DeclareVectorInputPort("fr3.state", 2 * NUM_JOINTS)
+        self._reference = self.DeclareVectorInputPort("reference",
+                                                      3 * NUM_JOINTS)
+        self._tau = self.DeclareDiscreteState(NUM_JOINTS)
+        self.DeclareStateOutputPort("fr3.actuation", self._tau)
+        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+
+    def _update(self, context, discrete_state):
+        x = self._state.Eval(context)
+        reference = self._reference.Eval(context)
+        q, v = x[:NUM_JOINTS], x[NUM_JOINTS:]
+        q_ref, v_ref, a_ref = (reference[:7], reference[7:14],
+                               reference[14:])
+        plant, ctx = self._plant, self._context
+        plant.SetPositions(ctx, q)
+        M = plant.CalcMassMatrix(ctx)
+        g = -plant.CalcGravityGeneralizedForces(ctx)
+        plant.SetVelocities(ctx, v + v_ref)
+        b1 = plant.CalcBiasTerm(ctx)
+        plant.SetVelocities(ctx, v - v_ref)
+        b2 = plant.CalcBiasTerm(ctx)
+        tau = M @ a_ref + 0.25 * (b1 - b2) + g + self.kp * (q_ref - q) \
+            + self.kd * (v_ref - v)
+        discrete_state.set_value(self._tau, np.minimum(
+            np.maximum(tau, -self._effort), self._effort))
+
+
+class ReferenceStreamer(LeafSystem):
+    """Streams a sampled reference (t, q, q̇, q̈ at a fixed rate) as a
+    zero-order hold, as a real 1 kHz joint controller receives it; after
+    the last sample the end state is held. Output ``reference`` (21)."""
+
+    def __init__(self, trajectory):
+        LeafSystem.__init__(self)
+        t = np.asarray(trajectory.t, dtype=float)
+        if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
+            raise ValueError("trajectory: t must be strictly increasing")
+        self._t = t
+        self._values = np.hstack([trajectory.q, trajectory.dq,
+                                  trajectory.ddq])
+        end = self._values[-1].copy()
+        end[14:] = 0.0
+        self._end = end
+        self.DeclareVectorOutputPort("reference", 3 * NUM_JOINTS, self._calc,
+                                     prerequisites_of_calc={
+                                         self.time_ticket()})
+
+    def _calc(self, context, output):
+        time = context.get_time()
+        if time > self._t[-1]:
+            output.SetFromVector(self._end)
+            return
+        k = int(np.searchsorted(self._t, time + 1e-9, side="right")) - 1
+        output.SetFromVector(self._values[max(k, 0)])
+
+
+@dataclasses.dataclass
+class ExecutionDiagram:
+    """Handles to an execution diagram; ``loggers``: ``state``, ``torque``,
+    ``reference``, ``wrench`` (contact wrench on the tool)."""
+
+    diagram: object
+    plant: object
+    scene_graph: object
+    controller: JointPdPlusController
+    loggers: dict
+    meshcat: object | None = None
+    visualizer: object | None = None
+
+    def logs(self, root_context) -> dict:
+        """{name: (t (N,), data (N, n))} of every logger."""
+        out = {}
+        for name, sink in self.loggers.items():
+            log = sink.FindLog(root_context)
+            out[name] = (log.sample_times().copy(), log.data().T.copy())
+        return out
+
+
+def MakeExecutionDiagram(trajectory, *, environment: str | None = "pipe",
+                         kp=DEFAULT_KP, kd=None, meshcat=None,
+                         time_step: float = 0.001,
+                         log_period: float = 0.001) -> ExecutionDiagram:
+    """The execution world: the FR3 + tool (and ``environment``), the PD+
+    controller tracking ``trajectory`` (a ``trajectory.Trajectory``),
+    loggers and optional Meshcat."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
+    plant.set_contact_model(ContactModel.kPoint)
+    models.AddFr3(plant)
+    scenarios.AddEnvironment(plant, environment)
+    plant.Finalize()
+    controller = builder.AddNamedSystem(
+        "pd_plus", JointPdPlusController(plant, kp, kd))
+    streamer = builder.AddNamedSystem("reference",
+                                      ReferenceStreamer(trajectory))
+    builder.Connect(plant.get_state_output_port(),
+                    controller.GetInputPort("fr3.state"))
+    builder.Connect(streamer.get_output_port(),
+                    controller.GetInputPort("reference"))
+    builder.Connect(controller.GetOutputPort("fr3.actuation"),
+                    plant.get_actuation_input_port())
+    wrench = builder.AddNamedSystem("tool_contact_wrench",
+                                    scenarios.ToolContactWrench(plant))
+    builder.Connect(plant.get_contact_results_output_port(),
+                    wrench.GetInputPort("contact_results"))
+    builder.Connect(plant.get_body_poses_output_port(),
+                    wrench.GetInputPort("body_poses"))
+    loggers = {
+        "state": LogVectorOutput(plant.get_state_output_port(), builder,
+                                 log_period),
+        "torque": LogVectorOutput(controller.GetOutputPort("fr3.actuation"),
+                                  builder, log_period),
+        "reference": LogVectorOutput(streamer.get_output_port(), builder,
+                                     log_period),
+        "wrench": LogVectorOutput(wrench.GetOutputPort("wrench"), builder,
+                                  log_period),
+    }
+    visualizer = None
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer
+        visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph,
+                                                    meshcat)
+    diagram = builder.Build()
+    diagram.set_name("execution")
+    return ExecutionDiagram(diagram=diagram, plant=plant,
+                            scene_graph=scene_graph, controller=controller,
+                            loggers=loggers, meshcat=meshcat,
+                            visualizer=visualizer)
+
+
+def SimulateExecution(trajectory, *, environment: str | None = "pipe",
+                      settle: float = 0.5, meshcat=None, **gains) -> dict:
+    """Runs the PD+ execution of ``trajectory`` from its first sample (at
+    rest) until ``settle`` s after its end; returns the logs."""
+    from pydrake.systems.analysis import Simulator
+
+    execution = MakeExecutionDiagram(trajectory, environment=environment,
+                                     meshcat=meshcat, **gains)
+    simulator = Simulator(execution.diagram)
+    context = simulator.get_mutable_context()
+    plant_context = execution.plant.GetMyMutableContextFromRoot(context)
+    execution.plant.SetPositions(plant_context, trajectory.q[0])
+    execution.plant.SetVelocities(plant_context, trajectory.dq[0])
+    if execution.visualizer is not None:
+        execution.visualizer.StartRecording()
+    simulator.Initialize()
+    simulator.AdvanceTo(float(trajectory.t[-1]) + settle)
+    if execution.visualizer is not None:
+        execution.visualizer.PublishRecording()
+    logs = execution.logs(context)
+    logs["plant"] = execution.plant
+    return logs
+
+
+def tracking_error(logs) -> dict:
+    """Joint tracking error of an execution (rad): RMS over all joints and
+    samples, and the largest absolute error."""
+    _, state = logs["state"]
+    _, reference = logs["reference"]
+    n = min(len(state), len(reference))
+    error = reference[:n, :NUM_JOINTS] - state[:n, :NUM_JOINTS]
+    return {"rms_rad": float(np.sqrt(np.mean(error ** 2))),
+            "max_rad": float(np.max(np.abs(error)))}
+
+
+def touchdowns(logs, plant, normal, *, force_threshold: float = 2.0,
+               window: float = 0.2) -> list[dict]:
+    """Touch-downs of a logged run: every sample where the contact-force
+    magnitude first rises above ``force_threshold`` (N) after being below
+    it; for each, the TCP speed along −``normal`` at that sample (m/s, the
+    approach speed) and the peak contact force within ``window`` s after."""
+    t, wrench = logs["wrench"]
+    _, state = logs["state"]
+    force = np.linalg.norm(wrench[:, :3], axis=1)
+    above = force > force_threshold
+    starts = np.flatnonzero(above[1:] & ~above[:-1]) + 1
+    if above[0]:
+        starts = np.concatenate([[0], starts])
+    context = plant.CreateDefaultContext()
+    normal = np.asarray(normal, dtype=float)
+    events = []
+    for k in starts:
+        # The state logged one sample before contact: the approach speed.
+        j = max(k - 1, 0)
+        plant.SetPositions(context, state[j, :NUM_JOINTS])
+        v_WT = tcp_jacobian(plant, context)[:3] @ state[j, NUM_JOINTS:]
+        end = np.searchsorted(t, t[k] + window)
+        events.append({"time_s": float(t[k]),
+                       "approach_speed_mps": float(max(0.0, -normal @ v_WT)),
+                       "peak_force_N": float(force[k:end].max())})
+    return events
