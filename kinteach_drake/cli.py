@@ -23,6 +23,8 @@ COMMANDS = {
               "print a summary of the FR3 model and its limits"),
     "inspect": ("kinteach_drake.commands.inspect",
                 "summary and contact transitions of a recording"),
+    "teach": ("kinteach_drake.commands.teach",
+              "teach in simulation from the browser (Meshcat)"),
 }
 
 # `kinteach experiment NAME`: name -> (module, one-line help).

@@ -160,6 +160,34 @@ class ToolContactWrench(LeafSystem):
         discrete_state.set_value(self._wrench, [fx, fy, fz, mx, my, mz])
 
 
+def _AddTeachingVisuals(builder, scene_graph, controller, meshcat,
+                        environment):
+    """MeshcatVisualizer, the damping region and normal of each plane, and
+    the damping-force arrow."""
+    from pydrake.geometry import MeshcatVisualizer
+
+    from kinteach_drake import visualization
+
+    visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+    params = controller.params
+    center = PIPE_AXIS_POINT if environment == "pipe" else TABLE_CENTER
+    for i, surface in enumerate(params.surfaces):
+        if isinstance(surface, Hyperplane):
+            visualization.DrawDampingRegion(
+                meshcat, surface, params.p_ths, center=center,
+                path=f"/damping_region/{i}")
+    if params.surfaces and params.method != "free":
+        arrow = builder.AddNamedSystem(
+            "damping_force_arrow", visualization.DampingForceArrow(
+                meshcat, params.surfaces[0].evaluate(
+                    np.zeros(3), np.zeros(3))[2]))
+        builder.Connect(controller.GetOutputPort("diagnostics"),
+                        arrow.GetInputPort("diagnostics"))
+        builder.Connect(controller.GetOutputPort("tcp_state"),
+                        arrow.GetInputPort("tcp_state"))
+    return visualizer
+
+
 @dataclasses.dataclass
 class TeachingDiagram:
     """Handles to the parts of a teaching diagram.
@@ -290,9 +318,8 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
 
     visualizer = None
     if meshcat is not None:
-        from pydrake.geometry import MeshcatVisualizer
-        visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph,
-                                                    meshcat)
+        visualizer = _AddTeachingVisuals(builder, scene_graph, controller,
+                                         meshcat, environment)
     diagram = builder.Build()
     diagram.set_name("teaching")
     return TeachingDiagram(diagram=diagram, plant=plant,

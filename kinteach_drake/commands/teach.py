@@ -1,0 +1,54 @@
+"""``kinteach teach --meshcat --out FILE``: teach in simulation from the
+browser (see kinteach_drake.interactive)."""
+
+import pathlib
+
+
+def configure_parser(parser):
+    parser.add_argument("--out", required=True,
+                        help="recording to write (.npz or .csv)")
+    parser.add_argument("--meshcat", action="store_true",
+                        help="teach in Meshcat (the only way to teach in "
+                             "simulation; on by default)")
+    parser.add_argument("--environment", choices=("pipe", "table"),
+                        default="pipe", help="the rigid surface to teach on")
+    parser.add_argument("--p-ths", type=float, default=0.15,
+                        help="damping region thickness p_ths, m (> 0)")
+    parser.add_argument("--v-ths", type=float, default=-0.002,
+                        help="touch-down speed v_ths, m/s (< 0)")
+    parser.add_argument("--profile", default="h5",
+                        help="force profile h1..h5")
+    parser.add_argument("--max-duration", type=float, default=None,
+                        help="stop after this many simulated seconds")
+
+
+def run(args):
+    from pydrake.geometry import StartMeshcat
+
+    from kinteach_drake import interactive, scenarios
+    from kinteach_drake.controllers import ImpactAwareParams
+    from kinteach_drake.contacts import detect_contacts
+
+    out = pathlib.Path(args.out)
+    if out.suffix not in (".npz", ".csv"):
+        raise ValueError(f"--out: the recording must end in .npz or .csv, "
+                         f"got {out.name!r}")
+    if not out.parent.is_dir():
+        raise ValueError(f"--out: folder {out.parent} does not exist")
+    if args.max_duration is not None and not args.max_duration > 0:
+        raise ValueError("--max-duration: must be > 0 s")
+    surface = scenarios.PipeSurface() if args.environment == "pipe" else \
+        scenarios.TableSurface()
+    params = ImpactAwareParams(
+        surfaces=(surface,), p_ths=args.p_ths, v_ths=args.v_ths,
+        profile=args.profile, torque_rate_limit=1000.0).validated()
+    meshcat = StartMeshcat()
+    print(f"Meshcat: {meshcat.web_url()}", flush=True)
+    demo = interactive.TeachInteractively(
+        meshcat, params=params, environment=args.environment,
+        max_duration=args.max_duration)
+    demo = demo.with_contacts(detect_contacts(demo))
+    demo.save(out)
+    print(f"wrote {out}: {demo.duration:.1f} s, {len(demo.contacts)} "
+          "contact transitions")
+    return 0

@@ -1,0 +1,149 @@
+"""Interactive teaching in the browser: a person moves a virtual hand with
+Meshcat's sliders (or the keyboard), the hand pulls the TCP through a
+spring, and the impact-aware controller acts exactly as on the robot.
+
+Keys (while the Meshcat page has focus): A/D move the hand along −x/+x,
+S/W along −y/+y, Q/E down/up; each press moves 5 mm. The "Stop teaching"
+button (or Ctrl-C in the terminal) ends the recording.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import Rgba, Sphere
+from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import LeafSystem
+
+from kinteach_drake import models, scenarios
+from kinteach_drake.controllers import ImpactAwareParams, TCP_STATE_SIZE
+
+STOP_BUTTON = "Stop teaching"
+SLIDERS = (("hand x (m)", "KeyA", "KeyD"), ("hand y (m)", "KeyS", "KeyW"),
+           ("hand z (m)", "KeyQ", "KeyE"))
+HAND_PATH = "/hand"
+
+
+class MeshcatHand(LeafSystem):
+    """The hand force of a person who moves a virtual hand with Meshcat's
+    sliders: F = sat_{F_max}(K·(h − x) − D·ẋ), N, on the TCP.
+
+    The sliders are read every ``poll_period`` s (the hand position h, m,
+    world frame); the force is updated every ``period`` s from the current
+    TCP state. Ports: input ``tcp_state``; outputs ``spatial_forces``,
+    ``hand_force`` (3, N) and ``hand_position`` (3, m).
+    """
+
+    def __init__(self, plant, meshcat, start, *, stiffness: float = 300.0,
+                 damping: float = 25.0, force_limit: float = 40.0,
+                 period: float = 0.001, poll_period: float = 0.02,
+                 workspace=((0.1, 0.8), (-0.5, 0.5), (0.1, 0.8))):
+        LeafSystem.__init__(self)
+        for name, value in (("stiffness", stiffness), ("damping", damping),
+                            ("force_limit", force_limit)):
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name}: must be ≥ 0, got {value!r}")
+        self._meshcat = meshcat
+        self._k, self._d, self._limit = stiffness, damping, force_limit
+        start = np.asarray(start, dtype=float)
+        for (name, down, up), (low, high), value in zip(SLIDERS, workspace,
+                                                        start):
+            meshcat.AddSlider(name, low, high, 0.005, float(value),
+                              decrement_keycode=down, increment_keycode=up)
+        meshcat.SetObject(HAND_PATH, Sphere(0.02), Rgba(0.9, 0.7, 0.2, 0.7))
+        meshcat.SetTransform(HAND_PATH, RigidTransform(start))
+        tool = plant.GetBodyByName(models.TOOL_MODEL_NAME)
+        self._template = (tool.index(), models.GetTcpFrame(plant)
+                          .GetFixedPoseInBodyFrame().translation())
+        self._tcp = self.DeclareVectorInputPort("tcp_state", TCP_STATE_SIZE)
+        self._hand = self.DeclareDiscreteState(start)
+        self._force = self.DeclareDiscreteState(3)
+        self.DeclareStateOutputPort("hand_force", self._force)
+        self.DeclareStateOutputPort("hand_position", self._hand)
+        self.DeclareAbstractOutputPort(
+            "spatial_forces",
+            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            self._calc_spatial_forces,
+            prerequisites_of_calc={self.discrete_state_ticket(self._force)})
+        self.DeclarePeriodicDiscreteUpdateEvent(poll_period, 0.0, self._poll)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+
+    def _poll(self, context, discrete_state):
+        hand = np.array([self._meshcat.GetSliderValue(name)
+                         for name, _, _ in SLIDERS])
+        discrete_state.set_value(self._hand, hand)
+        self._meshcat.SetTransform(HAND_PATH, RigidTransform(hand))
+
+    def _update(self, context, discrete_state):
+        tcp = self._tcp.Eval(context)
+        hand = context.get_discrete_state(self._hand).value()
+        force = self._k * (hand - tcp[:3]) - self._d * tcp[3:6]
+        magnitude = float(np.linalg.norm(force))
+        if magnitude > self._limit:
+            force *= self._limit / magnitude
+        discrete_state.set_value(self._force, force)
+
+    def _calc_spatial_forces(self, context, output):
+        force = ExternallyAppliedSpatialForce()
+        force.body_index, force.p_BoBq_B = self._template
+        force.F_Bq_W = SpatialForce(
+            np.zeros(3), context.get_discrete_state(self._force).value())
+        output.set_value([force])
+
+
+def TeachInteractively(meshcat, *, params: ImpactAwareParams | None = None,
+                       environment: str = "pipe", start=(0.5, -0.2, 0.42),
+                       realtime_rate: float = 1.0,
+                       max_duration: float | None = None,
+                       chunk: float = 0.05, on_chunk=None, log=print):
+    """Runs the teaching simulation until the "Stop teaching" button is
+    pressed, Ctrl-C, or ``max_duration`` s; returns the Demonstration.
+
+    ``on_chunk(time, meshcat)`` is called between simulation chunks of
+    ``chunk`` s (tests use it to move the sliders).
+    """
+    from kinteach_drake import kinematics
+    from kinteach_drake.recording import Demonstration
+
+    if params is None:
+        params = ImpactAwareParams(
+            surfaces=(scenarios.PipeSurface() if environment == "pipe"
+                      else scenarios.TableSurface(),), p_ths=0.15,
+            torque_rate_limit=1000.0)
+    meshcat.AddButton(STOP_BUTTON)
+    teaching = scenarios.MakeTeachingDiagram(
+        params=params, environment=environment, meshcat=meshcat,
+        operator=lambda plant: MeshcatHand(plant, meshcat, start))
+    q0 = kinematics.solve_tcp_pose(teaching.plant, start)
+    simulator = Simulator(teaching.diagram)
+    simulator.set_target_realtime_rate(realtime_rate)
+    context = simulator.get_mutable_context()
+    teaching.SetInitialState(context, q0)
+    simulator.Initialize()
+    log(f"teaching: move the hand with the sliders or keys (A/D, S/W, "
+        f"Q/E) at {meshcat.web_url()}; press '{STOP_BUTTON}' to finish")
+    try:
+        while meshcat.GetButtonClicks(STOP_BUTTON) == 0 and (
+                max_duration is None or context.get_time() < max_duration):
+            simulator.AdvanceTo(context.get_time() + chunk)
+            if on_chunk is not None:
+                on_chunk(context.get_time(), meshcat)
+    except KeyboardInterrupt:
+        log("teaching: interrupted, saving what was recorded")
+    finally:
+        meshcat.DeleteButton(STOP_BUTTON)
+        for name, _, _ in SLIDERS:
+            meshcat.DeleteSlider(name)
+    loggers = teaching.loggers
+    return Demonstration.from_vector_logs(
+        loggers["state"].FindLog(context),
+        torque_log=loggers["torque"].FindLog(context),
+        wrench_log=loggers["wrench"].FindLog(context),
+        meta={"source": "kinteach teach (interactive, Meshcat)",
+              "environment": environment, "p_ths": params.p_ths,
+              "v_ths": params.v_ths, "method": params.method})

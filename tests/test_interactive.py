@@ -1,0 +1,54 @@
+"""Interactive teaching, driven headless: the test moves Meshcat's sliders
+from code and presses the stop button through Meshcat's websocket."""
+
+import numpy as np
+import pytest
+from pydrake.geometry import Meshcat
+
+from kinteach_drake import interactive
+from kinteach_drake.contacts import detect_contacts
+
+
+def _msgpack_str(text):
+    data = text.encode()
+    assert len(data) < 32
+    return bytes([0xA0 | len(data)]) + data
+
+
+def press_button(meshcat, name):
+    """What the browser sends when a button is clicked (msgpack map)."""
+    meshcat._InjectWebsocketMessage(
+        bytes([0x82]) + _msgpack_str("type") + _msgpack_str("button")
+        + _msgpack_str("name") + _msgpack_str(name))
+
+
+@pytest.fixture(scope="module")
+def meshcat():
+    return Meshcat()
+
+
+def test_sliders_move_the_hand_into_contact_and_stop_saves(meshcat, tmp_path):
+    start = np.array([0.5, -0.1, 0.42])
+    script = [(0.3, start), (1.6, np.array([0.5, -0.1, 0.23])),
+              (2.6, np.array([0.5, 0.0, 0.23])),
+              (3.4, np.array([0.5, 0.0, 0.40]))]
+
+    def drive(time, mc):
+        for until, target in script:
+            if time < until:
+                for (name, _, _), value in zip(interactive.SLIDERS, target):
+                    mc.SetSliderValue(name, float(value))
+                return
+        press_button(mc, interactive.STOP_BUTTON)
+
+    demo = interactive.TeachInteractively(
+        meshcat, start=start, realtime_rate=0.0, max_duration=10.0,
+        on_chunk=drive, log=lambda *_: None)
+    assert 3.4 <= demo.duration < 4.0  # stopped by the button, not timeout
+    contacts = detect_contacts(demo)
+    assert [c.kind for c in contacts][:1] == ["touchdown"]
+    path = tmp_path / "taught.npz"
+    demo.save(path)
+    assert path.stat().st_size > 1000
+    # The controls are removed again.
+    assert interactive.STOP_BUTTON not in meshcat.GetButtonNames()
