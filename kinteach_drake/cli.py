@@ -34,6 +34,9 @@ EXPERIMENTS: dict[str, tuple[str, str]] = {
     "free-motion": ("kinteach_drake.experiments.free_motion",
                     "Experiment A: free motion toward a virtual plane "
                     "(Fig. 4)"),
+    "safety": ("kinteach_drake.experiments.safety",
+               "safe-stop campaign over the workspace (and with a "
+               "pushing operator)"),
 }
 
 

@@ -183,9 +183,11 @@ class ContactDetectionOptions:
             its bounces), s; a contact shorter than this is not detected.
         level_window: length of the windows before and after an event over
             which the force level is averaged, s.
-        liftoff_fraction: in contact, an event whose force level drops below
-            this fraction of the level before it (or below force_threshold)
-            is a lift-off (tolerates a sensor offset that drifted).
+        liftoff_fraction: in contact, an event after which the force level
+            drops, and stays for 4·level_window, below this fraction of the
+            contact's median level (or below force_threshold) is a lift-off
+            (tolerates a sensor offset that drifted; an impact's rebound,
+            where the force dips and the press builds up again, is not).
     """
 
     source: str = "auto"
@@ -444,6 +446,7 @@ def detect_contacts(demo, *, options: ContactDetectionOptions | None = None,
         options.initial_state]
     # Free motion at the start: its level is that of the first window.
     free_level = level[:window].mean(axis=0) if in_contact is False else None
+    contact_start = 0
     for start, peak, end in _events(sig.rate, sig.rate_threshold, separation):
         before = slice(max(0, start - window), start) if start > 0 \
             else slice(0, 1)
@@ -478,13 +481,33 @@ def detect_contacts(demo, *, options: ContactDetectionOptions | None = None,
             if free_level is not None and level_before <= threshold < \
                     level_after - level_before:
                 # Already at the free-motion level: the last contact ended
-                # with a lift-off too slow to detect; this is a touch-down.
+                # with a lift-off too slow to detect; it is placed where the
+                # force level last left the free-motion band, and this is a
+                # touch-down.
                 touchdown = True
-                _warn_missed("lift-off", found, demo.t[start])
-            elif level_before - level_after > threshold and (
-                    level_after < threshold or
-                    level_after < options.liftoff_fraction * level_before):
-                liftoff = True
+                found.append(_inferred_liftoff(demo, level, free_level,
+                                               threshold, contact_start,
+                                               start))
+            else:
+                # The force must drop, and stay down: an impact's rebound
+                # (the force dips, then the press builds up again) is not a
+                # lift-off. With a known free-motion level the force must
+                # come back within force_threshold of it; without one (the
+                # recording started in contact) a drop below
+                # liftoff_fraction of the contact's median level counts.
+                held = slice(end + 1, min(n, end + 1 + 4 * window))
+                level_held = float(np.linalg.norm(
+                    level[held].mean(axis=0) - base)) if end + 1 < n \
+                    else level_after
+                low = max(level_after, level_held)
+                if free_level is not None:
+                    back = low < threshold
+                else:
+                    contact_level = float(np.median(np.linalg.norm(
+                        level[contact_start:max(contact_start + 1, start)]
+                        - base, axis=1)))
+                    back = low < options.liftoff_fraction * contact_level
+                liftoff = level_before - level_after > threshold and back
         if touchdown:
             index = demo.nearest_index(_transition_time(
                 demo.t, timing, before, after, peak, start, peak,
@@ -492,6 +515,7 @@ def detect_contacts(demo, *, options: ContactDetectionOptions | None = None,
             found.append((index, "touchdown", mean_before,
                           float(demo.t[index])))
             in_contact, free_level = True, mean_before
+            contact_start = end + 1
         elif liftoff:
             index = demo.nearest_index(_transition_time(
                 demo.t, timing, after, before, peak, peak, min(end, n - 1),
@@ -500,12 +524,36 @@ def detect_contacts(demo, *, options: ContactDetectionOptions | None = None,
                           float(demo.t[index])))
             in_contact, free_level = False, mean_after
 
+    if in_contact and free_level is not None and found and \
+            np.linalg.norm(level[-window:].mean(axis=0) - free_level) \
+            < threshold:
+        # The recording ends back at the free-motion level after a lift-off
+        # too slow to detect.
+        found.append(_inferred_liftoff(demo, level, free_level, threshold,
+                                       contact_start, n))
+
     normals = [imposed] * len(found)
     if imposed is None and sig.source == "wrench":
         normals = _estimate_normals(demo, found)
     return tuple(ContactTransition(index=k, time=float(demo.t[k]), kind=kind,
                                    q=demo.q[k], normal=nrm)
                  for (k, kind, _, _), nrm in zip(found, normals))
+
+
+def _inferred_liftoff(demo, level, free_level, threshold, start, stop):
+    """A lift-off too slow for ``rate_threshold``: the last sample in
+    [start, stop) whose force level is more than threshold/4 from the
+    free-motion level, with a warning that it was inferred."""
+    outside = np.flatnonzero(np.linalg.norm(
+        level[start:stop] - free_level, axis=1) >= 0.25 * threshold)
+    index = start + (int(outside[-1]) + 1 if outside.size else 0)
+    index = min(index, demo.num_samples - 1)
+    warnings.warn(
+        f"detect_contacts: the lift-off at t = {demo.t[index]:.4f} s was too "
+        "slow for rate_threshold; it is placed where the force returned to "
+        "the free-motion level (check it, or set it with add_contact)",
+        stacklevel=3)
+    return (index, "liftoff", level[index], float(demo.t[index]))
 
 
 def _warn_missed(kind, found, before_time):

@@ -13,7 +13,7 @@ from pydrake.multibody.plant import (AddMultibodyPlantSceneGraph, ContactModel,
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
-from kinteach_drake import models, scenarios
+from kinteach_drake import metrics, models, scenarios
 from kinteach_drake.kinematics import tcp_jacobian
 from kinteach_drake.models import NUM_JOINTS, Fr3Limits
 
@@ -236,29 +236,31 @@ def tracking_error(logs) -> dict:
             "max_rad": float(np.max(np.abs(error)))}
 
 
-def touchdowns(logs, plant, normal, *, force_threshold: float = 2.0,
-               window: float = 0.2) -> list[dict]:
-    """Touch-downs of a logged run: every sample where the contact-force
-    magnitude first rises above ``force_threshold`` (N) after being below
-    it; for each, the TCP speed along −``normal`` at that sample (m/s, the
-    approach speed) and the peak contact force within ``window`` s after."""
+def tcp_velocities(plant, state, indices) -> np.ndarray:
+    """TCP linear velocities v_WT (m/s, (len(indices), 3)) at the given
+    samples of a logged state (N, 14)."""
+    context = plant.CreateDefaultContext()
+    out = np.zeros((len(indices), 3))
+    for row, k in enumerate(indices):
+        plant.SetPositions(context, state[k, :NUM_JOINTS])
+        out[row] = tcp_jacobian(plant, context)[:3] @ state[k, NUM_JOINTS:]
+    return out
+
+
+def touchdowns(logs, plant, normal, *, threshold: float = 2.0,
+               min_gap: float = 0.5, window=(0.0, 0.2)) -> list[dict]:
+    """The touch-downs of a logged run (``metrics.detect_touchdowns`` on the
+    tool's contact force, ``threshold`` N): for each, the time, the approach
+    speed along ``normal`` (m/s, at the last sample before contact) and the
+    peak contact force (N) in ``window`` (s) after it."""
     t, wrench = logs["wrench"]
     _, state = logs["state"]
-    force = np.linalg.norm(wrench[:, :3], axis=1)
-    above = force > force_threshold
-    starts = np.flatnonzero(above[1:] & ~above[:-1]) + 1
-    if above[0]:
-        starts = np.concatenate([[0], starts])
-    context = plant.CreateDefaultContext()
-    normal = np.asarray(normal, dtype=float)
-    events = []
-    for k in starts:
-        # The state logged one sample before contact: the approach speed.
-        j = max(k - 1, 0)
-        plant.SetPositions(context, state[j, :NUM_JOINTS])
-        v_WT = tcp_jacobian(plant, context)[:3] @ state[j, NUM_JOINTS:]
-        end = np.searchsorted(t, t[k] + window)
-        events.append({"time_s": float(t[k]),
-                       "approach_speed_mps": float(max(0.0, -normal @ v_WT)),
-                       "peak_force_N": float(force[k:end].max())})
-    return events
+    indices = metrics.detect_touchdowns(t, wrench[:, :3], threshold=threshold,
+                                        min_gap=min_gap)
+    before = np.maximum(indices - 1, 0)
+    speeds = metrics.touchdown_speeds(tcp_velocities(plant, state, before),
+                                      normal, np.arange(len(before)))
+    peaks = metrics.peak_forces(t, wrench[:, :3], t[indices], window=window)
+    return [{"time_s": float(t[k]), "approach_speed_mps": float(v),
+             "peak_force_N": float(f)}
+            for k, v, f in zip(indices, speeds, peaks)]

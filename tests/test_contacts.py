@@ -141,8 +141,9 @@ def test_sign_convention_and_offset_do_not_change_the_times():
 def test_an_undetectable_transition_is_reported_and_does_not_shift_pairing(
         slow):
     """A contact whose lift-off (or touch-down) is a slow 4 N ramp over 0.3 s
-    (13 N/s), then a sharp contact: the slow transition is reported, every
-    sharp one is still found with the right kind."""
+    (13 N/s), then a sharp contact: the slow transition is reported (a slow
+    lift-off of a detected contact is placed by level), every sharp one is
+    still found with the right kind."""
     t = np.arange(0, 4, 1 / RATE_HZ)
     rise, fall = (0.0, 0.3) if slow == "lift-off" else (0.3, 0.0)
     profile = 4.0 * _profile(t, 0.5, 1.2, rise, fall) + \
@@ -152,10 +153,20 @@ def test_an_undetectable_transition_is_reported_and_does_not_shift_pairing(
     force[:, :3] += np.random.default_rng(11).normal(0, 0.3, (t.size, 3))
     demo = Demonstration.from_arrays(
         t, np.tile(models.FR3_READY_Q, (t.size, 1)), wrench=force)
-    with pytest.warns(UserWarning, match=f"a {slow} .*was not detected"):
-        found = detect_contacts(demo)
-    sharp = [(0.5, "touchdown")] if slow == "lift-off" else [(1.2, "liftoff")]
-    sharp += [(2.0, "touchdown"), (3.0, "liftoff")]
+    if slow == "touch-down":
+        with pytest.warns(UserWarning, match="a touch-down .*was not detected"):
+            found = detect_contacts(demo)
+        sharp = [(1.2, "liftoff"), (2.0, "touchdown"), (3.0, "liftoff")]
+    else:
+        # The slow lift-off of a detected contact is placed where the force
+        # comes back to the free-motion level, inside its ramp, with a
+        # warning.
+        with pytest.warns(UserWarning, match="lift-off at t = .* too slow"):
+            found = detect_contacts(demo)
+        inferred = [c for c in found if c.kind == "liftoff" and c.time < 2]
+        assert len(inferred) == 1 and 1.2 < inferred[0].time <= 1.5
+        found = tuple(c for c in found if c is not inferred[0])
+        sharp = [(0.5, "touchdown"), (2.0, "touchdown"), (3.0, "liftoff")]
     errors, extra = _match(found, sharp)
     assert np.all(np.abs(errors) <= TOLERANCE) and extra == []
 

@@ -118,8 +118,9 @@ def test_duplicate_rows_warn(kinteach, tmp_path):
     path.write_text("\n".join(lines[:5] + [lines[4]] + lines[5:]) + "\n")
     code, out, err = kinteach(path)
     assert code == 0
-    assert err.strip() == ("kinteach: warning: demo.csv: dropped 1 exact "
-                           "duplicate rows")
+    # (The noise-only wrench of this file may add detection warnings.)
+    assert ("kinteach: warning: demo.csv: dropped 1 exact duplicate rows"
+            in err.strip().splitlines())
     assert "samples   50" in out
 
 

@@ -1,0 +1,386 @@
+"""Safe-stop campaign: does the TCP reach the surface no faster than v_ths
+across the FR3's workspace? (reliability issue, beyond the paper's one
+vertical approach).
+
+Each seeded trial draws
+  * a surface orientation: a floor (n = +z), a plane tilted 30–60° about a
+    random horizontal axis, or a vertical wall facing the robot (azimuth
+    ±45°);
+  * a TCP start position in the workspace box x ∈ [0.35, 0.6], y ∈
+    [−0.25, 0.25], z ∈ [0.25, 0.55] m, with the tool pointing along −n, and
+    the surface placed so that the start is at ζ = p_ths (the TCP enters
+    the damping region there);
+  * an approach direction up to 60° off −n and a speed of 0.05–1.5 m/s
+    (scaled down when a joint would exceed its velocity limit);
+  * a smooth profile h2–h5 and p_ths ∈ {0.05, 0.10, 0.15, 0.20, 0.25} m;
+  * for the "pushing" campaign, a constant operator force of 0–30 N
+    toward the surface (along −n) applied from the start.
+There is no operator force otherwise. The state-dependent law (constrained
+inertia, orientation held, translation free, v_ths = −0.002 m/s,
+torque-rate limit 1000 N·m/s) and the baselines free motion and constant
+damping (d = 60 N·s/m) run on the same trials. A trial is *safe* when the
+TCP reaches ζ = 1 mm at no more than 3·|v_ths|, or never reaches it; a trial
+whose commanded torque hit an effort limit is *torque-limited* (the
+braking it needed was beyond the FR3) and is counted separately.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import dataclasses
+import math
+import multiprocessing
+import sys
+import time
+
+import numpy as np
+
+from kinteach_drake.fileio import ensure_output_dir, save_figure, write_json
+
+PROFILES = ("h2", "h3", "h4", "h5")
+P_THS = (0.05, 0.10, 0.15, 0.20, 0.25)
+V_THS = -0.002
+TOUCH = 1e-3  # m
+SAFE_FACTOR = 3.0
+MAX_TIME = 8.0  # s simulated per trial
+BASELINES = (("free", None), ("constant", 60.0))
+
+
+@dataclasses.dataclass(frozen=True)
+class Trial:
+    """One seeded trial (SI units, world frame)."""
+
+    index: int
+    surface_kind: str
+    normal: tuple
+    start: tuple
+    direction: tuple
+    speed: float
+    profile: str
+    p_ths: float
+    push: float = 0.0
+
+
+def _unit(v):
+    return v / np.linalg.norm(v)
+
+
+def draw_trial(rng: np.random.Generator, index: int, *, push_max: float = 0.0
+               ) -> Trial:
+    """A random trial (before the reachability check)."""
+    kind = rng.choice(["floor", "tilted", "wall"])
+    if kind == "floor":
+        n = np.array([0.0, 0.0, 1.0])
+    elif kind == "tilted":
+        axis_angle = rng.uniform(0, 2 * math.pi)
+        axis = np.array([math.cos(axis_angle), math.sin(axis_angle), 0.0])
+        tilt = math.radians(rng.uniform(30, 60))
+        # Rodrigues: rotate +z about the horizontal axis by the tilt.
+        z = np.array([0.0, 0.0, 1.0])
+        n = z * math.cos(tilt) + np.cross(axis, z) * math.sin(tilt)
+    else:
+        azimuth = math.radians(rng.uniform(-45, 45))
+        n = -np.array([math.cos(azimuth), math.sin(azimuth), 0.0])
+    start = np.array([rng.uniform(0.35, 0.6), rng.uniform(-0.25, 0.25),
+                      rng.uniform(0.25, 0.55)])
+    off = math.radians(rng.uniform(0, 60))
+    tangent = _unit(np.cross(n, rng.standard_normal(3)))
+    direction = -math.cos(off) * n + math.sin(off) * tangent
+    return Trial(index=index, surface_kind=str(kind),
+                 normal=tuple(_unit(n)), start=tuple(start),
+                 direction=tuple(_unit(direction)),
+                 speed=float(rng.uniform(0.05, 1.5)),
+                 profile=str(rng.choice(PROFILES)),
+                 p_ths=float(rng.choice(P_THS)),
+                 push=float(rng.uniform(0.0, push_max)) if push_max else 0.0)
+
+
+def _params(trial: Trial, method: str, d: float | None):
+    from kinteach_drake.controllers import ImpactAwareParams
+    from kinteach_drake.surfaces import Hyperplane
+
+    n = np.array(trial.normal)
+    plane = Hyperplane(n, np.array(trial.start) - trial.p_ths * n)
+    return ImpactAwareParams(method=method, profile=trial.profile,
+                             surfaces=(plane,), p_ths=trial.p_ths,
+                             v_ths=V_THS, constant_damping=d or 0.0,
+                             torque_rate_limit=1000.0)
+
+
+def initial_state(plant, trial: Trial, *, seeds: int = 6):
+    """(q, v, speed) at the start of ``trial``, or None when the pose is out
+    of reach. Of the IK solutions found from ``seeds`` starting postures
+    (the ready pose and seeded perturbations of it), the one that needs the
+    smallest joint speeds for the approach velocity is used — the posture a
+    person guiding the arm would have it in, away from singularities. The
+    speed is scaled down when a joint would exceed its velocity limit."""
+    from pydrake.math import RotationMatrix
+
+    from kinteach_drake import kinematics
+    from kinteach_drake.models import FR3_READY_Q, Fr3Limits
+
+    R = RotationMatrix.MakeFromOneVector(-np.array(trial.normal), 2)
+    rng = np.random.default_rng(trial.index)
+    velocity_limit = Fr3Limits.from_plant(plant).velocity
+    best = None
+    for k in range(seeds):
+        guess = FR3_READY_Q + (0 if k == 0 else 0.4) * rng.standard_normal(7)
+        try:
+            q = kinematics.solve_tcp_pose(plant, trial.start, R,
+                                          q_guess=guess, max_iterations=100)
+        except ValueError:
+            continue
+        v = kinematics.joint_velocity_for_tcp_velocity(
+            plant, q, trial.speed * np.array(trial.direction))
+        ratio = float(np.max(np.abs(v) / velocity_limit))
+        if best is None or ratio < best[2]:
+            best = (q, v, ratio)
+    if best is None:
+        return None
+    q, v, ratio = best
+    scale = min(1.0, 0.95 / ratio) if ratio > 0 else 1.0
+    return q, v * scale, trial.speed * scale
+
+
+def run_trial(trial: Trial, method: str, d: float | None) -> dict:
+    """Simulates one trial with one law; returns its metrics."""
+    from pydrake.systems.analysis import Simulator
+
+    from kinteach_drake import scenarios
+
+    push = np.array(trial.normal) * -trial.push
+    teaching = scenarios.MakeTeachingDiagram(
+        params=_params(trial, method, d),
+        hand_force=(lambda t: push) if trial.push else None)
+    start = initial_state(teaching.plant, trial)
+    if start is None:
+        return {"reachable": False}
+    q, v, speed = start
+    simulator = Simulator(teaching.diagram)
+    context = simulator.get_mutable_context()
+    teaching.SetInitialState(context, q, v)
+    simulator.Initialize()
+    sink = teaching.loggers["diagnostics"]
+    touched_at = None
+    while context.get_time() < MAX_TIME - 1e-9:
+        simulator.AdvanceTo(min(MAX_TIME, context.get_time() + 0.25))
+        log = sink.FindLog(context)
+        zeta, zeta_dot = log.data()[0], log.data()[1]
+        hit = np.flatnonzero(zeta <= TOUCH)
+        if hit.size:
+            touched_at = hit[0]
+            break
+        if context.get_time() > 1.0 and np.all(
+                np.abs(zeta_dot[-200:]) < 1e-4):
+            break  # at rest short of the surface
+    logs = teaching.logs(context)
+    zeta, zeta_dot = logs["zeta"][1], logs["zeta_dot"][1]
+    t_tau, tau = logs["torque"]
+    from kinteach_drake.models import GetFr3Limits
+    effort = GetFr3Limits().effort
+    touchdown = (float(abs(zeta_dot[touched_at])) if touched_at is not None
+                 else None)
+    return {
+        "reachable": True,
+        "approach_speed": speed,
+        "touchdown_speed": touchdown,
+        "zeta_min": float(np.min(zeta)),
+        "peak_torque_ratio": float(np.max(np.abs(tau) / effort)),
+        "peak_torque_rate": float(np.max(np.abs(np.diff(tau, axis=0)))
+                                  / float(np.min(np.diff(t_tau)))),
+        "saturated": bool(np.any(logs["saturated"][1] > 0)),
+        "safe": touchdown is None or touchdown <= SAFE_FACTOR * abs(V_THS),
+    }
+
+
+def _run_job(job):
+    trial, method, d = job
+    return trial, method, run_trial(trial, method, d)
+
+
+def run_safety(out_dir, *, n: int = 1000, seed: int = 0, jobs: int = 1,
+               push_max: float = 0.0, progress=None) -> dict:
+    """Runs the campaign and writes ``summary.json``, ``trials.json`` and
+    ``touchdown.png`` (and, with ``push_max`` > 0, ``push.png``)."""
+    out_dir = ensure_output_dir(out_dir)
+    if not isinstance(n, int) or n < 1:
+        raise ValueError(f"n: must be a positive number of trials, got {n!r}")
+    if not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"jobs: must be a positive integer, got {jobs!r}")
+    if not (math.isfinite(push_max) and push_max >= 0):
+        raise ValueError(f"push_max: must be ≥ 0 N, got {push_max!r}")
+    from kinteach_drake import models
+
+    rng = np.random.default_rng(seed)
+    plant = models.MakeFr3Plant()
+    trials = []
+    draws = 0
+    while len(trials) < n:  # keep only reachable starts
+        draws += 1
+        trial = draw_trial(rng, len(trials), push_max=push_max)
+        if initial_state(plant, trial) is not None:
+            trials.append(trial)
+    laws = [("state_dependent", None)] + list(BASELINES)
+    work = [(trial, method, d) for trial in trials for method, d in laws]
+    rows = []
+    started = time.perf_counter()
+    if jobs == 1:
+        results = map(_run_job, work)
+    else:
+        pool = concurrent.futures.ProcessPoolExecutor(
+            jobs, mp_context=multiprocessing.get_context("spawn"))
+        results = pool.map(_run_job, work, chunksize=4)
+    for trial, method, metrics in results:
+        rows.append({"trial": dataclasses.asdict(trial), "method": method,
+                     **metrics})
+        if progress:
+            progress(len(rows), len(work), rows[-1])
+    if jobs > 1:
+        pool.shutdown()
+    summary = summarize(rows)
+    summary.update({"n": n, "seed": seed, "push_max_N": push_max,
+                    "draws_for_reachability": draws,
+                    "v_ths": V_THS, "safe_factor": SAFE_FACTOR,
+                    "wall_time_s": time.perf_counter() - started})
+    write_json(out_dir / "summary.json", summary)
+    write_json(out_dir / "trials.json", rows)
+    plot_touchdown(rows, out_dir / "touchdown.png")
+    if push_max:
+        plot_push(rows, out_dir / "push.png")
+    return summary
+
+
+def summarize(rows) -> dict:
+    """Safe fractions per law (and per profile for the state-dependent
+    law), torque-limited trials counted separately, and the worst case."""
+    out = {}
+    for method in ("state_dependent", "free", "constant"):
+        mine = [r for r in rows if r["method"] == method and r["reachable"]]
+        groups = {p: [r for r in mine if r["trial"]["profile"] == p]
+                  for p in PROFILES} if method == "state_dependent" else \
+            {"all": mine}
+        out[method] = {}
+        for name, group in groups.items():
+            within = [r for r in group if not r["saturated"]]
+            touched = [r["touchdown_speed"] for r in group
+                       if r["touchdown_speed"] is not None]
+            gaps = [r["zeta_min"] for r in group
+                    if r["touchdown_speed"] is None]
+            out[method][name] = {
+                "trials": len(group),
+                "touched": len(touched),
+                "touchdown_speed_median": (float(np.median(touched))
+                                           if touched else None),
+                "touchdown_speed_max": max(touched) if touched else None,
+                "stop_gap_median": (float(np.median(gaps)) if gaps
+                                    else None),
+                "safe_fraction": _fraction(group),
+                "within_torque_limits": len(within),
+                "safe_fraction_within_torque_limits": _fraction(within),
+                "torque_limited": len(group) - len(within),
+                "torque_limited_safe_fraction": _fraction(
+                    [r for r in group if r["saturated"]]),
+            }
+    ours = [r for r in rows if r["method"] == "state_dependent"
+            and r["reachable"] and r["touchdown_speed"] is not None]
+    if ours:
+        worst = max(ours, key=lambda r: r["touchdown_speed"])
+        out["worst_case"] = worst
+    return out
+
+
+def _fraction(group):
+    return (sum(r["safe"] for r in group) / len(group)) if group else None
+
+
+def plot_touchdown(rows, path):
+    """Touch-down speed versus approach speed, per law (log scale)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    styles = {"free": ("tab:red", "free motion"),
+              "constant": ("tab:orange", "constant d = 60"),
+              "state_dependent": ("tab:blue", "state-dependent (h2–h5)")}
+    for method, (color, label) in styles.items():
+        mine = [r for r in rows if r["method"] == method and r["reachable"]]
+        touched = [r for r in mine if r["touchdown_speed"] is not None]
+        ax.scatter([r["approach_speed"] for r in touched],
+                   [r["touchdown_speed"] for r in touched], s=8, c=color,
+                   label=f"{label} ({len(touched)}/{len(mine)} touched)",
+                   alpha=0.6)
+        limited = [r for r in touched if r["saturated"]]
+        ax.scatter([r["approach_speed"] for r in limited],
+                   [r["touchdown_speed"] for r in limited], s=30,
+                   facecolors="none", edgecolors="k", lw=0.6)
+    ax.axhline(SAFE_FACTOR * abs(V_THS), color="k", ls="--", lw=1,
+               label="3·|v_ths| (safe)")
+    ax.set_yscale("log")
+    ax.set_xlabel("approach speed at region entry (m/s)")
+    ax.set_ylabel("touch-down speed |ζ̇| at ζ = 1 mm (m/s)")
+    ax.set_title("Safe-stop campaign (circled: torque-limited)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+def plot_push(rows, path):
+    """Touch-down speed versus the operator's constant push."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for method, color in (("state_dependent", "tab:blue"),
+                          ("constant", "tab:orange"), ("free", "tab:red")):
+        touched = [r for r in rows if r["method"] == method
+                   and r["reachable"] and r["touchdown_speed"] is not None]
+        ax.scatter([r["trial"]["push"] for r in touched],
+                   [r["touchdown_speed"] for r in touched], s=8, c=color,
+                   label=method, alpha=0.6)
+    ax.axhline(SAFE_FACTOR * abs(V_THS), color="k", ls="--", lw=1,
+               label="3·|v_ths|")
+    ax.set_yscale("log")
+    ax.set_xlabel("constant operator push toward the surface (N)")
+    ax.set_ylabel("touch-down speed (m/s)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+def configure_parser(parser: argparse.ArgumentParser):
+    parser.add_argument("--out", default="out/safety", help="output folder")
+    parser.add_argument("--n", type=int, default=1000,
+                        help="number of trials (each run with the "
+                             "state-dependent law and both baselines)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="parallel processes")
+    parser.add_argument("--push", type=float, default=0.0,
+                        help="largest constant operator push toward the "
+                             "surface, N (0: no operator force)")
+
+
+def run(args) -> int:
+    out = ensure_output_dir(args.out, argument="--out")
+
+    def progress(done, total, row):
+        if done % 25 == 0 or done == total:
+            print(f"[{done}/{total}] trials run", file=sys.stderr,
+                  flush=True)
+
+    summary = run_safety(out, n=args.n, seed=args.seed, jobs=args.jobs,
+                         push_max=args.push, progress=progress)
+    for profile, row in summary["state_dependent"].items():
+        print(f"state-dependent {profile}: safe "
+              f"{row['safe_fraction_within_torque_limits']} within torque "
+              f"limits ({row['within_torque_limits']} trials), "
+              f"{row['torque_limited']} torque-limited")
+    for method in ("free", "constant"):
+        print(f"{method}: safe {summary[method]['all']['safe_fraction']}")
+    print(f"wrote {out}/summary.json, trials.json, touchdown.png")
+    return 0

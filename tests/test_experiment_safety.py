@@ -1,0 +1,40 @@
+"""A few trials of the safe-stop campaign, with its files."""
+
+import json
+
+import numpy as np
+import pytest
+
+from kinteach_drake.experiments import safety
+
+
+def test_trials_are_reproducible_and_inside_the_ranges():
+    a = [safety.draw_trial(np.random.default_rng(3), i) for i in range(20)]
+    b = [safety.draw_trial(np.random.default_rng(3), i) for i in range(20)]
+    assert a == b
+    for trial in a:
+        n, d = np.array(trial.normal), np.array(trial.direction)
+        assert abs(np.linalg.norm(n) - 1) < 1e-12
+        assert np.degrees(np.arccos(-n @ d)) <= 60 + 1e-9
+        assert 0.05 <= trial.speed <= 1.5 and trial.profile in safety.PROFILES
+        if trial.surface_kind == "tilted":
+            assert 30 - 1e-9 <= np.degrees(np.arccos(n[2])) <= 60 + 1e-9
+
+
+def test_a_small_campaign_writes_its_files(tmp_path):
+    summary = safety.run_safety(tmp_path, n=2, seed=5)
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert (tmp_path / "touchdown.png").stat().st_size > 5000
+    rows = json.loads((tmp_path / "trials.json").read_text())
+    assert len(rows) == 2 * 3
+    ours = [r for r in rows if r["method"] == "state_dependent"]
+    within = [r for r in ours if not r["saturated"]]
+    assert all(r["safe"] for r in within)
+    assert on_disk["n"] == 2 and "state_dependent" in summary
+
+
+def test_bad_arguments(tmp_path):
+    with pytest.raises(ValueError, match="^n"):
+        safety.run_safety(tmp_path, n=0)
+    with pytest.raises(ValueError, match="^push_max"):
+        safety.run_safety(tmp_path, n=1, push_max=-1.0)
