@@ -1,0 +1,115 @@
+"""Writes the notebooks in notebooks/ (thin: they import from the package).
+
+Run from the repository root: python tools/make_notebooks.py
+Each notebook reads KINTEACH_TEST_MODE=1 (set by tests/test_notebooks.py)
+to shorten its simulations.
+"""
+
+import pathlib
+
+import nbformat
+from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+
+ROOT = pathlib.Path(__file__).resolve().parents[1] / "notebooks"
+
+SETUP = """import os, pathlib, tempfile
+TEST_MODE = os.environ.get("KINTEACH_TEST_MODE") == "1"
+OUT = pathlib.Path(tempfile.mkdtemp() if TEST_MODE else "out/notebooks")
+OUT.mkdir(parents=True, exist_ok=True)
+from IPython.display import Image, display"""
+
+NOTEBOOKS = {
+    "01_damping_law.ipynb": [
+        new_markdown_cell(
+            "# The damping law (paper §IV-A, Fig. 2)\n\n"
+            "A point mass η ξ̈ + d(ξ) ξ̇ = 0 reaches ξ1 at speed ξ̇1 exactly "
+            "when d = δ·h((ξ0 − ξ)/(ξ0 − ξ1)) with δ from eq. 9. This "
+            "notebook reproduces Fig. 2 and the 1-D stop for the five "
+            "profiles, and checks eq. 9 against an ODE integration."),
+        new_code_cell(SETUP),
+        new_code_cell(
+            "from kinteach_drake import damping\n"
+            "for name, profile in damping.PROFILES.items():\n"
+            "    delta = damping.damping_coefficient(5.0, 0.2, 0.0, -0.5, "
+            "-0.002, profile)\n"
+            "    t1 = damping.arrival_time(0.2, 0.0, -0.5, -0.002, profile)\n"
+            "    print(f'{name}: delta = {delta:7.2f} N·s/m, arrival "
+            "{t1:.3f} s')"),
+        new_code_cell(
+            "from kinteach_drake.experiments.damping_law import "
+            "run_damping_law\n"
+            "summary = run_damping_law(OUT)\n"
+            "display(Image(str(OUT / 'fig2.png')))\n"
+            "display(Image(str(OUT / 'stop_1d.png')))"),
+        new_code_cell(
+            "import numpy as np\n"
+            "from scipy.integrate import solve_ivp\n"
+            "profile = damping.PROFILES['h5']\n"
+            "delta = damping.damping_coefficient(5.0, 0.2, 0.0, -0.5, -0.002,"
+            " profile)\n"
+            "x = lambda y: min(max((0.2 - y[0]) / 0.2, 0.0), 1.0)\n"
+            "rhs = lambda t, y: [y[1], -delta * profile.h(x(y)) * y[1] / 5.0]"
+            "\n"
+            "hit = lambda t, y: y[0]; hit.terminal = True\n"
+            "sol = solve_ivp(rhs, [0, 10], [0.2, -0.5], events=hit, "
+            "rtol=1e-10, atol=1e-12)\n"
+            "print('speed at ξ1:', sol.y_events[0][0][1], 'm/s (target "
+            "-0.002)')"),
+    ],
+    "02_impact_aware_teaching.ipynb": [
+        new_markdown_cell(
+            "# Impact-aware teaching: Experiment A (paper §VI-A, Fig. 4)\n\n"
+            "The TCP moves straight down toward a virtual plane; at 0.35 m "
+            "the impact-aware compliance law (eq. 3) takes over with no "
+            "external force. Free motion, constant damping and the "
+            "state-dependent law (two inertia models) are compared."),
+        new_code_cell(SETUP),
+        new_code_cell(
+            "from pydrake.geometry import StartMeshcat\n"
+            "meshcat = StartMeshcat()  # open the printed URL to watch"),
+        new_code_cell(
+            "from pydrake.systems.analysis import Simulator\n"
+            "from kinteach_drake import kinematics, scenarios\n"
+            "from kinteach_drake.experiments.free_motion import Setup, "
+            "Method, _params\n"
+            "setup = Setup()\n"
+            "teaching = scenarios.MakeTeachingDiagram(params=_params(setup, "
+            "Method('state_dependent', profile='h5', inertia='constrained'))"
+            ", meshcat=meshcat)\n"
+            "q0 = kinematics.solve_tcp_pose(teaching.plant, setup.start)\n"
+            "v = kinematics.joint_velocity_for_tcp_velocity(teaching.plant, "
+            "q0, [0, 0, -0.5])\n"
+            "simulator = Simulator(teaching.diagram)\n"
+            "context = simulator.get_mutable_context()\n"
+            "teaching.SetInitialState(context, q0, v)\n"
+            "teaching.visualizer.StartRecording()\n"
+            "simulator.AdvanceTo(0.2 if TEST_MODE else 6.0)\n"
+            "teaching.visualizer.PublishRecording()\n"
+            "t, zeta = teaching.logs(context)['zeta']\n"
+            "print(f'ζ after {t[-1]:.1f} s: {zeta[-1] * 1000:.1f} mm')"),
+        new_code_cell(
+            "from kinteach_drake.experiments import free_motion\n"
+            "methods = free_motion.METHODS if not TEST_MODE else "
+            "(free_motion.METHODS[0], free_motion.METHODS[3])\n"
+            "summary = free_motion.run_free_motion(OUT, v0s=(0.5,) if "
+            "TEST_MODE else free_motion.V0S, methods=methods)\n"
+            "for run in summary['runs']:\n"
+            "    print(run['method'], run['profile'], run['inertia'], "
+            "run['v0'], run['touchdown_speed'], run['stop_gap'])\n"
+            "display(Image(str(OUT / 'fig4.png')))"),
+    ],
+}
+
+
+def main():
+    ROOT.mkdir(exist_ok=True)
+    for name, cells in NOTEBOOKS.items():
+        notebook = new_notebook(cells=cells, metadata={
+            "kernelspec": {"name": "python3", "display_name": "Python 3",
+                           "language": "python"}})
+        nbformat.write(notebook, ROOT / name)
+        print(f"wrote notebooks/{name}")
+
+
+if __name__ == "__main__":
+    main()
