@@ -1,0 +1,82 @@
+"""A Meshcat replay opens in a real browser (headless Chromium): the page
+renders the scene and logs no JavaScript error."""
+
+import pathlib
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+from pydrake.geometry import Meshcat
+from pydrake.systems.analysis import Simulator
+
+from kinteach_drake import kinematics, replay, scenarios
+from kinteach_drake.controllers import ImpactAwareParams
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+def render(html: pathlib.Path, png: pathlib.Path, profile: pathlib.Path):
+    """Screenshot of ``html`` and the console messages Chromium logged."""
+    assert CHROMIUM, ("headless Chromium is needed for this test: "
+                      "apt-get install chromium (.ci/run does it)")
+    result = subprocess.run(
+        [CHROMIUM, "--headless=new", "--no-sandbox", "--disable-gpu",
+         "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
+         "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update",
+         "--disable-sync", f"--user-data-dir={profile}",
+         "--enable-logging=stderr", "--v=0", "--window-size=1000,700",
+         "--virtual-time-budget=8000", f"--screenshot={png}",
+         html.as_uri()], capture_output=True, text=True, timeout=180)
+    console = [line for line in result.stderr.splitlines()
+               if ":CONSOLE" in line]
+    return result.returncode, console
+
+
+@pytest.fixture(scope="module")
+def replay_page(tmp_path_factory):
+    out = tmp_path_factory.mktemp("replay")
+    meshcat = Meshcat()
+    replay.SetDefaultCamera(meshcat)
+    params = ImpactAwareParams(surfaces=(scenarios.PipeSurface(),),
+                               p_ths=0.15)
+    teaching = scenarios.MakeTeachingDiagram(
+        params=params, environment="pipe", meshcat=meshcat,
+        hand_force=lambda t: np.array([0.0, 0.0, -15.0]))
+    simulator = Simulator(teaching.diagram)
+    context = simulator.get_mutable_context()
+    teaching.SetInitialState(context, kinematics.solve_tcp_pose(
+        teaching.plant, [0.5, -0.1, 0.40]))
+    teaching.visualizer.StartRecording()
+    simulator.AdvanceTo(1.0)
+    teaching.visualizer.PublishRecording()
+    return replay.WriteReplayHtml(meshcat, out / "replay.html"), out
+
+
+def test_replay_renders_in_headless_chromium(replay_page):
+    html, out = replay_page
+    assert html.stat().st_size < replay.MAX_REPLAY_BYTES
+    code, console = render(html, out / "shot.png", out / "profile")
+    assert code == 0
+    errors = [line for line in console
+              if re.search(r"error|uncaught|failed", line, re.I)]
+    assert errors == [], errors
+    image = imread(out / "shot.png")[..., :3]
+    assert image.shape[0] >= 600 and image.shape[1] >= 900
+    # Not blank: many distinct colours, and the scene (arm, pipe, region)
+    # differs from the background over a real area.
+    colours = np.unique((image * 255).astype(np.uint8).reshape(-1, 3), axis=0)
+    assert len(colours) > 200
+    background = np.median(image.reshape(-1, 3), axis=0)
+    different = np.linalg.norm(image - background, axis=2) > 0.15
+    assert different.mean() > 0.01
+
+
+def test_too_large_a_replay_is_refused(tmp_path):
+    meshcat = Meshcat()
+    with pytest.raises(ValueError, match="replay: the page would be"):
+        replay.WriteReplayHtml(meshcat, tmp_path / "x.html", max_bytes=10)
+    assert not (tmp_path / "x.html").exists()
