@@ -21,11 +21,11 @@ HEADER = "# Benchmark results\n\nWritten by the scripts in `benchmarks/`; each s
 
 def machine() -> str:
     """One line describing where and when this was measured."""
+    import importlib.metadata
     import os
-    import pydrake
     return (f"{datetime.date.today().isoformat()}, {platform.machine()}, "
             f"{os.cpu_count()} cores, Python {platform.python_version()}, "
-            f"drake {getattr(pydrake, '__version__', '?')}")
+            f"drake {importlib.metadata.version('drake')}")
 
 
 def update_section(name: str, markdown: str) -> pathlib.Path:

@@ -25,6 +25,9 @@ COMMANDS = {
                 "summary and contact transitions of a recording"),
     "teach": ("kinteach_drake.commands.teach",
               "teach in simulation from the browser (Meshcat)"),
+    "optimize": ("kinteach_drake.commands.optimize",
+                 "time-optimal, contact-aware reference (trajectory.csv) "
+                 "from a recording"),
 }
 
 # `kinteach experiment NAME`: name -> (module, one-line help).

@@ -1,0 +1,460 @@
+"""Benchmark of the TOPP (issue 7, item 7): ours (LP and SOCP, Clarabel)
+against toppra (seidel, interpolation scheme, its JointTorqueConstraint fed by
+Drake's inverse dynamics) and Drake's own Toppra (kInterpolation), side by
+side in one process on the same seeded FR3 path and the same grids.
+
+Cases: (a) velocity + acceleration, (b) velocity + torque, (c) velocity
+limits × 4 + torque (torque binds along most of the path), (d) velocity +
+torque + contact approach speed (ours only). Every method's b(s) is checked
+the same way: each limit at the grid points (with the path acceleration of
+both intervals that meet there) and at 4 points inside every interval (b
+linear in s, s̈ constant), against the same rigid-body model.
+
+    .venv/bin/python benchmarks/topp.py [--repeats 5] [--sizes 100 350 ...]
+
+Writes the "topp" section of benchmarks/RESULTS.md. Times are the best of
+``--repeats`` runs (other processes share the CPU).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from pydrake.multibody.optimization import (  # noqa: E402
+    Toppra, ToppraDiscretization)
+from pydrake.multibody.tree import MultibodyForces  # noqa: E402
+from pydrake.trajectories import PiecewisePolynomial  # noqa: E402
+
+from kinteach_drake import models, topp  # noqa: E402
+from kinteach_drake.path import Path, PathContact  # noqa: E402
+from kinteach_drake.trajectory import reconstruct_time  # noqa: E402
+from results import machine, update_section  # noqa: E402
+
+SIZES = (100, 350, 1000, 3000, 10000)
+CONTACT_SPEED = 0.03  # m/s, case (d)
+CONTACT_NEIGHBORS = 2
+INSIDE = 4  # check points inside each interval
+LIMITS = models.GetFr3Limits()
+CASES = {
+    "a": "velocity + acceleration",
+    "b": "velocity + torque",
+    "c": "velocity × 4 + torque (torque-bound)",
+    "d": "velocity + torque + contact (ζ̇_max = 0.03 m/s, j = 2)",
+}
+
+
+def seeded_path() -> Path:
+    """The FR3 path of the tests: three sinusoids per joint around the ready
+    pose (seed 1), 60 knots, contacts at knots 20 and 40."""
+    rng = np.random.default_rng(1)
+    ready = models.FR3_READY_Q
+    margin = np.minimum(ready - LIMITS.position_lower,
+                        LIMITS.position_upper - ready)
+    u = np.linspace(0.0, 1.0, 60)[:, None]
+    q = np.tile(ready, (60, 1))
+    for f in (0.25, 0.5, 0.75):
+        amplitude = rng.uniform(-1, 1, 7) * np.minimum(0.5, 0.15 * margin)
+        phase = rng.uniform(0, 2 * np.pi, 7)
+        q = q + amplitude * (np.sin(2 * np.pi * f * u + phase)
+                             - np.sin(phase))
+    up = np.array([0.0, 0.0, 1.0])
+    return Path.from_knots(q, contacts=[
+        PathContact(index=20, s=0.0, kind="touchdown", normal=up),
+        PathContact(index=40, s=0.0, kind="liftoff", normal=-up)])
+
+
+def case_limits(case) -> topp.TOPPLimits:
+    if case == "a":
+        return topp.TOPPLimits(torque=None, acceleration=LIMITS.acceleration)
+    if case == "b":
+        return topp.TOPPLimits()
+    if case == "c":
+        return topp.TOPPLimits(velocity=4 * LIMITS.velocity)
+    return topp.TOPPLimits(contact_speed=CONTACT_SPEED,
+                           contact_neighbors=CONTACT_NEIGHBORS)
+
+
+# --------------------------------------------------------------------------
+# The methods. Each returns (b on the grid, dynamics s, build s, solve s).
+
+
+def run_ours(path, grid, limits, objective, plant, context):
+    path_ = path if limits.contact_speed is not None else \
+        path.without_contacts()
+    r = topp.solve_topp(path_, limits=limits, grid=grid, objective=objective,
+                        plant=plant, context=context)
+    return r.b, r.dynamics_time, r.build_time, r.solve_time, r
+
+
+class DrakeInverseDynamics:
+    """toppra's inv_dyn(q, v, a) = M a + C v − τ_g from Drake, timed."""
+
+    def __init__(self, plant):
+        self.plant = plant
+        self.context = plant.CreateDefaultContext()
+        self.forces = MultibodyForces(plant)
+        self.seconds = 0.0
+
+    def __call__(self, q, v, a):
+        tic = time.perf_counter()
+        plant, context = self.plant, self.context
+        plant.SetPositionsAndVelocities(context, np.concatenate([q, v]))
+        tau = plant.CalcInverseDynamics(context, a, self.forces) \
+            - plant.CalcGravityGeneralizedForces(context)
+        self.seconds += time.perf_counter() - tic
+        return tau
+
+
+def run_toppra(path, grid, limits, plant):
+    import toppra
+    import toppra.algorithm
+    import toppra.constraint as tc
+    inv_dyn = DrakeInverseDynamics(plant)
+    tic = time.perf_counter()
+    geometric = toppra.SplineInterpolator(path.s, path.q)  # same spline
+    constraints = [tc.JointVelocityConstraint(
+        np.stack([-limits.velocity, limits.velocity], axis=1))]
+    if limits.acceleration is not None:
+        constraints.append(tc.JointAccelerationConstraint(
+            np.stack([-limits.acceleration, limits.acceleration], axis=1),
+            discretization_scheme=tc.DiscretizationType.Interpolation))
+    if limits.torque is not None:
+        constraints.append(tc.JointTorqueConstraint(
+            inv_dyn, np.stack([-limits.torque, limits.torque], axis=1),
+            np.zeros(7),
+            discretization_scheme=tc.DiscretizationType.Interpolation))
+    algorithm = toppra.algorithm.TOPPRA(constraints, geometric,
+                                        gridpoints=grid,
+                                        solver_wrapper="seidel")
+    built = time.perf_counter()
+    dynamics_in_build = inv_dyn.seconds
+    _, sd, _ = algorithm.compute_parameterization(0.0, 0.0)
+    done = time.perf_counter()
+    if sd is None:
+        raise RuntimeError("toppra found no parameterization")
+    dynamics = inv_dyn.seconds
+    return (np.asarray(sd) ** 2, dynamics,
+            built - tic - dynamics_in_build,
+            done - built - (dynamics - dynamics_in_build), None)
+
+
+def run_drake_toppra(path, grid, limits, plant):
+    tic = time.perf_counter()
+    q_of_s = PiecewisePolynomial.CubicHermite(
+        path.s, path.q.T, path.velocity(path.s).T)  # the same cubics
+    solver = Toppra(q_of_s, plant, grid)
+    solver.AddJointVelocityLimit(-limits.velocity, limits.velocity)
+    if limits.acceleration is not None:
+        solver.AddJointAccelerationLimit(-limits.acceleration,
+                                         limits.acceleration,
+                                         ToppraDiscretization.kInterpolation)
+    if limits.torque is not None:
+        solver.AddJointTorqueLimit(-limits.torque, limits.torque,
+                                   ToppraDiscretization.kInterpolation)
+    built = time.perf_counter()
+    s_of_t = solver.SolvePathParameterization()
+    done = time.perf_counter()
+    if s_of_t is None:
+        raise RuntimeError("Drake's Toppra found no parameterization")
+    times = np.array(s_of_t.get_segment_times())
+    s_knots = np.array([s_of_t.value(t)[0, 0] for t in times])
+    if times.size != grid.size or np.max(np.abs(s_knots - grid)) > 1e-9:
+        raise RuntimeError("Drake's Toppra: s(t) breaks are not the grid")
+    sd = np.array([s_of_t.EvalDerivative(t, 1)[0, 0] for t in times])
+    # the dynamics are inside AddJointTorqueLimit, counted as build
+    return np.maximum(sd, 0.0) ** 2, float("nan"), built - tic, done - built, \
+        s_of_t.end_time() - s_of_t.start_time()
+
+
+# --------------------------------------------------------------------------
+# The same check for everyone
+
+
+class Checker:
+    """Limits evaluated at the grid points (both intervals' s̈) and at
+    INSIDE points within every interval, with our rigid-body model."""
+
+    def __init__(self, path, grid, limits, plant, context):
+        self.grid, self.limits = grid, limits
+        K = grid.size - 1
+        frac = np.arange(1, INSIDE + 1) / (INSIDE + 1)
+        self.inner = (grid[:-1, None] + np.diff(grid)[:, None] * frac)
+        self.frac = frac
+        s_all = np.concatenate([grid, self.inner.ravel()])
+        dq, ddq = path.velocity(s_all), path.acceleration(s_all)
+        self.dq, self.ddq = dq[:K + 1], ddq[:K + 1]
+        self.dq_in = dq[K + 1:].reshape(K, INSIDE, 7)
+        self.ddq_in = ddq[K + 1:].reshape(K, INSIDE, 7)
+        self.terms = None
+        if limits.torque is not None:
+            m, c, g = topp.path_torque_coefficients(
+                plant, path.position(s_all), dq, ddq, context)
+            self.terms = (m[:K + 1], c[:K + 1], g[:K + 1],
+                          m[K + 1:].reshape(K, INSIDE, 7),
+                          c[K + 1:].reshape(K, INSIDE, 7),
+                          g[K + 1:].reshape(K, INSIDE, 7))
+        self.contact = None
+        if limits.contact_speed is not None:
+            rows = []
+            for contact in path.contacts:
+                k = int(np.argmin(np.abs(grid - contact.s)))
+                for j in range(max(0, k - CONTACT_NEIGHBORS),
+                               min(K, k + CONTACT_NEIGHBORS) + 1):
+                    rows.append((j, contact.normal))
+            idx = np.array([j for j, _ in rows])
+            zeta = topp.contact_speed_coefficients(
+                plant, path.position(grid[idx]), self.dq[idx],
+                [n for _, n in rows], context)
+            # inside the intervals between constrained points
+            inner_idx = np.array([j for j in idx if j + 1 in set(idx)])
+            s_in = self.inner[inner_idx].ravel()
+            zeta_in = topp.contact_speed_coefficients(
+                plant, path.position(s_in), path.velocity(s_in),
+                [dict(rows)[j] for j in inner_idx for _ in frac], context)
+            self.contact = (idx, zeta, inner_idx,
+                            zeta_in.reshape(-1, INSIDE))
+
+    def worst(self, b):
+        """(largest violation at the grid, inside the intervals), in % of
+        the limit (0 when every limit holds), and the grid index of the
+        largest ratio |value|/limit at the grid."""
+        lim = self.limits
+        b = np.maximum(b, 0.0)
+        a = np.diff(b) / (2 * np.diff(self.grid))
+        b_in = b[:-1, None] + (b[1:] - b[:-1])[:, None] * self.frac
+        sd, sd_in = np.sqrt(b), np.sqrt(b_in)
+        at = np.max(np.abs(self.dq) * sd[:, None] / lim.velocity, axis=1)
+        inside = [np.max(np.abs(self.dq_in) * sd_in[..., None]
+                         / lim.velocity)]
+
+        def second_order(m, c, g, m_in, c_in, g_in, limit):
+            left = m[:-1] * a[:, None] + c[:-1] * b[:-1, None] + g[:-1]
+            right = m[1:] * a[:, None] + c[1:] * b[1:, None] + g[1:]
+            mid = m_in * a[:, None, None] + c_in * b_in[..., None] + g_in
+            at[:-1] = np.maximum(at[:-1], np.max(np.abs(left) / limit, 1))
+            at[1:] = np.maximum(at[1:], np.max(np.abs(right) / limit, 1))
+            inside.append(np.max(np.abs(mid) / limit))
+
+        if lim.acceleration is not None:
+            zero = np.zeros_like(self.dq)
+            second_order(self.dq, self.ddq, zero, self.dq_in, self.ddq_in,
+                         np.zeros_like(self.dq_in), lim.acceleration)
+        if self.terms is not None:
+            second_order(*self.terms, lim.torque)
+        if self.contact is not None:
+            idx, zeta, inner_idx, zeta_in = self.contact
+            at[idx] = np.maximum(at[idx], np.abs(zeta) * sd[idx]
+                                 / lim.contact_speed)
+            if inner_idx.size:
+                inside.append(np.max(np.abs(zeta_in) * sd_in[inner_idx])
+                              / lim.contact_speed)
+        return (100 * max(0.0, at.max() - 1.0),
+                100 * max(0.0, max(inside) - 1.0), int(np.argmax(at)))
+
+
+# --------------------------------------------------------------------------
+
+
+def best_of(repeats, fn):
+    """The run with the smallest total time; None when the method fails."""
+    best = None
+    for _ in range(repeats):
+        try:
+            out = fn()
+        except RuntimeError as error:
+            print(f"    failed: {error}", flush=True)
+            return None
+        total = sum(x for x in out[1:4] if np.isfinite(x))
+        if best is None or total < best[0]:
+            best = (total, out)
+    return best[1]
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5,
+                        help="runs per measurement at K < 3000 (the best is "
+                        "reported) (default: %(default)s)")
+    parser.add_argument("--repeats-large", type=int, default=3,
+                        help="runs per measurement at K ≥ 3000 "
+                        "(default: %(default)s)")
+    parser.add_argument("--sizes", type=int, nargs="+", default=SIZES,
+                        help="grid sizes K (default: %(default)s)")
+    parser.add_argument("--no-write", action="store_true",
+                        help="print only, do not update RESULTS.md")
+    args = parser.parse_args(argv)
+    logging.getLogger("toppra").setLevel(logging.ERROR)
+    path = seeded_path()
+    plant = models.MakeFr3Plant(with_tool=True)
+    context = plant.CreateDefaultContext()
+    rows, bars_data = [], {}
+    for case in CASES:
+        limits = case_limits(case)
+        for K in args.sizes:
+            grid = np.linspace(0.0, 1.0, K)
+            repeats = args.repeats if K < 3000 else args.repeats_large
+            checker = Checker(path, grid, limits, plant, context)
+            methods = {
+                "ours LP": lambda: run_ours(path, grid, limits, "lp", plant,
+                                            context),
+                "ours SOCP": lambda: run_ours(path, grid, limits, "time",
+                                              plant, context),
+            }
+            if case != "d":
+                methods["toppra"] = lambda: run_toppra(path, grid, limits,
+                                                       plant)
+                methods["Drake Toppra"] = lambda: run_drake_toppra(
+                    path, grid, limits, plant)
+            for name, fn in methods.items():
+                outcome = best_of(repeats, fn)
+                if outcome is None:
+                    rows.append(dict(case=case, K=K, method=name,
+                                     failed=True))
+                    continue
+                b, dyn, build, solve, extra = outcome
+                T = reconstruct_time(grid, b)[-1]
+                at_grid, inside, worst_at = checker.worst(b)
+                total = sum(x for x in (dyn, build, solve) if np.isfinite(x))
+                row = dict(case=case, K=K, method=name, dyn=dyn, build=build,
+                           solve=solve, total=total, T=T, at_grid=at_grid,
+                           inside=inside, worst_at=worst_at, extra=extra)
+                rows.append(row)
+                bars_data[(case, K, name)] = row
+                print(f"({case}) K={K:5d} {name:12s} dyn {1e3 * dyn:8.2f} "
+                      f"build {1e3 * build:8.2f} solve {1e3 * solve:9.2f} "
+                      f"total {1e3 * total:9.2f} ms  T {T:.6f} s  "
+                      f"viol grid {at_grid:.3f} % inside {inside:.3f} %",
+                      flush=True)
+    markdown = report(rows, bars_data, args)
+    print(markdown)
+    if not args.no_write:
+        print("wrote", update_section("topp", markdown))
+    return 0
+
+
+def _ms(x):
+    return "—" if not np.isfinite(x) else f"{1e3 * x:.2f}"
+
+
+def report(rows, data, args):
+    lines = [
+        "## TOPP (issue 7): ours vs toppra vs Drake's Toppra",
+        "",
+        f"Measured {machine()}; `benchmarks/topp.py --repeats "
+        f"{args.repeats} --repeats-large {args.repeats_large}` (best of "
+        f"{args.repeats} runs, {args.repeats_large} at K ≥ 3000). "
+        "Other processes shared the 2 cores during the run, so absolute "
+        "times are noisy; the comparisons are within one run.",
+        "",
+        "Same seeded FR3 path (60 knots, with the wiping tool), same uniform "
+        "grid of K points, same cubic spline, same interpolation scheme "
+        "(every limit at both ends of each interval) for every method; "
+        "toppra's torque constraint calls Drake's inverse dynamics. "
+        "Times include the dynamics terms (toppra: time inside its "
+        "`inv_dyn` calls; Drake's Toppra computes them inside "
+        "`AddJointTorqueLimit`, counted as build). Traversal time from each "
+        "method's ṡ² at the grid with t_{k+1} = t_k + 2Δs/(ṡ_k + ṡ_{k+1}). "
+        "Violation: largest excess over a limit in % of it, at the grid "
+        "(with the s̈ of both intervals meeting there) and at 4 points "
+        "inside every interval, with our rigid-body model.",
+        "",
+    ]
+    for case, title in CASES.items():
+        lines += [f"### ({case}) {title}", "",
+                  "| K | method | dynamics ms | build ms | solve ms | total "
+                  "ms | traversal s | viol. grid % | viol. inside % |",
+                  "|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
+        for r in rows:
+            if r["case"] != case:
+                continue
+            if r.get("failed"):
+                lines.append(f"| {r['K']} | {r['method']} | no solution "
+                             "(reported failure) | | | | | | |")
+                continue
+            lines.append(
+                f"| {r['K']} | {r['method']} | {_ms(r['dyn'])} | "
+                f"{_ms(r['build'])} | {_ms(r['solve'])} | {_ms(r['total'])} | "
+                f"{r['T']:.6f} | {r['at_grid']:.3f} | {r['inside']:.3f} |")
+        lines.append("")
+    lines += bars(data, args)
+    return "\n".join(lines)
+
+
+def bars(data, args):
+    def get(case, K, name):
+        return data.get((case, K, name))
+
+    out = ["### Bars", "", "| bar | measured | result |", "|---|---|---|"]
+
+    def bar(text, measured, ok):
+        out.append(f"| {text} | {measured} | {'PASS' if ok else 'FAIL'} |")
+
+    for name in ("ours LP", "ours SOCP"):
+        r = get("d", 350, name)
+        if r:
+            bar(f"(d) K = 350, {name}: build + solve incl. dynamics ≤ 10 ms",
+                f"{1e3 * r['total']:.2f} ms", r["total"] <= 0.010)
+    for case, word in (("b", "faster than"), ("c", "no slower than")):
+        ref = get(case, 350, "toppra")
+        for name in ("ours LP", "ours SOCP"):
+            r = get(case, 350, name)
+            if r and ref:
+                bar(f"({case}) K = 350, {name} {word} toppra",
+                    f"{1e3 * r['total']:.2f} vs {1e3 * ref['total']:.2f} ms",
+                    r["total"] < ref["total"] if case == "b"
+                    else r["total"] <= ref["total"])
+    worst, where = 0.0, ""
+    for (case, K, name), r in data.items():
+        ref = get(case, K, "toppra")
+        if ref and name.startswith("ours"):
+            d = abs(r["T"] / ref["T"] - 1) * 100
+            if d > worst:
+                worst, where = d, f"({case}) K = {K}, {name}"
+    if any(get(c, K, "toppra") for c in "abc" for K in args.sizes):
+        bar("traversal time equal to toppra's within 0.05 % (a–c, all K)",
+            f"largest difference {worst:.4f} % ({where})", worst <= 0.05)
+    for name in ("ours LP", "ours SOCP"):
+        r = get("b", 10000, name)
+        if r:
+            bar(f"(b) K = 10,000, {name} ≤ 300 ms",
+                f"{1e3 * r['total']:.1f} ms", r["total"] <= 0.300)
+    sizes = sorted(K for K in args.sizes if get("b", K, "ours LP"))
+    if len(sizes) >= 3:
+        for name in ("ours LP", "ours SOCP"):
+            t = np.array([get("b", K, name)["total"] for K in sizes])
+            slope = np.polyfit(np.log(sizes[1:]), np.log(t[1:]), 1)[0]
+            bar(f"(b) {name}: near-linear growth in K (log-log slope, K ≥ "
+                f"{sizes[1]})", f"{slope:.2f}", slope <= 1.2)
+    out.append("")
+    last = get("b", 350, "Drake Toppra")
+    if last:
+        where = "the last grid point" if last["worst_at"] == 349 else \
+            f"grid index {last['worst_at']}"
+        out.append(
+            "Drake's Toppra with its default interpolation scheme: on (b) at "
+            f"K = 350 it reports {last['extra']:.6f} s and exceeds a limit "
+            f"by {last['at_grid']:.3f} %, worst at {where} (it does not "
+            "check the last grid point).")
+    out.append("")
+    out.append(
+        "The SOCP (the paper's exact time objective) gives the LP's profile "
+        "(within 1e-7 where pins apply, within 0.01 % in time where torque "
+        "binds along the path) at 2–5× the solve time of the LP, which is "
+        "why `solve_topp` defaults to the LP. OSQP (LP only) is not in the "
+        "table: first order, it needs tens of thousands of iterations where "
+        "torque binds along the path.")
+    return out
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,225 @@
+"""``kinteach optimize RECORDING --out DIR``: from a recording to the
+time-optimal, contact-aware joint reference (paper §V-B to §V-D).
+
+recording → contacts (annotated in the file, else detected) → path of
+``--points`` knots → TOPP → 1 kHz reference. Writes ``DIR/trajectory.csv``
+(``t, q1..q7, dq1..dq7, ddq1..ddq7``), ``DIR/summary.json`` and
+``DIR/topp.png`` (ṡ²(s) with its bounds, and q_ref(t)).
+"""
+
+from __future__ import annotations
+
+import sys
+import warnings
+
+import numpy as np
+
+
+def configure_parser(parser):
+    parser.add_argument("recording",
+                        help="recording file: .npz (ours) or .csv (ours or "
+                             "libfranka / franka_ros column names)")
+    parser.add_argument("--out", required=True, metavar="DIR",
+                        help="output folder (created if needed)")
+    parser.add_argument("--time-unit", choices=("s", "ns"), default="s",
+                        help="unit of a CSV's time column")
+    parser.add_argument("--points", type=int, default=350, metavar="N",
+                        help="knots of the path, which are the TOPP's grid")
+    parser.add_argument("--contact-speed", type=float, default=None,
+                        metavar="M_S",
+                        help="ζ̇_max: TCP speed along the surface normal "
+                             "allowed at each contact, m/s (default: no "
+                             "contact limit)")
+    parser.add_argument("--contact-neighbors", type=int, default=1,
+                        metavar="J",
+                        help="the contact limit also holds at J knots on "
+                             "each side of a contact")
+    parser.add_argument("--velocity-limits", type=float, nargs=7,
+                        default=None, metavar="RAD_S",
+                        help="q̇_max of joints 1..7, rad/s (default: the FR3 "
+                             "model's limits)")
+    parser.add_argument("--torque-limits", type=float, nargs=7,
+                        default=None, metavar="NM",
+                        help="τ_max of joints 1..7, N·m (default: the FR3 "
+                             "model's effort limits)")
+    parser.add_argument("--objective", choices=("lp", "time"),
+                        default="lp",
+                        help="lp: maximise Σ ṡ² (the time-optimal profile, "
+                             "fast); time: the traversal time itself, as an "
+                             "SOCP (same optimum)")
+    parser.add_argument("--solver", choices=("clarabel", "osqp"),
+                        default="clarabel",
+                        help="convex solver (osqp: lp only; slow where "
+                             "torque binds along much of the path)")
+    parser.add_argument("--rate", type=float, default=1000.0, metavar="HZ",
+                        help="sample rate of trajectory.csv, Hz")
+
+
+_OPTION_OF = {"velocity": "--velocity-limits", "torque": "--torque-limits",
+              "contact_speed": "--contact-speed",
+              "contact_neighbors": "--contact-neighbors"}
+
+
+def _contacts(demo):
+    """The recording's annotated contacts, else the detected ones (from the
+    wrench, or the joint torques), else none; and where they came from."""
+    from kinteach_drake.contacts import detect_contacts
+
+    if demo.contacts:
+        return demo.contacts, "annotated"
+    if demo.wrench is None and demo.tau is None:
+        return (), "none (no wrench or joint torques recorded to detect them)"
+    return detect_contacts(demo), "detected"
+
+
+def _reference_checks(plant, traj, limits, path, result):
+    """Largest |q̇|/q̇_max and |τ|/τ_max over the reference (rigid-body
+    torque M q̈ + C q̇ − τ_g), and the normal TCP speed at each contact."""
+    from kinteach_drake import topp
+
+    velocity_ratio = float(np.max(np.abs(traj.dq) / limits.velocity))
+    m, c, g = topp.path_torque_coefficients(plant, traj.q, traj.dq, traj.ddq)
+    torque = c + g  # ṡ = 1, s̈ = 0 with q′ = q̇ and q″ = q̈
+    torque_ratio = float(np.max(np.abs(torque) / limits.torque)) \
+        if limits.torque is not None else None
+    approach = []
+    for contact in path.contacts:
+        k = int(np.argmin(np.abs(traj.s - contact.s)))
+        speed = topp.contact_speed_coefficients(
+            plant, traj.q[k:k + 1], traj.dq[k:k + 1], [contact.normal])[0]
+        approach.append(abs(float(speed)))
+    return velocity_ratio, torque_ratio, approach
+
+
+def _plot(result, traj, path, filename):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from kinteach_drake.fileio import save_figure
+
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6))
+    top.plot(result.s, result.b_velocity, color="0.6", lw=1,
+             label="velocity bound")
+    if np.any(result.b_upper < result.b_velocity):
+        top.plot(result.s, result.b_upper, color="tab:orange", lw=1,
+                 ls="--", label="velocity and contact bound")
+    top.plot(result.s, result.b, color="k", lw=1.5, label="ṡ² (TOPP)")
+    finite = result.b_velocity[np.isfinite(result.b_velocity)]
+    top.set_ylim(0, 1.2 * max(result.b.max(), 1e-12) if finite.size == 0
+                 else min(1.2 * finite.max(), 3 * max(result.b.max(), 1e-12)))
+    colors = {"touchdown": "tab:green", "liftoff": "tab:red"}
+    for contact in path.contacts:
+        top.axvline(contact.s, color=colors[contact.kind], lw=1,
+                    label=contact.kind)
+    handles, labels = top.get_legend_handles_labels()
+    unique = dict(zip(labels, handles))
+    top.legend(unique.values(), unique.keys(), fontsize=7, loc="upper right")
+    top.set_xlabel("path coordinate s")
+    top.set_ylabel("ṡ² (1/s²)")
+    top.set_title(f"time-optimal parameterization: {result.traversal_time:.3f}"
+                  f" s ({result.objective}, {result.solver})")
+    for j in range(traj.q.shape[1]):
+        bottom.plot(traj.t, traj.q[:, j], lw=1, label=f"q{j + 1}")
+    bottom.set_xlabel("time (s)")
+    bottom.set_ylabel("q_ref (rad)")
+    bottom.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    fig.tight_layout()
+    try:
+        save_figure(fig, filename)
+    finally:
+        plt.close(fig)
+
+
+def run(args):
+    from kinteach_drake import models, topp
+    from kinteach_drake.fileio import ensure_output_dir, write_json
+    from kinteach_drake.path import extract_path
+    from kinteach_drake.recording import load_demonstration
+    from kinteach_drake.trajectory import resample
+
+    if args.points < 4:
+        raise ValueError(f"--points: need at least 4 knots, got "
+                         f"{args.points}")
+    if args.contact_neighbors < 0:
+        raise ValueError(f"--contact-neighbors: must be ≥ 0, got "
+                         f"{args.contact_neighbors}")
+    fr3 = models.GetFr3Limits()
+    try:
+        limits = topp.TOPPLimits(
+            velocity=fr3.velocity if args.velocity_limits is None
+            else args.velocity_limits,
+            torque=fr3.effort if args.torque_limits is None
+            else args.torque_limits,
+            contact_speed=args.contact_speed,
+            contact_neighbors=args.contact_neighbors)
+    except ValueError as error:
+        message = str(error)
+        for field, option in _OPTION_OF.items():
+            if message.startswith(field + ":"):
+                message = option + message[len(field):]
+        raise ValueError(message) from None
+    out = ensure_output_dir(args.out, argument="--out")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        demo = load_demonstration(args.recording, time_unit=args.time_unit)
+        contacts, source = _contacts(demo)
+        path = extract_path(demo.with_contacts(contacts),
+                            n_points=args.points)
+    for warning in caught:
+        print(f"kinteach: warning: {warning.message}", file=sys.stderr)
+    plant = models.MakeFr3Plant(with_tool=True)
+    result = topp.solve_topp(path, limits=limits, grid="knots",
+                             objective=args.objective, solver=args.solver,
+                             plant=plant)
+    traj = resample(path, result, rate_hz=args.rate)
+    velocity_ratio, torque_ratio, approach = _reference_checks(
+        plant, traj, limits, path, result)
+
+    files = {"trajectory": out / "trajectory.csv",
+             "summary": out / "summary.json", "plot": out / "topp.png"}
+    traj.save_csv(files["trajectory"])
+    _plot(result, traj, path, files["plot"])
+    summary = {
+        "recording": str(args.recording),
+        "teaching_duration_s": demo.duration,
+        "executed_duration_s": traj.duration,
+        "traversal_time_s": result.traversal_time,
+        "speedup": demo.duration / result.traversal_time,
+        "contacts_source": source,
+        "contacts": [
+            {"kind": c.kind, "time_s": c.time, "s": c.s, "knot": c.index,
+             "normal": c.normal,
+             "approach_speed_reference_mps": speed,
+             "contact_speed_limit_mps": limits.contact_speed}
+            for c, speed in zip(path.contacts, approach)],
+        "path": {"knots": path.num_knots, "length_rad": path.length},
+        "limits": {"velocity_rad_s": limits.velocity,
+                   "torque_nm": limits.torque,
+                   "contact_speed_mps": limits.contact_speed,
+                   "contact_neighbors": limits.contact_neighbors},
+        "objective": result.objective,
+        "solver": result.solver,
+        "status": result.status,
+        "message": result.message,
+        "topp_dynamics_s": result.dynamics_time,
+        "topp_build_s": result.build_time,
+        "topp_solve_s": result.solve_time,
+        "slack": {name: {"minimum": slack.minimum,
+                         "binding_knots": int(slack.binding.size)}
+                  for name, slack in result.slack.items()},
+        "max_joint_velocity_ratio": velocity_ratio,
+        "max_torque_ratio": torque_ratio,
+        "rate_hz": args.rate,
+        "samples": int(traj.t.size),
+        "files": {k: v.name for k, v in files.items()},
+    }
+    write_json(files["summary"], summary)
+    print(f"teaching {demo.duration:.3f} s → executed "
+          f"{result.traversal_time:.3f} s (speed-up "
+          f"{summary['speedup']:.2f}); {len(path.contacts)} contacts "
+          f"({source}); TOPP {1e3 * result.total_time:.1f} ms")
+    for name in ("trajectory", "summary", "plot"):
+        print(f"{name}: {files[name]}")
+    return 0

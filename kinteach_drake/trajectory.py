@@ -1,0 +1,213 @@
+"""From a TOPP solution b(s) = ṡ² to a joint trajectory q_ref(t) (§V-D).
+
+Between grid points the path acceleration s̈ = a_k is constant, so s(t) is
+exactly quadratic in t on each interval: ṡ = √b_k + a_k (t − t_k) and
+s = s_k + √b_k (t − t_k) + ½ a_k (t − t_k)². The reference follows from the
+chain rule: q_ref = q(s), q̇_ref = q′ṡ, q̈_ref = q″ṡ² + q′s̈. The result is
+what a real FR3 joint-position or joint-impedance controller streams: uniform
+samples (1 kHz by default), as arrays, a Drake PiecewisePolynomial or CSV.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+
+import numpy as np
+from pydrake.trajectories import PiecewisePolynomial
+
+from kinteach_drake.fileio import atomic_output
+
+NUM_JOINTS = 7
+CSV_COLUMNS = (["t"] + [f"q{i}" for i in range(1, 8)]
+               + [f"dq{i}" for i in range(1, 8)]
+               + [f"ddq{i}" for i in range(1, 8)])
+# b this far below 0 is solver round-off; further is an error.
+_B_ROUNDOFF = 1e-9
+
+
+def _grid_and_b(s, b):
+    s = np.asarray(s, dtype=float)
+    b = np.asarray(b, dtype=float)
+    if s.ndim != 1 or s.shape[0] < 2:
+        raise ValueError(f"s: expected a 1-D grid of ≥ 2 points, got shape "
+                         f"{s.shape}")
+    if b.shape != s.shape:
+        raise ValueError(f"b: expected shape {s.shape} to match s, got "
+                         f"{b.shape}")
+    if not np.all(np.isfinite(s)) or np.any(np.diff(s) <= 0):
+        raise ValueError("s: must be finite and strictly increasing")
+    if not np.all(np.isfinite(b)):
+        raise ValueError("b: must be finite (found NaN or inf)")
+    if np.any(b < -_B_ROUNDOFF):
+        k = int(np.flatnonzero(b < -_B_ROUNDOFF)[0])
+        raise ValueError(f"b: ṡ² must be ≥ 0, got {b[k]:.6g} at index {k}")
+    return s, np.maximum(b, 0.0)
+
+
+def reconstruct_time(s, b) -> np.ndarray:
+    """Time at each grid point (§V-D): t_0 = 0,
+    t_{k+1} = t_k + 2 (s_{k+1} − s_k) / (√b_k + √b_{k+1}).
+
+    ``s`` (K+1,) path grid, ``b`` (K+1,) ṡ² in 1/s². Exact for s̈ constant on
+    each interval. One end of an interval may be at rest (b = 0); an interval
+    with both ends at rest would take forever and raises ValueError.
+    """
+    s, b = _grid_and_b(s, b)
+    root = np.sqrt(b)
+    speed_sum = root[:-1] + root[1:]
+    stopped = np.flatnonzero(speed_sum <= 0.0)
+    if stopped.size:
+        k = int(stopped[0])
+        raise ValueError(
+            f"b: ṡ = 0 at both ends of interval {k} (s = {s[k]:.6g} to "
+            f"{s[k + 1]:.6g}); the path is never traversed there")
+    return np.concatenate([[0.0], np.cumsum(2.0 * np.diff(s) / speed_sum)])
+
+
+def sample_path_parameter(s, b, times):
+    """s(t), ṡ(t), s̈(t) at ``times`` (s) for the profile b(s) on grid ``s``,
+    exact for s̈ constant on each interval. Times past the end hold the end
+    state (s = s_K, ṡ = √b_K, s̈ = 0). Returns three arrays shaped like
+    ``times``."""
+    s, b = _grid_and_b(s, b)
+    t_grid = reconstruct_time(s, b)
+    times = np.asarray(times, dtype=float)
+    root = np.sqrt(b)
+    a = np.diff(b) / (2.0 * np.diff(s))
+    k = np.clip(np.searchsorted(t_grid, times, side="right") - 1, 0,
+                s.shape[0] - 2)
+    dt = np.clip(times - t_grid[k], 0.0, None)
+    # Round-off must not carry s past the interval's end.
+    sd = np.maximum(root[k] + a[k] * dt, 0.0)
+    sv = np.minimum(s[k] + root[k] * dt + 0.5 * a[k] * dt * dt, s[k + 1])
+    sdd = a[k].copy()
+    past = times >= t_grid[-1]
+    sv = np.where(past, s[-1], sv)
+    sd = np.where(past, root[-1], sd)
+    sdd = np.where(past, 0.0, sdd)
+    return sv, sd, sdd
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Trajectory:
+    """A joint reference sampled uniformly in time.
+
+    Attributes:
+        t: sample times, (N,), s, from 0.
+        q, dq, ddq: joint positions (rad), velocities (rad/s) and
+            accelerations (rad/s²), (N, 7).
+        s, sd, sdd: path coordinate, ṡ (1/s) and s̈ (1/s²), (N,), or None
+            for a trajectory read from CSV.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    s: np.ndarray | None = None
+    sd: np.ndarray | None = None
+    sdd: np.ndarray | None = None
+
+    @property
+    def duration(self) -> float:
+        """t[-1] − t[0], s."""
+        return float(self.t[-1] - self.t[0])
+
+    def to_piecewise_polynomial(self) -> PiecewisePolynomial:
+        """A C¹ cubic Hermite PiecewisePolynomial through (t, q, q̇)."""
+        return PiecewisePolynomial.CubicHermite(self.t, self.q.T, self.dq.T)
+
+    def save_csv(self, path) -> pathlib.Path:
+        """Writes ``t, q1..q7, dq1..dq7, ddq1..ddq7`` (s, rad, rad/s, rad/s²)
+        with a header row, atomically."""
+        data = np.hstack([self.t[:, None], self.q, self.dq, self.ddq])
+        with atomic_output(path) as tmp:
+            np.savetxt(tmp, data, delimiter=",", fmt="%.12g",
+                       header=",".join(CSV_COLUMNS), comments="")
+        return pathlib.Path(path)
+
+
+def resample(path, result, *, rate_hz: float = 1000.0) -> Trajectory:
+    """The joint reference of ``path`` under the TOPP ``result`` (anything
+    with grid ``s`` and ``b`` = ṡ²), sampled at ``rate_hz`` (Hz) from t = 0
+    (§V-D). The last sample is the first one at or after the traversal time;
+    samples past it hold the end state (q(1), q′(1)·ṡ_end, q̈ = 0)."""
+    rate = float(rate_hz) if not isinstance(rate_hz, bool) else math.nan
+    if not math.isfinite(rate) or rate <= 0:
+        raise ValueError(f"rate_hz: must be a finite rate > 0 Hz, got "
+                         f"{rate_hz!r}")
+    s_grid = np.asarray(result.s, dtype=float)
+    if s_grid[0] != 0.0 or s_grid[-1] != 1.0:
+        raise ValueError("result: its grid s must run from 0 to 1")
+    duration = reconstruct_time(s_grid, result.b)[-1]
+    # A last sample within 1 ns (at 1 kHz) of the end counts as the end.
+    slack = 1e-6 / rate
+    n = int(math.ceil((duration - slack) * rate)) + 1
+    t = np.arange(n) / rate
+    past = t >= duration - slack
+    s, sd, sdd = sample_path_parameter(s_grid, result.b,
+                                       np.where(past, duration, t))
+    dqds = path.velocity(s)
+    q = path.position(s)
+    dq = dqds * sd[:, None]
+    ddq = path.acceleration(s) * (sd * sd)[:, None] + dqds * sdd[:, None]
+    return Trajectory(t=t, q=q, dq=dq, ddq=ddq, s=s, sd=sd, sdd=sdd)
+
+
+def load_trajectory_csv(path) -> Trajectory:
+    """Reads a trajectory CSV written by :meth:`Trajectory.save_csv` (or any
+    CSV with the columns ``t, q1..q7, dq1..dq7, ddq1..ddq7`` in any order).
+
+    Raises ValueError naming the file and the line/column for a missing
+    column, a value that is not a finite number, or times that do not
+    strictly increase.
+    """
+    path = pathlib.Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not a text CSV file") from None
+    if not lines:
+        raise ValueError(f"{path}: empty file; expected a header row "
+                         f"{','.join(CSV_COLUMNS[:3])},...")
+    header = [name.strip() for name in lines[0].split(",")]
+    missing = [name for name in CSV_COLUMNS if name not in header]
+    if missing:
+        raise ValueError(f"{path}: missing column {missing[0]!r} (expected "
+                         f"t, q1..q7, dq1..dq7, ddq1..ddq7)")
+    columns = [header.index(name) for name in CSV_COLUMNS]
+    rows, line_numbers = [], []
+    for line_no, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        fields = line.split(",")
+        if len(fields) != len(header):
+            raise ValueError(f"{path}: line {line_no} has {len(fields)} "
+                             f"fields, the header has {len(header)}")
+        row = []
+        for name, col in zip(CSV_COLUMNS, columns):
+            try:
+                value = float(fields[col])
+            except ValueError:
+                value = math.nan
+            if not math.isfinite(value):
+                raise ValueError(f"{path}: line {line_no}, column {name!r}: "
+                                 f"expected a finite number, got "
+                                 f"{fields[col].strip()!r}")
+            row.append(value)
+        rows.append(row)
+        line_numbers.append(line_no)
+    if len(rows) < 2:
+        raise ValueError(f"{path}: need at least 2 samples, got {len(rows)}")
+    data = np.array(rows)
+    t = data[:, 0]
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    if bad.size:
+        line_no = line_numbers[int(bad[0]) + 1]
+        raise ValueError(f"{path}: line {line_no}, column 't': time "
+                         f"{t[bad[0] + 1]!r} does not increase (previous "
+                         f"{t[bad[0]]!r})")
+    return Trajectory(t=t, q=data[:, 1:8], dq=data[:, 8:15],
+                      ddq=data[:, 15:22])

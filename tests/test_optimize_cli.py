@@ -1,0 +1,139 @@
+"""``kinteach optimize``: recording → trajectory.csv, summary.json, topp.png,
+and every bad setting as exit code 2 with one line.
+
+Until the lead registers the command in ``cli.COMMANDS``, the tests add the
+entry with monkeypatch and call ``cli.main`` in-process."""
+
+import json
+
+import numpy as np
+import pytest
+
+from kinteach_drake import cli, models
+from kinteach_drake.contacts import add_contact
+from kinteach_drake.recording import Demonstration
+from kinteach_drake.trajectory import load_trajectory_csv
+
+ENTRY = ("kinteach_drake.commands.optimize",
+         "time-optimal, contact-aware reference from a recording")
+
+
+@pytest.fixture
+def kinteach(monkeypatch, capsys):
+    monkeypatch.setitem(cli.COMMANDS, "optimize",
+                        cli.COMMANDS.get("optimize", ENTRY))
+
+    def run(*args):
+        code = cli.main(["optimize", *map(str, args)])
+        out, err = capsys.readouterr()
+        return code, out, err
+
+    return run
+
+
+def synthetic_demo():
+    """3 s at 1 kHz from rest to rest; the wrench steps to 8 N along +z
+    between 1.0 s and 2.0 s (10 ms ramps): one touch-down, one lift-off."""
+    t = np.arange(0.0, 3.0, 1e-3)
+    ramp = (1 - np.cos(np.pi * t / t[-1])) / 2
+    wiggle = np.sin(2 * np.pi * t / t[-1])
+    q = models.FR3_READY_Q + ramp[:, None] * np.array(
+        [0.5, -0.3, 0.4, 0.4, -0.5, 0.3, 0.6]) + 0.1 * wiggle[:, None] * \
+        np.array([0.3, 0.5, -0.4, 0.2, 0.6, -0.3, 0.2])
+    wrench = np.zeros((t.size, 6))
+    wrench[:, 2] = 8.0 * np.clip((t - 1.0) / 0.01, 0, 1) * \
+        np.clip((2.0 - t) / 0.01, 0, 1)
+    return Demonstration.from_arrays(t, q, wrench=wrench)
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("recording")
+    return synthetic_demo().save(folder / "wipe.npz")
+
+
+def test_writes_reference_summary_and_plot(kinteach, recording, tmp_path):
+    out = tmp_path / "out"
+    code, stdout, err = kinteach(recording, "--out", out, "--points", 150,
+                                 "--contact-speed", 0.02)
+    assert code == 0, err
+    assert sorted(p.name for p in out.iterdir()) == [
+        "summary.json", "topp.png", "trajectory.csv"]
+    summary = json.loads((out / "summary.json").read_text())
+    traj = load_trajectory_csv(out / "trajectory.csv")
+    np.testing.assert_allclose(np.diff(traj.t), 1e-3, rtol=1e-9)
+    assert summary["samples"] == traj.t.size
+    assert summary["executed_duration_s"] == pytest.approx(traj.t[-1])
+    assert summary["traversal_time_s"] <= traj.t[-1] < \
+        summary["traversal_time_s"] + 1e-3
+    assert summary["teaching_duration_s"] == pytest.approx(2.999)
+    assert summary["speedup"] == pytest.approx(
+        2.999 / summary["traversal_time_s"])
+    assert summary["contacts_source"] == "detected"
+    assert [c["kind"] for c in summary["contacts"]] == ["touchdown",
+                                                        "liftoff"]
+    for contact, time in zip(summary["contacts"], (1.0, 2.0)):
+        assert abs(contact["time_s"] - time) < 0.01
+        np.testing.assert_allclose(contact["normal"], [0, 0, 1], atol=1e-6)
+        assert contact["approach_speed_reference_mps"] <= 0.02 * 1.01
+    assert summary["max_joint_velocity_ratio"] <= 1.01
+    assert summary["max_torque_ratio"] <= 1.01
+    assert summary["status"] == "optimal" and summary["solver"] == "clarabel"
+    assert np.max(np.abs(traj.dq) / models.GetFr3Limits().velocity) <= 1.01
+    assert (out / "topp.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "speed-up" in stdout
+
+
+def test_annotated_contacts_win_and_limits_are_used(kinteach, tmp_path):
+    demo = add_contact(synthetic_demo(), 1.5, "touchdown", normal=[0, 0, 1])
+    recording = demo.save(tmp_path / "annotated.csv")
+    velocity = [1.0, 1.0, 1.0, 1.0, 2.0, 2.0, 2.0]
+    code, _, err = kinteach(recording, "--out", tmp_path / "o", "--points",
+                            300, "--velocity-limits", *velocity,
+                            "--objective", "time", "--contact-speed", 0.05)
+    assert code == 0, err
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["contacts_source"] == "annotated"
+    assert [c["kind"] for c in summary["contacts"]] == ["touchdown"]
+    assert summary["limits"]["velocity_rad_s"] == velocity
+    assert summary["objective"] == "time"
+    traj = load_trajectory_csv(tmp_path / "o" / "trajectory.csv")
+    assert np.max(np.abs(traj.dq) / velocity) <= 1.01
+
+
+@pytest.mark.parametrize("extra, match", [
+    (["--contact-speed", "0"], "contact_speed: a limit of 0"),
+    (["--contact-speed", "-1"], "--contact-speed: must be ≥ 0"),
+    (["--velocity-limits", "1", "1", "1", "-1", "1", "1", "1"],
+     "--velocity-limits: limits must be finite and > 0"),
+    (["--torque-limits", "87", "0.1", "87", "87", "12", "12", "12"],
+     "torque: the limit of joint 2"),
+    (["--solver", "osqp", "--objective", "time"], "OSQP cannot solve"),
+    (["--points", "2"], "--points"),
+    (["--contact-neighbors", "-1"], "--contact-neighbors"),
+    (["--rate", "0"], "rate_hz"),
+])
+def test_bad_settings_exit_2_with_one_line(kinteach, recording, tmp_path,
+                                           extra, match):
+    code, _, err = kinteach(recording, "--out", tmp_path / "o", *extra)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err
+    assert match in lines[0]
+    assert not (tmp_path / "o" / "trajectory.csv").exists()
+
+
+def test_missing_recording_exits_2(kinteach, tmp_path):
+    code, _, err = kinteach(tmp_path / "none.npz", "--out", tmp_path / "o")
+    assert code == 2 and "no such file" in err
+
+
+def test_help_shows_units_and_defaults(kinteach, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["optimize", "--help"])
+    assert exit_.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    for needle in ("rad/s", "N·m", "m/s", "(default: 350)",
+                   "(default: lp)", "(default: clarabel)",
+                   "(default: 1000.0)", "Hz"):
+        assert needle in text
