@@ -28,6 +28,8 @@ COMMANDS = {
     "optimize": ("kinteach_drake.commands.optimize",
                  "time-optimal, contact-aware reference (trajectory.csv) "
                  "from a recording"),
+    "execute": ("kinteach_drake.commands.execute",
+                "simulate the PD+ execution of a trajectory CSV"),
 }
 
 # `kinteach experiment NAME`: name -> (module, one-line help).

@@ -1,0 +1,60 @@
+"""``kinteach execute TRAJECTORY.csv``: simulate the PD+ execution of a
+joint reference (t, q1..q7, dq1..dq7, ddq1..ddq7) on the FR3 model."""
+
+import pathlib
+
+
+def configure_parser(parser):
+    parser.add_argument("trajectory", help="trajectory CSV (kinteach optimize "
+                                           "writes one)")
+    parser.add_argument("--environment", choices=("pipe", "table", "none"),
+                        default="pipe", help="rigid environment in the "
+                                             "simulation")
+    parser.add_argument("--out", default=None,
+                        help="folder for summary.json (optional)")
+    parser.add_argument("--settle", type=float, default=0.5,
+                        help="simulated time after the reference ends, s")
+    parser.add_argument("--meshcat", action="store_true",
+                        help="show the execution in Meshcat")
+
+
+def run(args):
+    from kinteach_drake import execution
+    from kinteach_drake.fileio import ensure_output_dir, write_json
+    from kinteach_drake.trajectory import load_trajectory_csv
+
+    path = pathlib.Path(args.trajectory)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file")
+    if not args.settle >= 0:
+        raise ValueError("--settle: must be ≥ 0 s")
+    out = ensure_output_dir(args.out, argument="--out") if args.out else None
+    trajectory = load_trajectory_csv(path)
+    meshcat = None
+    if args.meshcat:
+        from pydrake.geometry import StartMeshcat
+
+        from kinteach_drake.replay import SetDefaultCamera
+        meshcat = StartMeshcat()
+        SetDefaultCamera(meshcat)
+        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+    environment = None if args.environment == "none" else args.environment
+    logs = execution.SimulateExecution(trajectory, environment=environment,
+                                       settle=args.settle, meshcat=meshcat)
+    tracking = execution.tracking_error(logs)
+    touchdowns = execution.touchdowns(logs, logs["plant"], (0.0, 0.0, 1.0))
+    print(f"executed {trajectory.duration:.3f} s: tracking RMS "
+          f"{tracking['rms_rad'] * 1000:.2f} mrad, max "
+          f"{tracking['max_rad'] * 1000:.2f} mrad")
+    for k, event in enumerate(touchdowns, 1):
+        print(f"  touch-down {k} at {event['time_s']:.3f} s: approach "
+              f"{event['approach_speed_mps'] * 1000:.1f} mm/s, peak force "
+              f"{event['peak_force_N']:.1f} N")
+    if out is not None:
+        write_json(out / "summary.json", {
+            "trajectory": str(path), "duration_s": trajectory.duration,
+            "tracking_rms_rad": tracking["rms_rad"],
+            "tracking_max_rad": tracking["max_rad"],
+            "touchdowns": touchdowns})
+        print(f"wrote {out / 'summary.json'}")
+    return 0
