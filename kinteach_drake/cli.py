@@ -97,9 +97,18 @@ def _fail(message: str) -> int:
     return 2
 
 
+def _show_warning(message, category, filename, lineno, file=None,
+                  line=None):
+    """Warnings of the package's own checks, as one line each."""
+    print(f"kinteach: warning: {message}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
+    import warnings
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    warnings.showwarning = _show_warning
     module = importlib.import_module(args._module)
     from kinteach_drake.errors import KinteachError
     try:

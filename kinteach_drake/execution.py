@@ -100,11 +100,13 @@ class JointPdPlusController(LeafSystem):
 
 class ReferenceStreamer(LeafSystem):
     """Streams a sampled reference (t, q, q̇, q̈ at a fixed rate) as a
-    zero-order hold, as a real 1 kHz joint controller receives it; after
-    the last sample the end state is held. Output ``reference`` (21)."""
+    zero-order hold, as a real 1 kHz joint controller receives it, from
+    ``start_time`` (s) of the simulation on; after the last sample the end
+    state is held. Output ``reference`` (21)."""
 
-    def __init__(self, trajectory):
+    def __init__(self, trajectory, start_time: float = 0.0):
         LeafSystem.__init__(self)
+        self._start = float(start_time)
         t = np.asarray(trajectory.t, dtype=float)
         if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
             raise ValueError("trajectory: t must be strictly increasing")
@@ -119,7 +121,7 @@ class ReferenceStreamer(LeafSystem):
                                          self.time_ticket()})
 
     def _calc(self, context, output):
-        time = context.get_time()
+        time = context.get_time() - self._start
         if time > self._t[-1]:
             output.SetFromVector(self._end)
             return
@@ -151,11 +153,13 @@ class ExecutionDiagram:
 
 def MakeExecutionDiagram(trajectory, *, environment: str | None = "pipe",
                          kp=DEFAULT_KP, kd=None, meshcat=None,
-                         time_step: float = 0.001,
+                         meshcat_period: float = 1 / 64,
+                         start_time: float = 0.0, time_step: float = 0.001,
                          log_period: float = 0.001) -> ExecutionDiagram:
     """The execution world: the FR3 + tool (and ``environment``), the PD+
-    controller tracking ``trajectory`` (a ``trajectory.Trajectory``),
-    loggers and optional Meshcat."""
+    controller tracking ``trajectory`` (a ``trajectory.Trajectory``)
+    streamed from simulation time ``start_time`` (s), loggers and optional
+    Meshcat (published every ``meshcat_period`` s)."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
     plant.set_contact_model(ContactModel.kPoint)
@@ -164,8 +168,8 @@ def MakeExecutionDiagram(trajectory, *, environment: str | None = "pipe",
     plant.Finalize()
     controller = builder.AddNamedSystem(
         "pd_plus", JointPdPlusController(plant, kp, kd))
-    streamer = builder.AddNamedSystem("reference",
-                                      ReferenceStreamer(trajectory))
+    streamer = builder.AddNamedSystem(
+        "reference", ReferenceStreamer(trajectory, start_time))
     builder.Connect(plant.get_state_output_port(),
                     controller.GetInputPort("fr3.state"))
     builder.Connect(streamer.get_output_port(),
@@ -190,9 +194,13 @@ def MakeExecutionDiagram(trajectory, *, environment: str | None = "pipe",
     }
     visualizer = None
     if meshcat is not None:
-        from pydrake.geometry import MeshcatVisualizer
-        visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph,
-                                                    meshcat)
+        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
+        # Keep what the scene already shows (a teaching replay in the same
+        # Meshcat continues into the execution).
+        visualizer = MeshcatVisualizer.AddToBuilder(
+            builder, scene_graph, meshcat, MeshcatVisualizerParams(
+                publish_period=meshcat_period,
+                delete_on_initialization_event=False))
     diagram = builder.Build()
     diagram.set_name("execution")
     return ExecutionDiagram(diagram=diagram, plant=plant,
@@ -202,23 +210,31 @@ def MakeExecutionDiagram(trajectory, *, environment: str | None = "pipe",
 
 
 def SimulateExecution(trajectory, *, environment: str | None = "pipe",
-                      settle: float = 0.5, meshcat=None, **gains) -> dict:
-    """Runs the PD+ execution of ``trajectory`` from its first sample (at
-    rest) until ``settle`` s after its end; returns the logs."""
+                      settle: float = 0.5, meshcat=None, record: bool = True,
+                      start_time: float = 0.0, **kwargs) -> dict:
+    """Runs the PD+ execution of ``trajectory`` from its first sample (the
+    arm placed there), from simulation time ``start_time`` (s) until
+    ``settle`` s after its end; returns the logs (times from
+    ``start_time``) and the plant under "plant". With ``meshcat`` and
+    ``record`` the run is recorded and published as an animation; with
+    ``record=False`` it only adds to a recording that is already running."""
     from pydrake.systems.analysis import Simulator
 
     execution = MakeExecutionDiagram(trajectory, environment=environment,
-                                     meshcat=meshcat, **gains)
+                                     meshcat=meshcat, start_time=start_time,
+                                     **kwargs)
     simulator = Simulator(execution.diagram)
     context = simulator.get_mutable_context()
+    context.SetTime(start_time)
     plant_context = execution.plant.GetMyMutableContextFromRoot(context)
     execution.plant.SetPositions(plant_context, trajectory.q[0])
     execution.plant.SetVelocities(plant_context, trajectory.dq[0])
-    if execution.visualizer is not None:
+    recording = execution.visualizer is not None and record
+    if recording:
         execution.visualizer.StartRecording()
     simulator.Initialize()
-    simulator.AdvanceTo(float(trajectory.t[-1]) + settle)
-    if execution.visualizer is not None:
+    simulator.AdvanceTo(start_time + float(trajectory.t[-1]) + settle)
+    if recording:
         execution.visualizer.PublishRecording()
     logs = execution.logs(context)
     logs["plant"] = execution.plant

@@ -11,7 +11,7 @@ from pydrake.math import RigidTransform
 from kinteach_drake.fileio import atomic_output
 
 # A view of the FR3 workspace from the front right, looking at the pipe.
-CAMERA_POSITION = np.array([1.6, -1.3, 1.0])  # m, world frame
+CAMERA_POSITION = np.array([1.15, -0.95, 0.75])  # m, world frame
 CAMERA_TARGET = np.array([0.4, 0.0, 0.3])  # m
 MAX_REPLAY_BYTES = 10 * 1024 * 1024
 

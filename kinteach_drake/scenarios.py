@@ -161,14 +161,16 @@ class ToolContactWrench(LeafSystem):
 
 
 def _AddTeachingVisuals(builder, scene_graph, controller, meshcat,
-                        environment):
+                        environment, period):
     """MeshcatVisualizer, the damping region and normal of each plane, and
     the damping-force arrow."""
-    from pydrake.geometry import MeshcatVisualizer
+    from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 
     from kinteach_drake import visualization
 
-    visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+    visualizer = MeshcatVisualizer.AddToBuilder(
+        builder, scene_graph, meshcat,
+        MeshcatVisualizerParams(publish_period=period))
     params = controller.params
     center = PIPE_AXIS_POINT if environment == "pipe" else TABLE_CENTER
     for i, surface in enumerate(params.surfaces):
@@ -180,7 +182,7 @@ def _AddTeachingVisuals(builder, scene_graph, controller, meshcat,
         arrow = builder.AddNamedSystem(
             "damping_force_arrow", visualization.DampingForceArrow(
                 meshcat, params.surfaces[0].evaluate(
-                    np.zeros(3), np.zeros(3))[2]))
+                    np.zeros(3), np.zeros(3))[2], period=period))
         builder.Connect(controller.GetOutputPort("diagnostics"),
                         arrow.GetInputPort("diagnostics"))
         builder.Connect(controller.GetOutputPort("tcp_state"),
@@ -238,7 +240,8 @@ class TeachingDiagram:
 def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
                         environment: str | None = None,
                         operator=None, hand_force=None,
-                        meshcat=None, time_step: float = 0.001,
+                        meshcat=None, meshcat_period: float = 1 / 64,
+                        time_step: float = 0.001,
                         log_period: float = 0.001) -> TeachingDiagram:
     """Builds the teaching world.
 
@@ -254,6 +257,7 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
         hand_force: shorthand for a scripted force ``t -> (3,) N`` on the TCP
             (``TcpForceSource``); give at most one of operator, hand_force.
         meshcat: a ``pydrake.geometry.Meshcat`` to visualise in, or None.
+        meshcat_period: Meshcat publishing (and recording) period, s.
         time_step: plant step, s (discrete plant; 1 ms like the FR3 loop).
         log_period: logger sampling period, s.
     """
@@ -319,7 +323,7 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
     visualizer = None
     if meshcat is not None:
         visualizer = _AddTeachingVisuals(builder, scene_graph, controller,
-                                         meshcat, environment)
+                                         meshcat, environment, meshcat_period)
     diagram = builder.Build()
     diagram.set_name("teaching")
     return TeachingDiagram(diagram=diagram, plant=plant,

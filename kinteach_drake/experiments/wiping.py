@@ -82,9 +82,11 @@ def wiping_script(participant, setup: WipingSetup):
     return phases
 
 
-def teach(setup: WipingSetup, *, meshcat=None, max_time: float = 40.0):
+def teach(setup: WipingSetup, *, meshcat=None, meshcat_period=1 / 64,
+          max_time: float = 40.0):
     """Simulates the teaching; returns (Demonstration, teaching logs,
-    plant)."""
+    plant). With ``meshcat``, a Meshcat recording is started and left
+    running (the execution continues it; publish it afterwards)."""
     from pydrake.systems.analysis import Simulator
 
     from kinteach_drake import kinematics, scenarios
@@ -99,6 +101,7 @@ def teach(setup: WipingSetup, *, meshcat=None, max_time: float = 40.0):
         v_ths=setup.v_ths, profile=setup.profile, torque_rate_limit=1000.0)
     teaching = scenarios.MakeTeachingDiagram(
         params=params, environment="pipe", meshcat=meshcat,
+        meshcat_period=meshcat_period,
         operator=lambda plant: SimulatedOperator(plant, script, participant,
                                                  normal=NORMAL, start=START))
     simulator = Simulator(teaching.diagram)
@@ -115,8 +118,6 @@ def teach(setup: WipingSetup, *, meshcat=None, max_time: float = 40.0):
         if phase.Eval(operator_context)[0] < 0:  # the script is done
             simulator.AdvanceTo(context.get_time() + 0.5)  # at rest
             break
-    if teaching.visualizer is not None:
-        teaching.visualizer.StopRecording()
     loggers = teaching.loggers
     demo = Demonstration.from_vector_logs(
         loggers["state"].FindLog(context),
@@ -151,10 +152,13 @@ def reference_ratios(plant, trajectory, limits) -> dict:
 
 
 def run_wiping(out_dir, *, setup: WipingSetup = WipingSetup(),
-               meshcat=None, progress=print) -> dict:
+               meshcat=None, meshcat_period: float = 1 / 64,
+               progress=print) -> dict:
     """Runs Experiment C; writes summary.json, recording.npz,
     trajectory.csv and fig6.png to ``out_dir``; returns the summary (and
-    keeps the intermediate objects under the key "_objects")."""
+    keeps the intermediate objects under the key "_objects"). With
+    ``meshcat``, the teaching and then the execution are recorded (times
+    in sequence) and published as one animation."""
     from kinteach_drake import execution, metrics, topp
     from kinteach_drake.contacts import detect_contacts
     from kinteach_drake.path import extract_path
@@ -163,7 +167,8 @@ def run_wiping(out_dir, *, setup: WipingSetup = WipingSetup(),
     out_dir = ensure_output_dir(out_dir)
     started = time.perf_counter()
     progress("teaching the wiping task (simulated operator) ...")
-    demo, teaching_logs, plant = teach(setup, meshcat=meshcat)
+    demo, teaching_logs, plant = teach(setup, meshcat=meshcat,
+                                       meshcat_period=meshcat_period)
     t_wrench, wrench = teaching_logs["wrench"]
     true_touch = metrics.detect_touchdowns(t_wrench, wrench[:, :3],
                                            threshold=0.5)
@@ -188,7 +193,11 @@ def run_wiping(out_dir, *, setup: WipingSetup = WipingSetup(),
     progress(f"  {result.traversal_time:.2f} s (TOPP "
              f"{1000 * (result.build_time + result.solve_time):.1f} ms); "
              "executing with PD+ ...")
-    logs = execution.SimulateExecution(trajectory, environment="pipe")
+    logs = execution.SimulateExecution(
+        trajectory, environment="pipe", meshcat=meshcat, record=False,
+        meshcat_period=meshcat_period, start_time=demo.t[-1] + 0.5)
+    if meshcat is not None:
+        meshcat.PublishRecording()
     executed = execution.touchdowns(logs, logs["plant"], NORMAL)
     taught = execution.touchdowns(
         {"wrench": teaching_logs["wrench"], "state": teaching_logs["state"]},
