@@ -39,6 +39,12 @@ EXPERIMENTS: dict[str, tuple[str, str]] = {
     "free-motion": ("kinteach_drake.experiments.free_motion",
                     "Experiment A: free motion toward a virtual plane "
                     "(Fig. 4)"),
+    "comparison": ("kinteach_drake.experiments.comparison",
+                   "method comparison with simulated participants "
+                   "(Table I)"),
+    "wiping": ("kinteach_drake.experiments.wiping",
+               "Experiment C: teach the wiping task, optimize, execute "
+               "(Fig. 6)"),
     "safety": ("kinteach_drake.experiments.safety",
                "safe-stop campaign over the workspace (and with a "
                "pushing operator)"),

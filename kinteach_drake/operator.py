@@ -309,6 +309,9 @@ class SimulatedOperator(LeafSystem):
         buffer[:] = np.tile(np.concatenate([p, np.zeros(3)]),
                             self._delay_steps)
         state[_HAND] = p
+        # Until a surface point is known, press and lift refer to where the
+        # TCP starts (not to the world origin).
+        state[_ANCHOR] = p
         state[_STARTED] = 1.0
         self._begin_phase(state, 0, 0, t, p, p, start)
         return start
