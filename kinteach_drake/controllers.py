@@ -3,7 +3,9 @@
 
 Task-space quantities use the paper's order, translation first:
 ẋ = J q̇ = (v_WT, ω_WT) with J the 6×7 Jacobian of the TCP frame T of the
-wiping tool, measured and expressed in the world frame W.
+wiping tool, measured and expressed in the world frame W. (Inside the 1 kHz
+update the law works in Drake's spatial order (ω_WT, v_WT), a permutation
+eq. 3 does not depend on.)
 """
 
 from __future__ import annotations
@@ -28,6 +30,9 @@ INERTIA_MODELS = ("paper", "constrained")
 DIAGNOSTICS = ("zeta", "zeta_dot", "d_star", "f_imp", "rho", "fault",
                "saturated")
 _DIAG = {name: i for i, name in enumerate(DIAGNOSTICS)}
+# The entries a surface fills (ζ, ζ̇, d*, f_IMP, ϱ: contiguous, in order).
+_SURFACE_DIAG = slice(_DIAG["zeta"], _DIAG["rho"] + 1)
+TCP_STATE_SIZE = 18  # p_WT (3), v_WT (3), ω_WT (3), R_WT row-major (9)
 _NO_SURFACE = [math.inf] + [0.0] * (len(DIAGNOSTICS) - 1)
 # Drake's spatial vectors are (rotation, translation); the paper's task
 # vectors are (translation, rotation).
@@ -83,8 +88,8 @@ class ImpactAwareParams:
     eps: float = 1e-4
     d_max: float | None = 1000.0
     constant_damping: float = 60.0
-    potential_gain: float = 1e-4
-    potential_force_max: float = 40.0
+    potential_gain: float = 1e-3
+    potential_force_max: float = 30.0
     inertia: str | None = None
     translational_stiffness: tuple[float, float, float] = (0.0, 0.0, 0.0)
     rotational_stiffness: float = 10.0
@@ -184,50 +189,94 @@ class _HeldDirections:
         self.k_rot = float(params.rotational_stiffness)
         self.ratio = float(params.damping_ratio)
         self._rot_gain = 2 * self.ratio * math.sqrt(self.k_rot)
+        # K_b = k·I: D_b·y = 2ζ√k·Λ_b^½·y, one product instead of two.
+        self._isotropic = len(set(self.k_trans)) == 1
+        self._trans_gain = (2 * self.ratio * self.sqrt_k_trans[0]
+                            if self._isotropic else None)
+        # Drake task indices of the held translations, and (index, world
+        # axis, k, √k) of each.
+        self._trans_index = [3 + i for i in self.trans_axes]
+        self._trans = list(zip(self._trans_index, self.trans_axes,
+                               self.k_trans, self.sqrt_k_trans))
+        # S in the paper's task order (translation first), as
+        # effective_inertia takes it.
         columns = [np.eye(6)[:, i] for i in self.trans_axes]
         if self.k_rot > 0:
             columns += [np.eye(6)[:, 3 + i] for i in range(3)]
         self.S = np.array(columns).T.reshape(6, len(columns))
         self.any = self.S.shape[1] > 0
 
-    def force(self, Lambda_inv, xdot, p_WT, R_WT, hold):
-        """−D·ẋ − K·x̃ (6; N and N·m) for the current Λ⁻¹ (6×6), TCP
-        velocity ẋ (6) and pose (p_WT, R_WT), toward the held pose
-        ``hold`` = (p (3), R row-major (9)). Small blocks in plain floats:
-        numpy's per-call overhead dominates at this size."""
-        L = Lambda_inv.tolist()
-        xd = xdot.tolist()
+    def force(self, L, xd, X, hold):
+        """−D·ẋ − K·x̃ (6 floats, N·m then N, in Drake's task order (ω; v))
+        for Λ⁻¹ ``L`` (6×6) and TCP velocity ``xd`` (ω_WT rad/s, v_WT m/s),
+        both in Drake's order, the TCP pose ``X`` = [R_WT | p_WT] (3×4, m),
+        toward the held pose ``hold`` = (p (3), R row-major (9)). All nested
+        lists of floats: numpy's per-call overhead dominates at this size
+        (and a list comprehension costs ~0.4 µs: plain loops here)."""
         F = [0.0] * 6
-        axes = self.trans_axes
-        if axes:
-            A = [[L[i][j] for j in axes] for i in axes]
-            y = [xd[i] for i in axes]
-            k = self.sqrt_k_trans
+        if self._trans:
+            A, y = _sub_block(L, xd, self._trans_index)
             # D·y = ζ(Λ_b^½ K^½ + K^½ Λ_b^½)·y with Λ_b^½ = (Λ⁻¹)_bb^-½.
-            first = _inverse_sqrt_times(A, [ki * yi for ki, yi in zip(k, y)])
-            second = _inverse_sqrt_times(A, y)
-            for a, i in enumerate(axes):
-                F[i] = -self.ratio * (first[a] + k[a] * second[a]) \
-                    - self.k_trans[a] * (float(p_WT[i]) - hold[i])
+            if self._isotropic:
+                Dy = _inverse_sqrt_times(A, y)
+                gain = self._trans_gain
+                a = 0
+                for i, axis, k, _ in self._trans:
+                    F[i] = -gain * Dy[a] - k * (X[axis][3] - hold[axis])
+                    a += 1
+            else:
+                y_k = y[:]
+                a = 0
+                for *_, root_k in self._trans:
+                    y_k[a] *= root_k
+                    a += 1
+                first = _inverse_sqrt_times(A, y_k)  # Λ_b^½ K^½ y
+                second = _inverse_sqrt_times(A, y)   # Λ_b^½ y
+                ratio = self.ratio
+                a = 0
+                for i, axis, k, root_k in self._trans:
+                    F[i] = -ratio * (first[a] + root_k * second[a]) \
+                        - k * (X[axis][3] - hold[axis])
+                    a += 1
         if self.k_rot > 0:
-            A = [row[3:] for row in L[3:]]
-            damping_term = _inverse_sqrt_times(A, xd[3:])
-            error = _rotation_error(R_WT.tolist(), hold[3:12])
-            for a in range(3):
-                F[3 + a] = -self._rot_gain * damping_term[a] \
-                    - self.k_rot * error[a]
+            w = _inverse_sqrt_times([L[0][:3], L[1][:3], L[2][:3]], xd[:3])
+            ex, ey, ez = _rotation_error(X, hold[3:12])
+            gain, k = self._rot_gain, self.k_rot
+            F[0] = -gain * w[0] - k * ex
+            F[1] = -gain * w[1] - k * ey
+            F[2] = -gain * w[2] - k * ez
         return F
+
+
+def _sub_block(L, xd, index):
+    """(L_bb, xd_b) for 1–3 indices b, as nested lists."""
+    if len(index) == 2:
+        i, j = index
+        Li, Lj = L[i], L[j]
+        return [[Li[i], Li[j]], [Lj[i], Lj[j]]], [xd[i], xd[j]]
+    if len(index) == 1:
+        i, = index
+        return [[L[i][i]]], [xd[i]]
+    i, j, k = index
+    Li, Lj, Lk = L[i], L[j], L[k]
+    return ([[Li[i], Li[j], Li[k]], [Lj[i], Lj[j], Lj[k]],
+             [Lk[i], Lk[j], Lk[k]]], [xd[i], xd[j], xd[k]])
+
+
+_TWO_PI_3 = 2.0 * math.pi / 3.0
 
 
 def _inverse_sqrt_times(A, y):
     """A^-½·y for a symmetric positive definite A of size 1, 2 or 3 (nested
-    lists of floats), in closed form: the controller's hot path.
+    lists of floats), in closed form: the controller's hot path (numpy's
+    eigh costs ~10 µs per call; this, 0.5–1.5 µs).
 
     A^-½ is a polynomial in A, k0·I + k1·A + k2·A². For size 3 the
-    eigenvalues come from Smith (1961), U = A^½ from Franca's (1989)
-    formula in the invariants I1, I2, I3 of U, and U⁻¹ = (A − I1·U +
-    I2·I)/I3 by Cayley–Hamilton; size 2 uses U = (A + r·I)/s with
-    r = √det A, s = √(tr A + 2r), and U⁻¹ = (tr U·I − U)/r.
+    eigenvalues come from Smith (1961) (inline: a call costs as much as the
+    arithmetic), U = A^½ from Franca's (1989) formula in the invariants
+    I1, I2, I3 of U, and U⁻¹ = (A − I1·U + I2·I)/I3 by Cayley–Hamilton;
+    size 2 uses U = (A + r·I)/s with r = √det A, s = √(tr A + 2r), and
+    U⁻¹ = (tr U·I − U)/r.
     """
     m = len(y)
     if m == 1:
@@ -237,17 +286,32 @@ def _inverse_sqrt_times(A, y):
         y0, y1 = y
         trace = a00 + a11
         r = math.sqrt(max(a00 * a11 - a01 * a01, 1e-300))
-        s = math.sqrt(trace + 2 * r)
-        k0 = (trace + r) / (s * r)
-        k1 = -1.0 / (s * r)
+        sr = math.sqrt(trace + 2 * r) * r
+        k0, k1 = (trace + r) / sr, -1.0 / sr
         return [k0 * y0 + k1 * (a00 * y0 + a01 * y1),
                 k0 * y1 + k1 * (a01 * y0 + a11 * y1)]
     (a00, a01, a02), (_, a11, a12), (_, _, a22) = A
     y0, y1, y2 = y
-    l1, l2, l3 = _sym3_eigenvalues(A)
-    s1, s2, s3 = (math.sqrt(l1 if l1 > 1e-300 else 1e-300),
-                  math.sqrt(l2 if l2 > 1e-300 else 1e-300),
-                  math.sqrt(l3 if l3 > 1e-300 else 1e-300))
+    # Eigenvalues l1 ≥ l2 ≥ l3 (Smith 1961).
+    q = (a00 + a11 + a22) / 3.0
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p2 = (b00 * b00 + b11 * b11 + b22 * b22
+          + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12))
+    if p2 <= 1e-30 * q * q:
+        l1 = l2 = l3 = q
+    else:
+        p = math.sqrt(p2 / 6.0)
+        half_det = 0.5 * (b00 * (b11 * b22 - a12 * a12)
+                          - a01 * (a01 * b22 - a12 * a02)
+                          + a02 * (a01 * a12 - b11 * a02)) / (p * p * p)
+        phi = math.acos(1.0 if half_det > 1.0 else
+                        -1.0 if half_det < -1.0 else half_det) / 3.0
+        l1 = q + 2.0 * p * math.cos(phi)
+        l3 = q + 2.0 * p * math.cos(phi + _TWO_PI_3)
+        l2 = 3.0 * q - l1 - l3
+    s1 = math.sqrt(l1 if l1 > 1e-300 else 1e-300)
+    s2 = math.sqrt(l2 if l2 > 1e-300 else 1e-300)
+    s3 = math.sqrt(l3 if l3 > 1e-300 else 1e-300)
     I1, I2, I3 = s1 + s2 + s3, s1 * s2 + s1 * s3 + s2 * s3, s1 * s2 * s3
     d = I1 * I2 - I3
     c0, c1, c2 = I1 * I3 / d, (I1 * I1 - I2) / d, -1.0 / d
@@ -260,11 +324,11 @@ def _inverse_sqrt_times(A, y):
             k0 * y2 + k1 * z2 + k2 * (a02 * z0 + a12 * z1 + a22 * z2)]
 
 
-def _rotation_error(R, R_d):
-    """θ·k (rad, world frame) of R·R_dᵀ for R (3×3 nested lists) and R_d
-    (9 floats, row-major): the rotation from the held to the current
-    orientation, as an axis-angle vector (θ < π)."""
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+def _rotation_error(X, R_d):
+    """θ·k (rad, world frame) of R·R_dᵀ for X = [R | p] (3 rows of 4
+    floats) and R_d (9 floats, row-major): the rotation from the held to the
+    current orientation, as an axis-angle vector (θ < π)."""
+    (r00, r01, r02, _), (r10, r11, r12, _), (r20, r21, r22, _) = X
     d00, d01, d02, d10, d11, d12, d20, d21, d22 = R_d
     # E = R·R_dᵀ; only its trace and skew part are needed.
     e01 = r00 * d10 + r01 * d11 + r02 * d12
@@ -279,36 +343,25 @@ def _rotation_error(R, R_d):
     sin_theta = math.sqrt(sx * sx + sy * sy + sz * sz)
     cos_theta = 0.5 * (trace - 1.0)
     if sin_theta < 1e-12:
-        return [sx, sy, sz]
+        return sx, sy, sz
     scale = math.atan2(sin_theta, cos_theta) / sin_theta
-    return [scale * sx, scale * sy, scale * sz]
-
-
-def _sym3_eigenvalues(A):
-    """The eigenvalues of a symmetric 3×3 matrix (nested lists; Smith
-    1961), largest first."""
-    (a00, a01, a02), (_, a11, a12), (_, _, a22) = A
-    p1 = a01 * a01 + a02 * a02 + a12 * a12
-    q = (a00 + a11 + a22) / 3.0
-    b00, b11, b22 = a00 - q, a11 - q, a22 - q
-    p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1
-    if p2 <= 1e-30 * q * q:
-        return q, q, q
-    p = math.sqrt(p2 / 6.0)
-    det_b = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02)
-             + a02 * (a01 * a12 - b11 * a02)) / p ** 3
-    phi = math.acos(min(1.0, max(-1.0, 0.5 * det_b))) / 3.0
-    largest = q + 2.0 * p * math.cos(phi)
-    smallest = q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
-    return largest, 3.0 * q - largest - smallest, smallest
+    return scale * sx, scale * sy, scale * sz
 
 
 _EYE6 = np.eye(6)
+_HALF6 = np.full(6, 0.5)
+# tcp_state = (p_WT, v_WT, ω_WT, R_WT row-major) gathered from
+# (X_WT = [R_WT | p_WT] flattened column by column, ẋ = (ω_WT, v_WT)).
+_TCP_ORDER = np.array([9, 10, 11, 15, 16, 17, 12, 13, 14,
+                       0, 3, 6, 1, 4, 7, 2, 5, 8])
+_KV = JacobianWrtVariable.kV
+_dposv = lapack.dposv
 
 
 def _spd_solve(A, B, what):
-    """A⁻¹B for symmetric positive definite A by LAPACK's dposv."""
-    _, X, info = lapack.dposv(A, B)
+    """A⁻¹B for symmetric positive definite A by LAPACK's dposv (≈ 1.5 µs;
+    numpy.linalg.solve costs several times more per call at this size)."""
+    _, X, info = _dposv(A, B)
     if info != 0:
         raise ValueError(f"{what} is not positive definite (LAPACK info "
                          f"{info}); the configuration is singular")
@@ -333,7 +386,7 @@ def effective_inertia(Lambda_inv, n, S=None) -> float:
     ``S`` (6×m, orthonormal columns orthogonal to (n, 0)) it is the Schur
     complement ϱ_S = [nᵀΛ⁻¹n − nᵀΛ⁻¹S (SᵀΛ⁻¹S)⁻¹ SᵀΛ⁻¹n]⁻¹, the inertia felt
     along n while the virtual constraints hold S (= Λ_nn when all five
-    other directions are held).
+    other directions are held). Task order (v; ω), as in the paper.
     """
     L_n = Lambda_inv[:, :3] @ n
     inverse = float(n @ L_n[:3])
@@ -343,26 +396,23 @@ def effective_inertia(Lambda_inv, n, S=None) -> float:
     return 1.0 / inverse
 
 
-def _constrained_inertia(Lambda, n, Q) -> float:
-    """ϱ_S of :func:`effective_inertia`, computed from Λ instead of Λ⁻¹:
-    by the block-inverse identity, ϱ_S = Λ_nn − Λ_nQ Λ_QQ⁻¹ Λ_Qn with Q the
-    directions left free (``_free_basis``); q = dim Q ≤ 2 in the usual
-    cases, which makes this the cheap form for the 1 kHz loop."""
-    L_n = Lambda[:, :3] @ n
-    rho = float(n @ L_n[:3])
-    q = Q.shape[1]
-    if q == 0:
-        return rho
-    b = Q.T @ L_n
-    C = Q.T @ (Lambda @ Q)
-    if q == 1:
-        return rho - b[0] * b[0] / C[0, 0]
-    if q == 2:
-        c00, c01, c11 = C[0, 0], C[0, 1], C[1, 1]
-        b0, b1 = b[0], b[1]
-        return rho - (c11 * b0 * b0 - 2 * c01 * b0 * b1 + c00 * b1 * b1) / (
+def _schur_inertia(G) -> float:
+    """ϱ_S of :func:`effective_inertia` from G = PᵀΛP (flattened column by
+    column; a list of floats), with
+    P = [(n, 0) | Q] and Q (q ≥ 1 columns) the directions left free
+    (``_free_basis``): by the block-inverse identity, ϱ_S = Λ_nn −
+    Λ_nQ Λ_QQ⁻¹ Λ_Qn. q ≤ 2 in the usual cases, in closed form for the
+    1 kHz loop."""
+    if len(G) == 4:
+        return G[0] - G[1] * G[2] / G[3]
+    if len(G) == 9:
+        b0, b1 = G[1], G[2]
+        c00, c01, c11 = G[4], G[5], G[8]
+        return G[0] - (c11 * b0 * b0 - 2 * c01 * b0 * b1 + c00 * b1 * b1) / (
             c00 * c11 - c01 * c01)
-    return rho - float(b @ np.linalg.solve(C, b))
+    m = math.isqrt(len(G))
+    G = np.array(G).reshape((m, m), order="F")
+    return float(G[0, 0] - G[0, 1:] @ np.linalg.solve(G[1:, 1:], G[1:, 0]))
 
 
 class ImpactAwareComplianceController(LeafSystem):
@@ -383,9 +433,9 @@ class ImpactAwareComplianceController(LeafSystem):
     n), ϱ kg (effective inertia used), fault (1 while the state input is
     not finite), saturated (1 when a torque hit its effort limit)), the same
     values one per port (``zeta``, ``zeta_dot``, ``d_star``, ``f_imp``,
-    ``rho``, ``fault``, ``saturated``), and ``tcp_state`` (9: p_WT m, v_WT
-    m/s, ω_WT rad/s). With several surfaces the diagnostics describe the
-    nearest one; with none, ζ is +inf.
+    ``rho``, ``fault``, ``saturated``), and ``tcp_state`` (18: p_WT m,
+    v_WT m/s, ω_WT rad/s, R_WT row-major). With several surfaces the
+    diagnostics describe the nearest one; with none, ζ is +inf.
 
     The law runs as a periodic discrete update (period T, 1 kHz by default)
     with its own plant context; the torque is held in discrete state like
@@ -412,31 +462,46 @@ class ImpactAwareComplianceController(LeafSystem):
         self._tcp = tcp_frame if tcp_frame is not None else GetTcpFrame(plant)
         self._world = plant.world_frame()
         self._effort = Fr3Limits.from_plant(plant).effort
+        self._neg_effort = -self._effort
+        self._effort_list = self._effort.tolist()
         self._held = _HeldDirections(params)
         self._use_constrained = (params.inertia == "constrained" or (
             params.inertia is None and self._held.any))
         self.inertia_model = "constrained" if self._use_constrained \
             else "paper"
-        self._free_by_normal = {}
+        self._inertia_basis = {}
         self._null_stiffness = params.null_space_stiffness
         self._null_damping = params.null_space_damping
+        # numpy multiplies by a constant array faster than by a Python float.
+        self._minus_null_damping = np.full(NUM_JOINTS, -self._null_damping)
         self._max_step = (None if params.torque_rate_limit is None
                           else params.torque_rate_limit * params.period)
+        self._needs_hold = self._held.any or self._null_stiffness > 0
+        self._surfaces = params.surfaces
+        # Right-hand sides [I | ẋ/2] of the Λ solve (Fortran order, as
+        # LAPACK takes it); column 6 is set per update.
+        self._rhs = np.asfortranarray(np.hstack([_EYE6, np.zeros((6, 1))]))
+        self._rhs_column = self._rhs[:, 6]  # a view
         self._zero3 = np.zeros(3)
 
         self._state = self.DeclareVectorInputPort("fr3.state", 2 * NUM_JOINTS)
-        self._tau = self.DeclareDiscreteState(NUM_JOINTS)
-        self._diag = self.DeclareDiscreteState(len(DIAGNOSTICS))
-        self._tcp_state = self.DeclareDiscreteState(9)
-        # The last valid q and its gravity torque (the fallback for a bad
-        # input), and the held pose (p_WT, R_WT row-major) and posture.
-        self._memory = self.DeclareDiscreteState(2 * NUM_JOINTS)
-        self._hold = self.DeclareDiscreteState(3 + 9 + NUM_JOINTS)
+        tau = self.DeclareDiscreteState(NUM_JOINTS)
+        diag = self.DeclareDiscreteState(len(DIAGNOSTICS))
+        tcp_state = self.DeclareDiscreteState(TCP_STATE_SIZE)
+        # τ_g(q) = −g(q) (Drake's generalized gravity force) at the last
+        # valid q, the fallback for a bad input; and the held pose (p_WT,
+        # R_WT row-major) and posture.
+        memory = self.DeclareDiscreteState(NUM_JOINTS)
+        hold = self.DeclareDiscreteState(3 + 9 + NUM_JOINTS)
         # State output ports are copied in C++: no Python per logged sample.
-        self.DeclareStateOutputPort("fr3.actuation", self._tau)
-        self.DeclareStateOutputPort("diagnostics", self._diag)
-        self.DeclareStateOutputPort("tcp_state", self._tcp_state)
-        ticket = {self.discrete_state_ticket(self._diag)}
+        self.DeclareStateOutputPort("fr3.actuation", tau)
+        self.DeclareStateOutputPort("diagnostics", diag)
+        self.DeclareStateOutputPort("tcp_state", tcp_state)
+        ticket = {self.discrete_state_ticket(diag)}
+        # The group indices as plain ints: pybind converts a
+        # DiscreteStateIndex argument through __index__, ≈ 1 µs per call.
+        self._tau, self._diag, self._tcp_state, self._memory, self._hold = (
+            int(i) for i in (tau, diag, tcp_state, memory, hold))
         for index, name in enumerate(DIAGNOSTICS):
             self.DeclareVectorOutputPort(
                 name, 1, lambda context, out, i=index: out.SetAtIndex(
@@ -476,19 +541,22 @@ class ImpactAwareComplianceController(LeafSystem):
 
     def _update(self, context, discrete_state):
         x = self._state.Eval(context)
-        tau_prev = context.get_discrete_state(self._tau).value()
-        if math.isfinite(x.sum()):
-            hold = context.get_discrete_state(self._hold).value()
+        # Read only the state groups this configuration uses (≈ 1 µs each).
+        tau_prev = (None if self._max_step is None
+                    else context.get_discrete_state(self._tau).value())
+        if math.isfinite(sum(x.tolist())):  # 3× cheaper than x.sum()
+            hold = (context.get_discrete_state(self._hold).value()
+                    if self._needs_hold else None)
             self._store(discrete_state, tau_prev,
                         *self._law(x[:NUM_JOINTS], x[NUM_JOINTS:], hold))
         else:
             self._store_fault(context, discrete_state, tau_prev, x)
 
-    def _store(self, discrete_state, tau_prev, tau, diag, tcp_state, q, g):
+    def _store(self, discrete_state, tau_prev, tau, diag, tcp_state, tau_g):
         discrete_state.set_value(self._tau, self._clip(tau, tau_prev, diag))
         discrete_state.set_value(self._diag, diag)
         discrete_state.set_value(self._tcp_state, tcp_state)
-        discrete_state.set_value(self._memory, np.concatenate([q, g]))
+        discrete_state.set_value(self._memory, tau_g)
 
     def _store_fault(self, context, discrete_state, tau_prev, x):
         """Bad (non-finite) state: gravity compensation at the last valid q
@@ -496,109 +564,135 @@ class ImpactAwareComplianceController(LeafSystem):
         recovers by itself once the input is valid again."""
         memory = context.get_discrete_state(self._memory).value()
         v = np.where(np.isfinite(x[NUM_JOINTS:]), x[NUM_JOINTS:], 0.0)
-        tau = memory[NUM_JOINTS:] - self._null_damping * v
+        tau = -memory - self._null_damping * v  # g(q) − D·v
         diag = [math.nan, math.nan, 0.0, 0.0, math.nan, 1.0, 0.0]
         discrete_state.set_value(self._tau, self._clip(tau, tau_prev, diag))
         discrete_state.set_value(self._diag, diag)
-        discrete_state.set_value(self._tcp_state, np.full(9, math.nan))
+        discrete_state.set_value(self._tcp_state,
+                                 np.full(TCP_STATE_SIZE, math.nan))
 
     # -- the law ------------------------------------------------------------
 
     def _law(self, q, v, hold):
-        """Eq. 3 at (q, v); returns (τ, diagnostics (list), TCP state (9),
-        q, g(q))."""
-        plant, ctx, tcp = self._plant, self._context, self._tcp
+        """Eq. 3 at (q, v); returns (τ (N·m, before clipping), diagnostics
+        (list), TCP state (18), τ_g(q) = −g(q)).
+
+        Task vectors here are in Drake's spatial order (ω; v), a row
+        permutation of the paper's (v; ω) that eq. 3 does not depend on:
+        Drake's Jacobian and bias accelerations are used as they come,
+        without reindexing copies."""
+        plant, ctx, tcp, world = (self._plant, self._context, self._tcp,
+                                  self._world)
         plant.SetPositions(ctx, q)
         M = plant.CalcMassMatrix(ctx)
-        J = plant.CalcJacobianSpatialVelocity(
-            ctx, JacobianWrtVariable.kV, tcp, self._zero3, self._world,
-            self._world)[_PAPER_ORDER]
-        X_WT = tcp.CalcPoseInWorld(ctx)
-        p_WT = X_WT.translation()
-        g = -plant.CalcGravityGeneralizedForces(ctx)
+        J = plant.CalcJacobianSpatialVelocity(ctx, _KV, tcp, self._zero3,
+                                              world, world)
+        X_WT = tcp.CalcPoseInWorld(ctx).GetAsMatrix34()  # [R_WT | p_WT]
+        tau_g = plant.CalcGravityGeneralizedForces(ctx)  # −g(q)
 
-        # LAPACK's Cholesky solves directly: numpy.linalg costs several
-        # times more per call at this size.
+        # np.dot is cheaper than the @ operator on arrays this small.
         M_inv_Jt = _spd_solve(M, J.T, "the mass matrix M")
-        Lambda_inv = J @ M_inv_Jt
-        Lambda = _spd_solve(Lambda_inv, _EYE6, "JM⁻¹Jᵀ")  # Λ (eq. 2)
-        J_bar = M_inv_Jt @ Lambda  # dynamically consistent inverse M⁻¹JᵀΛ
-        xdot = J @ v
+        Lambda_inv = np.dot(J, M_inv_Jt)
+        xdot = np.dot(J, v)
+        # Λ (eq. 2) and Λẋ/2 from one solve with right-hand sides [I | ẋ/2].
+        np.multiply(xdot, _HALF6, self._rhs_column)  # positional out: faster
+        solution = _spd_solve(Lambda_inv, self._rhs, "JM⁻¹Jᵀ")
+        Lambda = solution[:, :6]
 
-        # JᵀΛ(JM⁻¹C − J̇)q̇ − JᵀΓẋ̃ = JᵀΛ(JM⁻¹C − J̇)u, u = q̇ − M⁻¹JᵀΛẋ̃:
-        # only the null-space part of q̇ (Ju = 0) is left to compensate.
-        u = v - J_bar @ xdot
-        C_u4, Jdot_u4 = self._coriolis_products(v, u)
-        F = 0.25 * (J_bar.T @ C_u4 - Lambda @ Jdot_u4)
-        if self._held.any:  # −D·ẋ̃ − K·x̃
-            F += self._held.force(Lambda_inv, xdot, p_WT,
-                                  X_WT.rotation().matrix(), hold.tolist())
-        diag = list(_NO_SURFACE)
-        if self.params.surfaces:  # −diag(D_IMP, 0)·ẋ̃ (or a baseline)
-            F[:3] += self._surface_force(p_WT, xdot, Lambda_inv, Lambda,
-                                         diag)
+        # JᵀΛ(JM⁻¹C − J̇)q̇ − JᵀΓẋ̃ = JᵀΛ(JM⁻¹C − J̇)u, u = q̇ − J̄ẋ with
+        # J̄ = M⁻¹JᵀΛ: only the null-space part of q̇ (Ju = 0) is left to
+        # compensate. C(q, q̇)u and J̇u come from the bias terms at
+        # q̇ − h and h, h = J̄ẋ/2 (``_coriolis_products``).
+        h = np.dot(M_inv_Jt, solution[:, 6])
+        C_u, Jdot_u = self._coriolis_products(v - h, h)
 
-        # Null-space torque τ_null = Nᵀτ₀ with Nᵀ = I − JᵀΛJM⁻¹ = I − JᵀJ̄ᵀ.
-        tau_0 = -self._null_damping * v
+        # Null-space torque τ_null = Nᵀτ₀ with Nᵀ = I − JᵀΛJM⁻¹, folded
+        # in with the Coriolis term: JᵀΛ(JM⁻¹C − J̇)u + Nᵀτ₀ =
+        # τ₀ + JᵀΛ[(M⁻¹Jᵀ)ᵀ(Cu − τ₀) − J̇u].
+        tau_0 = v * self._minus_null_damping
         if self._null_stiffness > 0:
             tau_0 -= self._null_stiffness * (q - hold[12:])
-        tau = g + tau_0 + J.T @ (F - J_bar.T @ tau_0)
-        return tau, diag, np.concatenate([p_WT, xdot]), q, g
+        C_u -= tau_0
+        r = np.dot(C_u, M_inv_Jt)
+        r -= Jdot_u
+        F = np.dot(Lambda, r)
 
-    def _coriolis_products(self, v, u):
-        """4·C(q, v)·u and 4·J̇(q, v)·u from two bias evaluations.
+        diag = list(_NO_SURFACE)
+        held, surfaces = self._held.any, self._surfaces
+        if held or surfaces:
+            # −(D + diag(D_IMP, 0))·ẋ̃ − K·x̃, in floats (Drake order).
+            extra = (self._held.force(Lambda_inv.tolist(), xdot.tolist(),
+                                      X_WT.tolist(), hold.tolist())
+                     if held else [0.0] * 6)
+            if surfaces:
+                fx, fy, fz = self._surface_force(X_WT[:, 3], xdot[3:],
+                                                 Lambda_inv, Lambda, diag)
+                extra[3] += fx
+                extra[4] += fy
+                extra[5] += fz
+            F += extra
+        tau = np.dot(F, J)
+        tau += tau_0
+        tau -= tau_g
+        # One concatenation and one gather (3 µs less than four pieces).
+        tcp_state = np.concatenate((X_WT.ravel("F"), xdot))[_TCP_ORDER]
+        return tau, diag, tcp_state, tau_g
+
+    def _coriolis_products(self, v_minus_h, h):
+        """C(q, v)·u and J̇(q, v)·u (Drake's task order) for u = v − 2h, from
+        the two bias evaluations at v − h and h.
 
         Drake gives C(q, w)·w (``CalcBiasTerm``) and J̇(q, w)·w
         (``CalcBiasSpatialAcceleration``), both quadratic in w. With the
         Christoffel-symbol C, C(q, v)u is the symmetric bilinear form of the
-        bias, ¼[b(v+u) − b(v−u)]. J̇(q, v)u is the same polarisation plus an
-        antisymmetric part that only the rotation rows have, ½ ω_v × ω_u
+        bias, ¼[b(v+u) − b(v−u)] = b(v − h) − b(h), since v + u = 2(v − h),
+        v − u = 2h and b(2w) = 4b(w). J̇(q, v)u is the same polarisation plus
+        an antisymmetric part that only the rotation rows have, ½ ω_v × ω_u
         (for revolute joints J̇_ω(v)u − J̇_ω(u)v = ω_v × ω_u); it vanishes
         here because u = (I − J̄J)q̇ lies in the null space of J (ω_u = 0).
-        The translation rows (a Hessian of p_WT) are symmetric anyway. The
-        factor ¼ is left to the caller.
+        The translation rows (a Hessian of p_WT) are symmetric anyway.
         """
         plant, ctx, tcp, world = (self._plant, self._context, self._tcp,
                                   self._world)
-        plant.SetVelocities(ctx, v + u)
+        zero3 = self._zero3
+        plant.SetVelocities(ctx, v_minus_h)
         b1 = plant.CalcBiasTerm(ctx)
         A1 = plant.CalcBiasSpatialAcceleration(
-            ctx, JacobianWrtVariable.kV, tcp, self._zero3, world,
-            world).get_coeffs()
-        plant.SetVelocities(ctx, v - u)
-        b2 = plant.CalcBiasTerm(ctx)
-        A2 = plant.CalcBiasSpatialAcceleration(
-            ctx, JacobianWrtVariable.kV, tcp, self._zero3, world,
-            world).get_coeffs()
-        return b1 - b2, (A1 - A2)[_PAPER_ORDER]
+            ctx, _KV, tcp, zero3, world, world).get_coeffs()
+        plant.SetVelocities(ctx, h)
+        b1 -= plant.CalcBiasTerm(ctx)
+        A1 -= plant.CalcBiasSpatialAcceleration(
+            ctx, _KV, tcp, zero3, world, world).get_coeffs()
+        return b1, A1
 
-    def _surface_force(self, p_WT, xdot, Lambda_inv, Lambda, diag):
+    def _surface_force(self, p_WT, v_WT, Lambda_inv, Lambda, diag):
         """F_IMP = −D_IMP·ẋ = −d*·n nᵀẋ (eq. 13), or the baseline's force,
-        summed over the surfaces; fills the diagnostics of the nearest."""
+        summed over the surfaces (3 floats, N, world frame); fills the
+        diagnostics of the nearest."""
         params = self.params
-        total = np.zeros(3)
+        method = params.method
+        fx = fy = fz = 0.0
         for surface in params.surfaces:
-            zeta, zeta_dot, n = surface.evaluate(p_WT, xdot[:3])
+            zeta, zeta_dot, n = surface.evaluate(p_WT, v_WT)
             d_star = f = 0.0
             rho = self._effective_inertia(Lambda_inv, Lambda, n)
-            if params.method == "potential_field":
+            if method == "potential_field":
                 f = self._potential_field(zeta)
-            elif params.method != "free":
-                if params.method == "state_dependent":
+            elif method != "free":
+                if method == "state_dependent":
                     d_star = damping.closed_loop_damping(
                         zeta, zeta_dot, rho, params.p_ths, params.v_ths,
                         params.profile, eps=params.eps, d_max=params.d_max)
                 elif zeta <= params.p_ths and zeta_dot < params.v_ths:
                     d_star = params.constant_damping
                 f = -d_star * zeta_dot
-            total += f * n
-            if zeta < diag[_DIAG["zeta"]]:
-                diag[_DIAG["zeta"]] = zeta
-                diag[_DIAG["zeta_dot"]] = zeta_dot
-                diag[_DIAG["d_star"]] = d_star
-                diag[_DIAG["f_imp"]] = f
-                diag[_DIAG["rho"]] = rho
-        return total
+            nx, ny, nz = n.tolist()
+            fx += f * nx
+            fy += f * ny
+            fz += f * nz
+            if zeta < diag[_SURFACE_DIAG.start]:  # the nearest surface
+                diag[_SURFACE_DIAG] = zeta, zeta_dot, d_star, f, rho
+        return fx, fy, fz
 
     def _potential_field(self, zeta):
         """Khatib's FIRAS repulsion η(1/ζ − 1/p_ths)/ζ², capped (N)."""
@@ -610,21 +704,35 @@ class ImpactAwareComplianceController(LeafSystem):
         return min(f, params.potential_force_max)
 
     def _effective_inertia(self, Lambda_inv, Lambda, n):
-        if not self._use_constrained:
-            return effective_inertia(Lambda_inv, n)  # eq. 11
+        """ϱ (kg) along n for Λ⁻¹ and Λ in Drake's task order: eq. 11, or
+        the constrained ϱ_S (``_schur_inertia``). Both need G = PᵀΛ⁽⁻¹⁾P
+        for P = (0, n) or [(0, n) | Q], cached per normal as the matrix
+        W = Pᵀ ⊗ Pᵀ with vec(G) = W·vec(Λ⁽⁻¹⁾): one product per update."""
         key = n.tobytes()
-        Q = self._free_by_normal.get(key)
-        if Q is None:
-            Q = _free_basis(self._held.S, n)
-            self._free_by_normal[key] = Q
-        return _constrained_inertia(Lambda, n, Q)
+        W = self._inertia_basis.get(key)
+        if W is None:
+            n6 = np.concatenate([np.zeros(3), n])  # (0, n): Drake's order
+            Q = (_free_basis(self._held.S, n)[_PAPER_ORDER]
+                 if self._use_constrained else np.zeros((6, 0)))
+            # P = (0, n) alone (a vector: G is then a scalar) or [(0, n) | Q].
+            P = np.column_stack([n6, Q]) if Q.shape[1] else n6
+            W = self._inertia_basis[key] = np.kron(P.T, P.T)
+        if not self._use_constrained:  # eq. 11; Λ⁻¹ is C-ordered
+            return 1.0 / float(np.dot(W, Lambda_inv.ravel()))
+        # Λ is a Fortran-ordered view: column-major vec without a copy.
+        G = np.dot(W, Lambda.ravel("F"))
+        return float(G) if W.ndim == 1 else _schur_inertia(G.tolist())
 
     def _clip(self, tau, tau_prev, diag):
         """Rate limit (if any), then the effort limits; flags saturation."""
         if self._max_step is not None and tau_prev is not None:
             tau = np.minimum(np.maximum(tau, tau_prev - self._max_step),
                              tau_prev + self._max_step)
-        if (np.abs(tau) > self._effort).any():
-            diag[_DIAG["saturated"]] = 1.0
-            return np.minimum(np.maximum(tau, -self._effort), self._effort)
+        # |τ_i| > limit_i in one pass over floats: cheaper than numpy's
+        # abs/compare/any on 7 values.
+        for t, limit in zip(tau.tolist(), self._effort_list):
+            if t > limit or t < -limit:
+                diag[_DIAG["saturated"]] = 1.0
+                return np.minimum(np.maximum(tau, self._neg_effort),
+                                  self._effort)
         return tau
