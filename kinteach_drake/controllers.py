@@ -78,6 +78,19 @@ class ImpactAwareParams:
         torque_rate_limit: |Δτ|/T bound on the commanded torque, N·m/s
             (None: no limit; the FR3 allows 1000 N·m/s).
         period: control period T, s (1 kHz like the FR3's loop).
+        normal_decoupling: beyond the paper, for ``state_dependent``: make
+            the normal channel the exact 1-D system of the damping analysis
+            (η ξ̈ = −d ξ̇ with η = ϱ of eq. 11). While the TCP approaches
+            within p_ths, the modelled accelerations along n that the rest
+            of eq. 3, the Coriolis coupling Γẋ, the virtual constraints and
+            the joint damping of the model produce are cancelled where they
+            push toward the surface (never where they push away: the term
+            only adds force along +n), blended in by a smooth step over the
+            first tenth of the region and by the approach speed up to
+            |v_ths|. Without it, a
+            persistent push of a few tenths of a newton along −n — which
+            lateral motion with free translation readily produces — raises
+            the touch-down speed to several |v_ths| (see the README).
     """
 
     method: str = "state_dependent"
@@ -98,6 +111,7 @@ class ImpactAwareParams:
     null_space_stiffness: float = 0.0
     torque_rate_limit: float | None = None
     period: float = 0.001
+    normal_decoupling: bool = False
 
     def validated(self) -> "ImpactAwareParams":
         """Checks every field; returns a copy with the profile resolved and
@@ -163,6 +177,13 @@ class ImpactAwareParams:
             raise ValueError(
                 f"inertia: must be one of {INERTIA_MODELS} or None, got "
                 f"{self.inertia!r}")
+        if not isinstance(self.normal_decoupling, bool):
+            raise ValueError("normal_decoupling: must be True or False")
+        if self.normal_decoupling and self.inertia == "constrained":
+            raise ValueError(
+                "inertia: with normal_decoupling the normal channel is "
+                "decoupled explicitly and ϱ is eq. 11's; use inertia="
+                "'paper' or None")
         return dataclasses.replace(
             self, profile=profile, surfaces=surfaces,
             translational_stiffness=tuple(float(k) for k in stiffness))
@@ -465,8 +486,21 @@ class ImpactAwareComplianceController(LeafSystem):
         self._neg_effort = -self._effort
         self._effort_list = self._effort.tolist()
         self._held = _HeldDirections(params)
-        self._use_constrained = (params.inertia == "constrained" or (
-            params.inertia is None and self._held.any))
+        self._decouple = (params.normal_decoupling
+                          and params.method == "state_dependent")
+        self._use_constrained = not params.normal_decoupling and (
+            params.inertia == "constrained" or (
+                params.inertia is None and self._held.any))
+        # The model's joint viscous damping (N·m·s/rad), which the normal
+        # decoupling accounts for.
+        self._joint_damping = np.zeros(NUM_JOINTS)
+        for index in plant.GetJointIndices():
+            joint = plant.get_joint(index)
+            if joint.num_velocities() > 0:
+                self._joint_damping[joint.velocity_start():
+                                    joint.velocity_start()
+                                    + joint.num_velocities()] = \
+                    joint.default_damping_vector()
         self.inertia_model = "constrained" if self._use_constrained \
             else "paper"
         self._inertia_basis = {}
@@ -625,8 +659,14 @@ class ImpactAwareComplianceController(LeafSystem):
                                       X_WT.tolist(), hold.tolist())
                      if held else [0.0] * 6)
             if surfaces:
+                unforced = None
+                if self._decouple:
+                    F_base = F + extra
+                    unforced = (lambda: self._unforced_acceleration(
+                        F_base, M_inv_Jt, Lambda_inv, v, tau_0))
                 fx, fy, fz = self._surface_force(X_WT[:, 3], xdot[3:],
-                                                 Lambda_inv, Lambda, diag)
+                                                 Lambda_inv, Lambda, diag,
+                                                 unforced)
                 extra[3] += fx
                 extra[4] += fy
                 extra[5] += fz
@@ -637,6 +677,21 @@ class ImpactAwareComplianceController(LeafSystem):
         # One concatenation and one gather (3 µs less than four pieces).
         tcp_state = np.concatenate((X_WT.ravel("F"), xdot))[_TCP_ORDER]
         return tau, diag, tcp_state, tau_g
+
+    def _unforced_acceleration(self, F_base, M_inv_Jt, Lambda_inv, v, tau_0):
+        """The TCP's linear acceleration (m/s², world) that the commanded
+        torque without the surface forces would give on the model:
+        ẍ = J M⁻¹(JᵀF + τ₀ − C(q, q̇)q̇ − D_j q̇) + J̇q̇, with F the task force
+        of eq. 3 without D_IMP (Drake order), D_j the joint damping (the
+        gravity compensation cancels gravity)."""
+        plant, ctx = self._plant, self._context
+        plant.SetVelocities(ctx, v)
+        joint_force = tau_0 - plant.CalcBiasTerm(ctx) - self._joint_damping * v
+        a = np.dot(Lambda_inv, F_base) + np.dot(joint_force, M_inv_Jt)
+        a += plant.CalcBiasSpatialAcceleration(
+            ctx, _KV, self._tcp, self._zero3, self._world,
+            self._world).get_coeffs()
+        return a[3:]
 
     def _coriolis_products(self, v_minus_h, h):
         """C(q, v)·u and J̇(q, v)·u (Drake's task order) for u = v − 2h, from
@@ -665,13 +720,16 @@ class ImpactAwareComplianceController(LeafSystem):
             ctx, _KV, tcp, zero3, world, world).get_coeffs()
         return b1, A1
 
-    def _surface_force(self, p_WT, v_WT, Lambda_inv, Lambda, diag):
+    def _surface_force(self, p_WT, v_WT, Lambda_inv, Lambda, diag,
+                       unforced=None):
         """F_IMP = −D_IMP·ẋ = −d*·n nᵀẋ (eq. 13), or the baseline's force,
         summed over the surfaces (3 floats, N, world frame); fills the
-        diagnostics of the nearest."""
+        diagnostics of the nearest. ``unforced()`` (normal decoupling)
+        gives the task acceleration without the surface forces."""
         params = self.params
         method = params.method
         fx = fy = fz = 0.0
+        acceleration = None
         for surface in params.surfaces:
             zeta, zeta_dot, n = surface.evaluate(p_WT, v_WT)
             d_star = f = 0.0
@@ -686,6 +744,21 @@ class ImpactAwareComplianceController(LeafSystem):
                 elif zeta <= params.p_ths and zeta_dot < params.v_ths:
                     d_star = params.constant_damping
                 f = -d_star * zeta_dot
+                if unforced is not None and zeta <= params.p_ths and \
+                        zeta_dot < 0.0:
+                    # Normal decoupling: cancel what else accelerates the
+                    # TCP toward the surface, so that ϱ ζ̈ = −d*ζ̇ (the 1-D
+                    # analysis). Blended in over the first tenth of the
+                    # region (a smooth step, no force jump at the entry)
+                    # and by the approach speed up to |v_ths|.
+                    y = min(10.0 * (params.p_ths - zeta) / params.p_ths, 1.0)
+                    blend = y * y * (3.0 - 2.0 * y) * min(
+                        1.0, zeta_dot / params.v_ths)
+                    if acceleration is None:
+                        acceleration = unforced()
+                    zeta_ddot = float(np.dot(acceleration, n))
+                    if zeta_ddot < 0.0 and blend > 0.0:
+                        f -= blend * rho * zeta_ddot
             nx, ny, nz = n.tolist()
             fx += f * nx
             fy += f * ny

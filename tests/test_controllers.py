@@ -4,6 +4,7 @@ finite differences of M, J̇ from finite differences of J, gravity from the
 gradient of the potential energy), a joint-space KKT solve for ϱ_S, and
 closed-loop simulations of the full arm."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -380,3 +381,110 @@ def test_closed_loop_touch_down_at_about_v_ths(start, v0, profile):
     # within the same 3·|v_ths| band, and braking is monotone.
     entered = np.flatnonzero(zeta <= 0.2)[0]
     assert np.all(np.diff(zeta_dot[entered:hit[0]]) > -1e-3)
+
+
+# -- normal decoupling (beyond the paper) ----------------------------------
+
+
+def test_unforced_acceleration_equals_forward_dynamics(plant, q_start):
+    """What the decoupling cancels: the TCP acceleration the law's torque
+    without the surface term gives, against Drake's forward dynamics of a
+    continuous plant (joint damping included)."""
+    rng = np.random.default_rng(7)
+    q = q_start + 0.1 * rng.standard_normal(7)
+    v = 0.5 * rng.standard_normal(7)
+    params = ImpactAwareParams(translational_stiffness=(300.0, 0.0, 0.0),
+                               rotational_stiffness=10.0,
+                               null_space_stiffness=2.0)
+    controller = ImpactAwareComplianceController(plant, params)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    X_hold = models.GetTcpFrame(plant).CalcPoseInWorld(context)
+    X_hold = RigidTransform(X_hold.rotation().multiply(
+        RotationMatrix.MakeZRotation(0.05)), X_hold.translation() + 0.01)
+    tau, _, _ = evaluate(controller, np.concatenate([q, v]), X_hold, q_start)
+    assert np.all(np.abs(tau) < controller._effort)  # not clipped
+    # The decoupled law, on a plane it approaches, computes the same
+    # unforced acceleration; capture it.
+    captured = {}
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    p = models.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
+    J = kinematics.tcp_jacobian(plant, context)
+    normal = -J[:3] @ v / np.linalg.norm(J[:3] @ v)  # moving toward it
+    probe = ImpactAwareComplianceController(plant, dataclasses.replace(
+        params, normal_decoupling=True,
+        surfaces=(Hyperplane(normal, p - 0.05 * normal),), p_ths=0.1))
+    original = probe._unforced_acceleration
+
+    def capture(*args):
+        captured["a"] = original(*args)
+        return captured["a"]
+
+    probe._unforced_acceleration = capture
+    evaluate(probe, np.concatenate([q, v]), X_hold, q_start)
+    assert "a" in captured
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    plant.SetVelocities(context, v)
+    plant.get_actuation_input_port().FixValue(context, tau)
+    qdd = plant.EvalTimeDerivatives(context).get_vector().CopyToVector()[7:]
+    J = kinematics.tcp_jacobian(plant, context)
+    W = plant.world_frame()
+    bias = plant.CalcBiasSpatialAcceleration(
+        context, JacobianWrtVariable.kV, models.GetTcpFrame(plant),
+        np.zeros(3), W, W).translational()
+    np.testing.assert_allclose(captured["a"], J[:3] @ qdd + bias,
+                               rtol=1e-8, atol=1e-9)
+
+
+def test_decoupled_law_is_unilateral_and_inactive_away(plant, q_start):
+    rng = np.random.default_rng(3)
+    context = plant.CreateDefaultContext()
+    for trial in range(30):
+        q = q_start + 0.1 * rng.standard_normal(7)
+        v = 0.6 * rng.standard_normal(7)
+        plant.SetPositions(context, q)
+        p = models.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
+        offset = rng.uniform(-0.02, 0.3)
+        plane = Hyperplane([0.0, 0.0, 1.0], p - [0.0, 0.0, offset])
+        controller = ImpactAwareComplianceController(plant, ImpactAwareParams(
+            surfaces=(plane,), p_ths=0.2, normal_decoupling=True))
+        _, diag, _ = evaluate(controller, np.concatenate([q, v]))
+        assert diag["f_imp"] >= 0.0  # only ever pushes away from it
+        if diag["zeta"] > 0.2 or diag["zeta_dot"] >= 0.0:
+            assert diag["f_imp"] == 0.0
+        assert controller.inertia_model == "paper"
+
+
+def test_decoupled_law_follows_the_1d_analysis_with_sideways_motion():
+    """An approach 50° off the normal with translation free: the paper's
+    law touches down at several |v_ths| (the sideways motion pushes along
+    −n), the decoupled one near |v_ths| as the 1-D analysis predicts."""
+    normal = np.array([0.0, 0.0, 1.0])
+    direction = np.array([np.sin(np.radians(50)), 0.0,
+                          -np.cos(np.radians(50))])
+    results = {}
+    for decoupled in (False, True):
+        params = ImpactAwareParams(
+            surfaces=(Hyperplane(normal, [0.0, 0.0, 0.2]),), p_ths=0.15,
+            profile="h5", normal_decoupling=decoupled,
+            torque_rate_limit=1000.0)
+        teaching = scenarios.MakeTeachingDiagram(params=params)
+        q0 = kinematics.solve_tcp_pose(teaching.plant, [0.40, 0.0, 0.35])
+        v = kinematics.joint_velocity_for_tcp_velocity(teaching.plant, q0,
+                                                       0.6 * direction)
+        simulator = Simulator(teaching.diagram)
+        context = simulator.get_mutable_context()
+        teaching.SetInitialState(context, q0, v)
+        simulator.Initialize()
+        sink = teaching.loggers["diagnostics"]
+        while context.get_time() < 6.0:
+            simulator.AdvanceTo(context.get_time() + 0.5)
+            if np.any(sink.FindLog(context).data()[0] <= 1e-3):
+                break
+        zeta, zeta_dot = (sink.FindLog(context).data()[i] for i in (0, 1))
+        hit = np.flatnonzero(zeta <= 1e-3)
+        results[decoupled] = abs(zeta_dot[hit[0]]) if hit.size else 0.0
+    assert results[True] <= 1.5 * 0.002
+    assert results[False] > results[True]

@@ -15,13 +15,20 @@ Each seeded trial draws
   * a smooth profile h2–h5 and p_ths ∈ {0.05, 0.10, 0.15, 0.20, 0.25} m;
   * for the "pushing" campaign, a constant operator force of 0–30 N
     toward the surface (along −n) applied from the start.
-There is no operator force otherwise. The state-dependent law (constrained
-inertia, orientation held, translation free, v_ths = −0.002 m/s,
-torque-rate limit 1000 N·m/s) and the baselines free motion and constant
-damping (d = 60 N·s/m) run on the same trials. A trial is *safe* when the
-TCP reaches ζ = 1 mm at no more than 3·|v_ths|, or never reaches it; a trial
-whose commanded torque hit an effort limit is *torque-limited* (the
-braking it needed was beyond the FR3) and is counted separately.
+There is no operator force otherwise. The state-dependent law as in the
+paper (eq. 3, constrained inertia, orientation held, translation free,
+v_ths = −0.002 m/s, torque-rate limit 1000 N·m/s), the same law with normal
+decoupling (``ImpactAwareParams.normal_decoupling``), and the baselines free
+motion and constant damping (d = 60 N·s/m) run on the same trials. A trial
+is *safe* when the TCP reaches ζ = 1 mm at no more than 3·|v_ths|, or never
+reaches it. A trial whose commanded torque hit an effort limit, or whose
+arm came within 1 mrad of a joint limit before touch-down, is *limited*
+(the braking it needed was beyond the FR3, or a joint stop cut the motion)
+and is counted separately, never dropped. For the state-dependent laws
+each trial also carries the 1-D analysis' prediction of its touch-down
+speed (eq. 10 integrated from the entry with the inertia the law saw): at
+ζ = 1 mm the law has not finished braking, and for h2 (and h3) with a short
+region and a fast approach the prediction itself exceeds 3·|v_ths|.
 """
 
 from __future__ import annotations
@@ -44,7 +51,15 @@ V_THS = -0.002
 TOUCH = 1e-3  # m
 SAFE_FACTOR = 3.0
 MAX_TIME = 8.0  # s simulated per trial
-BASELINES = (("free", None), ("constant", 60.0))
+# label -> (controller method, constant d (N·s/m), normal decoupling)
+LAWS = {
+    "state_dependent": ("state_dependent", None, False),
+    "state_dependent_decoupled": ("state_dependent", None, True),
+    "free": ("free", None, False),
+    "constant": ("constant", 60.0, False),
+}
+OURS = ("state_dependent", "state_dependent_decoupled")
+JOINT_LIMIT_MARGIN = 1e-3  # rad: closer than this counts as at the limit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,16 +111,18 @@ def draw_trial(rng: np.random.Generator, index: int, *, push_max: float = 0.0
                  push=float(rng.uniform(0.0, push_max)) if push_max else 0.0)
 
 
-def _params(trial: Trial, method: str, d: float | None):
+def _params(trial: Trial, law: str):
     from kinteach_drake.controllers import ImpactAwareParams
     from kinteach_drake.surfaces import Hyperplane
 
+    method, d, decoupled = LAWS[law]
     n = np.array(trial.normal)
     plane = Hyperplane(n, np.array(trial.start) - trial.p_ths * n)
     return ImpactAwareParams(method=method, profile=trial.profile,
                              surfaces=(plane,), p_ths=trial.p_ths,
                              v_ths=V_THS, constant_damping=d or 0.0,
-                             torque_rate_limit=1000.0)
+                             torque_rate_limit=1000.0,
+                             normal_decoupling=decoupled)
 
 
 def initial_state(plant, trial: Trial, *, seeds: int = 6):
@@ -143,15 +160,16 @@ def initial_state(plant, trial: Trial, *, seeds: int = 6):
     return q, v * scale, trial.speed * scale
 
 
-def run_trial(trial: Trial, method: str, d: float | None) -> dict:
-    """Simulates one trial with one law; returns its metrics."""
+def run_trial(trial: Trial, law: str) -> dict:
+    """Simulates one trial with one law (a key of LAWS); returns its
+    metrics."""
     from pydrake.systems.analysis import Simulator
 
     from kinteach_drake import scenarios
 
     push = np.array(trial.normal) * -trial.push
     teaching = scenarios.MakeTeachingDiagram(
-        params=_params(trial, method, d),
+        params=_params(trial, law),
         hand_force=(lambda t: push) if trial.push else None)
     start = initial_state(teaching.plant, trial)
     if start is None:
@@ -178,9 +196,14 @@ def run_trial(trial: Trial, method: str, d: float | None) -> dict:
     zeta, zeta_dot = logs["zeta"][1], logs["zeta_dot"][1]
     t_tau, tau = logs["torque"]
     from kinteach_drake.models import GetFr3Limits
-    effort = GetFr3Limits().effort
+    limits = GetFr3Limits()
+    effort = limits.effort
     touchdown = (float(abs(zeta_dot[touched_at])) if touched_at is not None
                  else None)
+    end = len(zeta) if touched_at is None else touched_at + 1
+    q_log = logs["state"][1][:end, :7]
+    margin = float(np.min(np.minimum(q_log - limits.position_lower,
+                                     limits.position_upper - q_log)))
     return {
         "reachable": True,
         "approach_speed": speed,
@@ -190,13 +213,48 @@ def run_trial(trial: Trial, method: str, d: float | None) -> dict:
         "peak_torque_rate": float(np.max(np.abs(np.diff(tau, axis=0)))
                                   / float(np.min(np.diff(t_tau)))),
         "saturated": bool(np.any(logs["saturated"][1] > 0)),
+        "joint_limit_margin": margin,
+        "joint_limited": margin < JOINT_LIMIT_MARGIN,
         "safe": touchdown is None or touchdown <= SAFE_FACTOR * abs(V_THS),
+        "touchdown_speed_1d": (predicted_touchdown_speed(
+            trial, speed, float(logs["rho"][1][0]))
+            if law in OURS else None),
     }
 
 
+def predicted_touchdown_speed(trial: Trial, approach_speed: float,
+                              rho: float) -> float:
+    """The 1-D analysis' touch-down speed (m/s, at ζ = 1 mm) for the
+    trial's profile, p_ths and normal approach speed, with the inertia ρ
+    (kg) the law saw at the entry: ρ ζ̈ = −d*(ζ, ζ̇) ζ̇ integrated with
+    solve_ivp (d_max of the controller's defaults)."""
+    from scipy.integrate import solve_ivp
+
+    from kinteach_drake import damping
+    from kinteach_drake.controllers import ImpactAwareParams
+
+    profile = damping.PROFILES[trial.profile]
+    d_max = ImpactAwareParams().d_max
+    speed_n = approach_speed * float(-np.dot(trial.normal, trial.direction))
+
+    def rhs(t, y):
+        d = damping.closed_loop_damping(y[0], y[1], rho, trial.p_ths, V_THS,
+                                        profile, d_max=d_max)
+        return [y[1], -d * y[1] / rho]
+
+    def touch(t, y):
+        return y[0] - TOUCH
+    touch.terminal = True
+    solution = solve_ivp(rhs, [0.0, 100.0], [trial.p_ths, -speed_n],
+                         events=touch, rtol=1e-8, atol=1e-11,
+                         max_step=1e-3)
+    return float(abs(solution.y_events[0][0][1])) if solution.t_events[0] \
+        .size else 0.0
+
+
 def _run_job(job):
-    trial, method, d = job
-    return trial, method, run_trial(trial, method, d)
+    trial, law = job
+    return trial, law, run_trial(trial, law)
 
 
 def run_safety(out_dir, *, n: int = 1000, seed: int = 0, jobs: int = 1,
@@ -221,8 +279,7 @@ def run_safety(out_dir, *, n: int = 1000, seed: int = 0, jobs: int = 1,
         trial = draw_trial(rng, len(trials), push_max=push_max)
         if initial_state(plant, trial) is not None:
             trials.append(trial)
-    laws = [("state_dependent", None)] + list(BASELINES)
-    work = [(trial, method, d) for trial in trials for method, d in laws]
+    work = [(trial, law) for trial in trials for law in LAWS]
     rows = []
     started = time.perf_counter()
     if jobs == 1:
@@ -253,41 +310,56 @@ def run_safety(out_dir, *, n: int = 1000, seed: int = 0, jobs: int = 1,
 
 def summarize(rows) -> dict:
     """Safe fractions per law (and per profile for the state-dependent
-    law), torque-limited trials counted separately, and the worst case."""
+    laws); trials that hit an effort or a joint limit before touch-down
+    ("limited": the braking they needed was beyond the FR3, or a joint
+    stop cut the motion) are counted separately; and the worst case."""
     out = {}
-    for method in ("state_dependent", "free", "constant"):
-        mine = [r for r in rows if r["method"] == method and r["reachable"]]
+    for law in LAWS:
+        mine = [r for r in rows if r["method"] == law and r["reachable"]]
         groups = {p: [r for r in mine if r["trial"]["profile"] == p]
-                  for p in PROFILES} if method == "state_dependent" else \
-            {"all": mine}
-        out[method] = {}
+                  for p in PROFILES} if law in OURS else {"all": mine}
+        out[law] = {}
         for name, group in groups.items():
-            within = [r for r in group if not r["saturated"]]
-            touched = [r["touchdown_speed"] for r in group
+            limited = [r for r in group if _limited(r)]
+            within = [r for r in group if not _limited(r)]
+            touched = [r["touchdown_speed"] for r in within
                        if r["touchdown_speed"] is not None]
-            gaps = [r["zeta_min"] for r in group
+            gaps = [r["zeta_min"] for r in within
                     if r["touchdown_speed"] is None]
-            out[method][name] = {
+            out[law][name] = {
                 "trials": len(group),
+                "within_limits": len(within),
+                "safe_fraction": _fraction(within),
                 "touched": len(touched),
                 "touchdown_speed_median": (float(np.median(touched))
                                            if touched else None),
                 "touchdown_speed_max": max(touched) if touched else None,
                 "stop_gap_median": (float(np.median(gaps)) if gaps
                                     else None),
-                "safe_fraction": _fraction(group),
-                "within_torque_limits": len(within),
-                "safe_fraction_within_torque_limits": _fraction(within),
-                "torque_limited": len(group) - len(within),
-                "torque_limited_safe_fraction": _fraction(
-                    [r for r in group if r["saturated"]]),
+                "safe_fraction_all_trials": _fraction(group),
+                "torque_limited": sum(r["saturated"] for r in group),
+                "joint_limited": sum(r["joint_limited"] for r in group),
+                "limited_safe_fraction": _fraction(limited),
             }
-    ours = [r for r in rows if r["method"] == "state_dependent"
-            and r["reachable"] and r["touchdown_speed"] is not None]
-    if ours:
-        worst = max(ours, key=lambda r: r["touchdown_speed"])
-        out["worst_case"] = worst
+            if law in OURS:
+                theory_safe = [r for r in within if r["touchdown_speed_1d"]
+                               <= SAFE_FACTOR * abs(V_THS)]
+                out[law][name].update({
+                    "predicted_unsafe_by_1d_analysis":
+                        len(within) - len(theory_safe),
+                    "safe_fraction_where_1d_predicts_safe":
+                        _fraction(theory_safe)})
+    for law in OURS:
+        mine = [r for r in rows if r["method"] == law and r["reachable"]
+                and not _limited(r) and r["touchdown_speed"] is not None]
+        if mine:
+            out[f"worst_case_{law}"] = max(
+                mine, key=lambda r: r["touchdown_speed"])
     return out
+
+
+def _limited(row):
+    return row["saturated"] or row["joint_limited"]
 
 
 def _fraction(group):
@@ -303,7 +375,9 @@ def plot_touchdown(rows, path):
     fig, ax = plt.subplots(figsize=(7, 4.5))
     styles = {"free": ("tab:red", "free motion"),
               "constant": ("tab:orange", "constant d = 60"),
-              "state_dependent": ("tab:blue", "state-dependent (h2–h5)")}
+              "state_dependent": ("tab:blue", "state-dependent (h2–h5)"),
+              "state_dependent_decoupled": (
+                  "tab:green", "state-dependent, normal decoupling")}
     for method, (color, label) in styles.items():
         mine = [r for r in rows if r["method"] == method and r["reachable"]]
         touched = [r for r in mine if r["touchdown_speed"] is not None]
@@ -311,7 +385,7 @@ def plot_touchdown(rows, path):
                    [r["touchdown_speed"] for r in touched], s=8, c=color,
                    label=f"{label} ({len(touched)}/{len(mine)} touched)",
                    alpha=0.6)
-        limited = [r for r in touched if r["saturated"]]
+        limited = [r for r in touched if _limited(r)]
         ax.scatter([r["approach_speed"] for r in limited],
                    [r["touchdown_speed"] for r in limited], s=30,
                    facecolors="none", edgecolors="k", lw=0.6)
@@ -320,7 +394,7 @@ def plot_touchdown(rows, path):
     ax.set_yscale("log")
     ax.set_xlabel("approach speed at region entry (m/s)")
     ax.set_ylabel("touch-down speed |ζ̇| at ζ = 1 mm (m/s)")
-    ax.set_title("Safe-stop campaign (circled: torque-limited)")
+    ax.set_title("Safe-stop campaign (circled: effort- or joint-limited)")
     ax.legend(fontsize=8)
     fig.tight_layout()
     save_figure(fig, path)
@@ -335,6 +409,7 @@ def plot_push(rows, path):
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for method, color in (("state_dependent", "tab:blue"),
+                          ("state_dependent_decoupled", "tab:green"),
                           ("constant", "tab:orange"), ("free", "tab:red")):
         touched = [r for r in rows if r["method"] == method
                    and r["reachable"] and r["touchdown_speed"] is not None]
@@ -375,12 +450,13 @@ def run(args) -> int:
 
     summary = run_safety(out, n=args.n, seed=args.seed, jobs=args.jobs,
                          push_max=args.push, progress=progress)
-    for profile, row in summary["state_dependent"].items():
-        print(f"state-dependent {profile}: safe "
-              f"{row['safe_fraction_within_torque_limits']} within torque "
-              f"limits ({row['within_torque_limits']} trials), "
-              f"{row['torque_limited']} torque-limited")
-    for method in ("free", "constant"):
-        print(f"{method}: safe {summary[method]['all']['safe_fraction']}")
+    for law in OURS:
+        for profile, row in summary[law].items():
+            print(f"{law} {profile}: safe {row['safe_fraction']} of "
+                  f"{row['within_limits']} trials within the limits; "
+                  f"{row['torque_limited']} effort-, {row['joint_limited']} "
+                  "joint-limited")
+    for law in ("free", "constant"):
+        print(f"{law}: safe {summary[law]['all']['safe_fraction']}")
     print(f"wrote {out}/summary.json, trials.json, touchdown.png")
     return 0
