@@ -379,6 +379,24 @@ _KV = JacobianWrtVariable.kV
 _dposv = lapack.dposv
 
 
+# Near a kinematic singularity JM⁻¹Jᵀ loses rank and Λ = (JM⁻¹Jᵀ)⁻¹ grows
+# without bound. When a Cholesky pivot of JM⁻¹Jᵀ falls below √μ (or the
+# factorization fails), Λ is computed as (JM⁻¹Jᵀ + μI)⁻¹ instead: a damped
+# inverse that caps the task inertia at about 1/μ = 1e4 kg (kg·m²). Away
+# from singularities the FR3's pivots are ≥ 0.1, so the law is unchanged.
+TASK_INERTIA_DAMPING = 1e-4
+
+
+def _task_inertia_solve(Lambda_inv, rhs):
+    """Λ·rhs with Λ = (JM⁻¹Jᵀ)⁻¹, damped near singularities; returns
+    (solution, damped)."""
+    factor, X, info = _dposv(Lambda_inv, rhs)
+    if info == 0 and factor.diagonal().min() ** 2 >= TASK_INERTIA_DAMPING:
+        return X, False
+    damped = Lambda_inv + TASK_INERTIA_DAMPING * _EYE6
+    return _spd_solve(damped, rhs, "JM⁻¹Jᵀ + μI"), True
+
+
 def _spd_solve(A, B, what):
     """A⁻¹B for symmetric positive definite A by LAPACK's dposv (≈ 1.5 µs;
     numpy.linalg.solve costs several times more per call at this size)."""
@@ -448,7 +466,9 @@ class ImpactAwareComplianceController(LeafSystem):
     stiffness) torque projected into ker(JM⁻¹) with the dynamically
     consistent projector I − JᵀΛJM⁻¹, and D_IMP = d*·nnᵀ (eq. 13).
 
-    Ports: input ``fr3.state`` (q rad, v rad/s: 14); output
+    Ports: input ``fr3.state`` (q rad, v rad/s: 14); optional input
+    ``surface_offset`` (one per surface: how far it moved along its normal,
+    m; unconnected = 0); output
     ``fr3.actuation`` (7 N·m, the commanded torque, held between updates);
     ``diagnostics`` (7: ζ m, ζ̇ m/s, d* N·s/m, f_IMP N (surface force along
     n), ϱ kg (effective inertia used), fault (1 while the state input is
@@ -519,6 +539,12 @@ class ImpactAwareComplianceController(LeafSystem):
         self._zero3 = np.zeros(3)
 
         self._state = self.DeclareVectorInputPort("fr3.state", 2 * NUM_JOINTS)
+        # Optional: how far (m) each surface has moved along its normal
+        # since the parameters were set (e.g. a surface moved during
+        # teaching); unconnected means 0.
+        self._offset_port = (self.DeclareVectorInputPort(
+            "surface_offset", len(params.surfaces)) if params.surfaces
+            else None)
         tau = self.DeclareDiscreteState(NUM_JOINTS)
         diag = self.DeclareDiscreteState(len(DIAGNOSTICS))
         tcp_state = self.DeclareDiscreteState(TCP_STATE_SIZE)
@@ -581,8 +607,12 @@ class ImpactAwareComplianceController(LeafSystem):
         if math.isfinite(sum(x.tolist())):  # 3× cheaper than x.sum()
             hold = (context.get_discrete_state(self._hold).value()
                     if self._needs_hold else None)
+            offsets = (self._offset_port.Eval(context).tolist()
+                       if self._offset_port is not None
+                       and self._offset_port.HasValue(context) else None)
             self._store(discrete_state, tau_prev,
-                        *self._law(x[:NUM_JOINTS], x[NUM_JOINTS:], hold))
+                        *self._law(x[:NUM_JOINTS], x[NUM_JOINTS:], hold,
+                                   offsets))
         else:
             self._store_fault(context, discrete_state, tau_prev, x)
 
@@ -607,7 +637,7 @@ class ImpactAwareComplianceController(LeafSystem):
 
     # -- the law ------------------------------------------------------------
 
-    def _law(self, q, v, hold):
+    def _law(self, q, v, hold, offsets=None):
         """Eq. 3 at (q, v); returns (τ (N·m, before clipping), diagnostics
         (list), TCP state (18), τ_g(q) = −g(q)).
 
@@ -630,7 +660,7 @@ class ImpactAwareComplianceController(LeafSystem):
         xdot = np.dot(J, v)
         # Λ (eq. 2) and Λẋ/2 from one solve with right-hand sides [I | ẋ/2].
         np.multiply(xdot, _HALF6, self._rhs_column)  # positional out: faster
-        solution = _spd_solve(Lambda_inv, self._rhs, "JM⁻¹Jᵀ")
+        solution, _ = _task_inertia_solve(Lambda_inv, self._rhs)
         Lambda = solution[:, :6]
 
         # JᵀΛ(JM⁻¹C − J̇)q̇ − JᵀΓẋ̃ = JᵀΛ(JM⁻¹C − J̇)u, u = q̇ − J̄ẋ with
@@ -666,7 +696,7 @@ class ImpactAwareComplianceController(LeafSystem):
                         F_base, M_inv_Jt, Lambda_inv, v, tau_0))
                 fx, fy, fz = self._surface_force(X_WT[:, 3], xdot[3:],
                                                  Lambda_inv, Lambda, diag,
-                                                 unforced)
+                                                 unforced, offsets)
                 extra[3] += fx
                 extra[4] += fy
                 extra[5] += fz
@@ -721,7 +751,7 @@ class ImpactAwareComplianceController(LeafSystem):
         return b1, A1
 
     def _surface_force(self, p_WT, v_WT, Lambda_inv, Lambda, diag,
-                       unforced=None):
+                       unforced=None, offsets=None):
         """F_IMP = −D_IMP·ẋ = −d*·n nᵀẋ (eq. 13), or the baseline's force,
         summed over the surfaces (3 floats, N, world frame); fills the
         diagnostics of the nearest. ``unforced()`` (normal decoupling)
@@ -730,8 +760,10 @@ class ImpactAwareComplianceController(LeafSystem):
         method = params.method
         fx = fy = fz = 0.0
         acceleration = None
-        for surface in params.surfaces:
+        for i, surface in enumerate(params.surfaces):
             zeta, zeta_dot, n = surface.evaluate(p_WT, v_WT)
+            if offsets is not None:
+                zeta -= offsets[i]
             d_star = f = 0.0
             rho = self._effective_inertia(Lambda_inv, Lambda, n)
             if method == "potential_field":

@@ -190,6 +190,57 @@ def _AddTeachingVisuals(builder, scene_graph, controller, meshcat,
     return visualizer
 
 
+class _TimeFunction(LeafSystem):
+    """Output ``value`` = f(t), a vector of ``size``."""
+
+    def __init__(self, function, size: int):
+        LeafSystem.__init__(self)
+        if not callable(function):
+            raise ValueError("function: must be a callable t -> values")
+        self._function = function
+        self.DeclareVectorOutputPort(
+            "value", size, lambda context, out: out.SetFromVector(
+                np.asarray(function(context.get_time()), dtype=float)
+                .reshape(size)), prerequisites_of_calc={self.time_ticket()})
+
+
+class StateSensor(LeafSystem):
+    """A joint-state measurement as the FR3's interface delivers it: q
+    quantized to ``q_resolution`` (rad), q̇ with white Gaussian noise of
+    ``v_noise`` (rad/s; one draw per ``period`` s, seeded, so the same
+    sample always reads the same), and NaN on every channel during the
+    ``faults`` intervals [(t_start, t_end), ...] (s) — for fault and noise
+    tests. Input ``state`` (14), output ``measured`` (14), a direct
+    feedthrough (so that initialization events see the measured state)."""
+
+    def __init__(self, *, q_resolution: float = 0.0, v_noise: float = 0.0,
+                 faults=(), seed: int = 0, period: float = 0.001):
+        LeafSystem.__init__(self)
+        for name, value in (("q_resolution", q_resolution),
+                            ("v_noise", v_noise), ("period", period)):
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"{name}: must be ≥ 0, got {value!r}")
+        self._resolution, self._noise = q_resolution, v_noise
+        self._faults = [(float(a), float(b)) for a, b in faults]
+        self._seed, self._period = int(seed), period
+        self._input = self.DeclareVectorInputPort("state", 14)
+        self.DeclareVectorOutputPort("measured", 14, self._measure)
+
+    def _measure(self, context, output):
+        x = self._input.Eval(context).copy()
+        t = context.get_time()
+        if any(a <= t < b for a, b in self._faults):
+            x[:] = np.nan
+        else:
+            if self._resolution > 0:
+                x[:7] = np.round(x[:7] / self._resolution) * self._resolution
+            if self._noise > 0:
+                sample = int(round(t / self._period))
+                rng = np.random.default_rng([self._seed, sample])
+                x[7:] += self._noise * rng.standard_normal(7)
+        output.SetFromVector(x)
+
+
 @dataclasses.dataclass
 class TeachingDiagram:
     """Handles to the parts of a teaching diagram.
@@ -239,7 +290,8 @@ class TeachingDiagram:
 
 def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
                         environment: str | None = None,
-                        operator=None, hand_force=None,
+                        operator=None, hand_force=None, sensor=None,
+                        surface_motion=None,
                         meshcat=None, meshcat_period: float = 1 / 64,
                         time_step: float = 0.001,
                         log_period: float = 0.001) -> TeachingDiagram:
@@ -256,6 +308,12 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
             (the tool's contact wrench, 6) and a vector output ``hand_force`` (logged).
         hand_force: shorthand for a scripted force ``t -> (3,) N`` on the TCP
             (``TcpForceSource``); give at most one of operator, hand_force.
+        sensor: an optional system between the plant's state and the
+            controller (input ``state``, output ``measured``, 14 each; e.g.
+            ``StateSensor`` for noise, quantization and faults).
+        surface_motion: optional ``t -> offsets`` (m, one per surface): how
+            far each surface has moved along its normal at time t (s),
+            wired to the controller's ``surface_offset`` input.
         meshcat: a ``pydrake.geometry.Meshcat`` to visualise in, or None.
         meshcat_period: Meshcat publishing (and recording) period, s.
         time_step: plant step, s (discrete plant; 1 ms like the FR3 loop).
@@ -276,10 +334,24 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
 
     controller = builder.AddNamedSystem(
         "controller", ImpactAwareComplianceController(plant, params))
-    builder.Connect(plant.get_state_output_port(),
-                    controller.GetInputPort("fr3.state"))
+    if sensor is None:
+        builder.Connect(plant.get_state_output_port(),
+                        controller.GetInputPort("fr3.state"))
+    else:
+        builder.AddNamedSystem("sensor", sensor)
+        builder.Connect(plant.get_state_output_port(),
+                        sensor.GetInputPort("state"))
+        builder.Connect(sensor.GetOutputPort("measured"),
+                        controller.GetInputPort("fr3.state"))
     builder.Connect(controller.GetOutputPort("fr3.actuation"),
                     plant.get_actuation_input_port())
+    if surface_motion is not None:
+        if not params.surfaces:
+            raise ValueError("surface_motion: the controller has no surfaces")
+        motion = builder.AddNamedSystem("surface_motion", _TimeFunction(
+            surface_motion, len(params.surfaces)))
+        builder.Connect(motion.get_output_port(),
+                        controller.GetInputPort("surface_offset"))
 
     loggers = {
         "state": LogVectorOutput(plant.get_state_output_port(), builder,
