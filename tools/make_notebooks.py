@@ -98,6 +98,71 @@ NOTEBOOKS = {
             "run['v0'], run['touchdown_speed'], run['stop_gap'])\n"
             "display(Image(str(OUT / 'fig4.png')))"),
     ],
+    "03_operator_comparison.ipynb": [
+        new_markdown_cell(
+            "# Method comparison with simulated participants (paper §VI-B, "
+            "Table I)\n\n"
+            "Simulated participants wipe the pipe with four teaching modes: "
+            "gravity compensation, a potential field, constant damping and "
+            "state-dependent damping. The study is seeded and reproducible; "
+            "`kinteach experiment comparison --jobs 2` runs the full "
+            "11 × 4 × 4 version."),
+        new_code_cell(SETUP),
+        new_code_cell(
+            "from kinteach_drake.operator import StudyParticipants\n"
+            "for person in StudyParticipants(3, seed=0):\n"
+            "    print(person)"),
+        new_code_cell(
+            "from kinteach_drake.experiments import comparison\n"
+            "summary = comparison.run_comparison(\n"
+            "    OUT, participants=1 if TEST_MODE else 11,\n"
+            "    cycles=1 if TEST_MODE else 4, seed=3 if TEST_MODE else 0,\n"
+            "    jobs=1 if TEST_MODE else 2)\n"
+            "for method, medians in summary['medians'].items():\n"
+            "    print(method, medians)\n"
+            "print((OUT / 'table1.md').read_text())\n"
+            "display(Image(str(OUT / 'comparison.png')))"),
+    ],
+    "04_time_optimal_execution.ipynb": [
+        new_markdown_cell(
+            "# From recording to time-optimal execution (paper §V, §VI-C, "
+            "Fig. 6)\n\n"
+            "The simulated operator teaches a wiping task with three "
+            "touch-downs; the recording is turned into a path, the "
+            "time-optimal contact-aware parameterization is computed with "
+            "Drake's MathematicalProgram, and the reference is executed "
+            "with PD+ control."),
+        new_code_cell(SETUP),
+        new_code_cell(
+            "from kinteach_drake.experiments import wiping\n"
+            "summary = wiping.run_wiping(OUT, progress=print)\n"
+            "objects = summary.pop('_objects')\n"
+            "print({k: summary[k] for k in ('teaching_duration_s', "
+            "'executed_duration_s', 'speedup', 'topp_build_s', "
+            "'topp_solve_s', 'max_joint_velocity_ratio', "
+            "'max_torque_ratio')})\n"
+            "display(Image(str(OUT / 'fig6.png')))"),
+        new_code_cell(
+            "# The same steps through the library API, on the saved "
+            "recording.\n"
+            "import numpy as np\n"
+            "from kinteach_drake.recording import load_demonstration\n"
+            "from kinteach_drake.contacts import detect_contacts\n"
+            "from kinteach_drake.path import extract_path\n"
+            "from kinteach_drake.topp import TOPPLimits, solve_topp\n"
+            "from kinteach_drake.trajectory import resample\n"
+            "demo = load_demonstration(OUT / 'recording.npz')\n"
+            "path = extract_path(demo, n_points=350)\n"
+            "limits = TOPPLimits(velocity=np.array(wiping."
+            "PAPER_VELOCITY_LIMITS), torque=np.array(wiping."
+            "PAPER_TORQUE_LIMITS), contact_speed=0.01, "
+            "contact_neighbors=3)\n"
+            "result = solve_topp(path, limits=limits)\n"
+            "trajectory = resample(path, result)\n"
+            "print(f'{len(demo.contacts)} transitions, traversal "
+            "{result.traversal_time:.2f} s, build+solve "
+            "{1000 * (result.build_time + result.solve_time):.1f} ms')"),
+    ],
 }
 
 
