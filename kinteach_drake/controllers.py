@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 
 import numpy as np
 from scipy.linalg import lapack
@@ -133,6 +134,11 @@ class ImpactAwareParams:
         surfaces = self.surfaces
         if isinstance(surfaces, Surface):
             surfaces = (surfaces,)
+        if surfaces is None or isinstance(surfaces, (str, bytes)) or \
+                not hasattr(surfaces, "__iter__"):
+            raise ValueError(
+                "surfaces: must be a Surface or a sequence of them (use () "
+                f"for none), got {surfaces!r}")
         surfaces = tuple(surfaces)
         if not all(isinstance(s, Surface) for s in surfaces):
             raise ValueError(
@@ -143,7 +149,7 @@ class ImpactAwareParams:
             value = getattr(self, name)
             if value is None and allow_none:
                 return
-            ok = isinstance(value, (int, float)) and math.isfinite(value) and (
+            ok = _is_real(value) and math.isfinite(value) and (
                 value >= 0 if allow_zero else value > 0)
             if not ok:
                 bound = "≥ 0" if allow_zero else "> 0"
@@ -151,12 +157,18 @@ class ImpactAwareParams:
                                  f"{value!r}")
 
         positive("p_ths")
-        if not (isinstance(self.v_ths, (int, float)) and
+        if not (_is_real(self.v_ths) and
                 math.isfinite(self.v_ths) and self.v_ths < 0):
             raise ValueError(
                 f"v_ths: must be a negative speed (approach), got "
                 f"{self.v_ths!r}; e.g. -0.002 m/s")
         positive("eps")
+        if self.method == "state_dependent" and not self.eps < self.p_ths:
+            # eq. 10 needs ε ≤ ζ_s ≤ p_ths; closed_loop_damping would
+            # otherwise reject every update once the simulation runs.
+            raise ValueError(
+                f"eps: the safeguard distance must be below p_ths "
+                f"({self.p_ths!r} m), got {self.eps!r}")
         positive("d_max", allow_none=True)
         positive("constant_damping", allow_zero=True)
         positive("potential_gain", allow_zero=True)
@@ -184,9 +196,22 @@ class ImpactAwareParams:
                 "inertia: with normal_decoupling the normal channel is "
                 "decoupled explicitly and ϱ is eq. 11's; use inertia="
                 "'paper' or None")
+        scalars = {name: float(getattr(self, name)) for name in (
+            "p_ths", "v_ths", "eps", "constant_damping", "potential_gain",
+            "potential_force_max", "rotational_stiffness", "damping_ratio",
+            "null_space_damping", "null_space_stiffness", "period")}
+        for name in ("d_max", "torque_rate_limit"):
+            if getattr(self, name) is not None:
+                scalars[name] = float(getattr(self, name))
         return dataclasses.replace(
             self, profile=profile, surfaces=surfaces,
-            translational_stiffness=tuple(float(k) for k in stiffness))
+            translational_stiffness=tuple(float(k) for k in stiffness),
+            **scalars)
+
+
+def _is_real(value) -> bool:
+    """A real number (numpy scalars included), not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 class _HeldDirections:

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -37,6 +38,10 @@ from kinteach_drake import models
 from kinteach_drake.controllers import TCP_STATE_SIZE
 
 PHASE_KINDS = ("approach", "press", "wipe", "lift", "return")
+
+
+def _is_real(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,15 +77,19 @@ class Phase:
             if self.to is None:
                 raise ValueError(f"to: a {self.kind} phase needs a target "
                                  "point (3 numbers, m)")
-            to = np.asarray(self.to, dtype=float)
-            if to.shape != (3,) or not np.all(np.isfinite(to)):
+            try:
+                to = np.asarray(self.to, dtype=float)
+            except (TypeError, ValueError):
+                to = None
+            if to is None or to.shape != (3,) or not np.all(np.isfinite(to)):
                 raise ValueError(f"to: expected 3 finite numbers (m), got "
                                  f"{self.to!r}")
         for name in ("speed", "duration", "height"):
             value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
+            if not (_is_real(value) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: must be > 0, got {value!r}")
-        if not (math.isfinite(self.force) and self.force >= 0):
+        if not (_is_real(self.force) and math.isfinite(self.force)
+                and self.force >= 0):
             raise ValueError(f"force: must be ≥ 0 N, got {self.force!r}")
 
 
@@ -234,7 +243,9 @@ class SimulatedOperator(LeafSystem):
         if not isinstance(participant, Participant):
             raise ValueError("participant: must be a Participant")
         normal = np.asarray(normal, dtype=float)
-        if normal.shape != (3,) or abs(np.linalg.norm(normal) - 1) > 1e-9:
+        # not (… <= tol): a NaN normal must fail the check too.
+        if normal.shape != (3,) or \
+                not abs(np.linalg.norm(normal) - 1) <= 1e-9:
             raise ValueError(f"normal: must be a unit 3-vector, got {normal}")
         if not isinstance(cycles, int) or cycles < 1:
             raise ValueError(f"cycles: must be a positive integer, got "
@@ -244,7 +255,17 @@ class SimulatedOperator(LeafSystem):
         self.script, self.participant = script, participant
         self.cycles = cycles
         self._normal = normal
-        self._start = None if start is None else np.asarray(start, float)
+        if start is not None:
+            try:
+                point = np.asarray(start, dtype=float)
+            except (TypeError, ValueError):
+                point = None
+            if point is None or point.shape != (3,) or \
+                    not np.all(np.isfinite(point)):
+                raise ValueError(f"start: expected 3 finite numbers (m, the "
+                                 f"TCP position), got {start!r}")
+            start = point
+        self._start = start
         for name, value in (("contact_threshold", contact_threshold),
                             ("approach_timeout", approach_timeout),
                             ("search_speed", search_speed),

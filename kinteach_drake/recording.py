@@ -125,6 +125,11 @@ def _check_arrays(t, q, dq=None, tau=None, wrench=None, *, row=_sample_label,
             raise ValueError(
                 f"{name}: has {array.shape[0]} samples but t has {n}; every "
                 "array needs one row per time sample")
+    # Before the NaN check, which cannot reshape an empty array.
+    if n < MIN_SAMPLES:
+        raise ValueError(
+            f"t: a demonstration needs at least {MIN_SAMPLES} samples, got "
+            f"{n}")
     for name, array in arrays.items():
         if array is None:
             continue
@@ -136,10 +141,6 @@ def _check_arrays(t, q, dq=None, tau=None, wrench=None, *, row=_sample_label,
                 f"{row(k)}, column {label}: value is "
                 f"{array.reshape(n, -1)[k, j]} (NaN/inf are not allowed); "
                 "remove or repair that sample")
-    if n < MIN_SAMPLES:
-        raise ValueError(
-            f"t: a demonstration needs at least {MIN_SAMPLES} samples, got "
-            f"{n}")
     t = arrays["t"]
     steps = np.diff(t)
     bad = np.flatnonzero(steps <= 0.0)

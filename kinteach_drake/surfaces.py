@@ -10,8 +10,13 @@ from __future__ import annotations
 
 import abc
 import math
+import numbers
 
 import numpy as np
+
+
+def _is_real(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 def _finite_vector3(value, name: str) -> np.ndarray:
@@ -84,12 +89,16 @@ def TangentPlaneAboveCylinder(axis_point, radius: float, *,
     zero exactly when the tip touches the pipe (paper §VI-B uses the tangent
     plane at the top of the pipe).
     """
-    if not (math.isfinite(radius) and radius > 0):
+    if not (_is_real(radius) and math.isfinite(radius) and radius > 0):
         raise ValueError(f"radius: must be a positive length, got {radius}")
-    if not (math.isfinite(tip_radius) and tip_radius >= 0):
+    if not (_is_real(tip_radius) and math.isfinite(tip_radius)
+            and tip_radius >= 0):
         raise ValueError(
             f"tip_radius: must be a length ≥ 0, got {tip_radius}")
     up = _finite_vector3(up, "up")
+    if not np.linalg.norm(up) > 0.0:
+        raise ValueError("up: must be a non-zero 3-vector (the upward "
+                         "direction, world frame)")
     up = up / np.linalg.norm(up)
     top = _finite_vector3(axis_point, "axis_point") + (radius + tip_radius) * up
     return Hyperplane(up, top)

@@ -111,7 +111,7 @@ def test_annotated_contacts_win_and_limits_are_used(kinteach, tmp_path):
     (["--solver", "osqp", "--objective", "time"], "OSQP cannot solve"),
     (["--points", "2"], "--points"),
     (["--contact-neighbors", "-1"], "--contact-neighbors"),
-    (["--rate", "0"], "rate_hz"),
+    (["--rate", "0"], "--rate"),
 ])
 def test_bad_settings_exit_2_with_one_line(kinteach, recording, tmp_path,
                                            extra, match):

@@ -1,6 +1,7 @@
 """``kinteach execute TRAJECTORY.csv``: simulate the PD+ execution of a
 joint reference (t, q1..q7, dq1..dq7, ddq1..ddq7) on the FR3 model."""
 
+import math
 import pathlib
 
 
@@ -26,8 +27,9 @@ def run(args):
     path = pathlib.Path(args.trajectory)
     if not path.is_file():
         raise ValueError(f"{path}: no such file")
-    if not args.settle >= 0:
-        raise ValueError("--settle: must be ≥ 0 s")
+    if not (math.isfinite(args.settle) and args.settle >= 0):
+        raise ValueError(f"--settle: must be a finite time ≥ 0 s, got "
+                         f"{args.settle}")
     out = ensure_output_dir(args.out, argument="--out") if args.out else None
     trajectory = load_trajectory_csv(path)
     meshcat = None

@@ -3,6 +3,7 @@ contact transitions are (paper §V-A, Fig. 6(a)/(b))."""
 
 from __future__ import annotations
 
+import pathlib
 import warnings
 
 from kinteach_drake.contacts import ContactDetectionOptions
@@ -138,6 +139,11 @@ def run(args):
     from kinteach_drake.contacts import detect_contacts, detection_signals
     from kinteach_drake.recording import load_demonstration
 
+    if args.plot:  # before any output: the summary alone is not the result
+        folder = pathlib.Path(args.plot).parent
+        if not folder.is_dir():
+            raise ValueError(f"--plot: folder {folder} does not exist; "
+                             "create it or choose another path")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         demo = load_demonstration(args.recording, time_unit=args.time_unit)

@@ -9,6 +9,7 @@ recording → contacts (annotated in the file, else detected) → path of
 
 from __future__ import annotations
 
+import math
 import sys
 import warnings
 
@@ -160,6 +161,9 @@ def run(args):
             if message.startswith(field + ":"):
                 message = option + message[len(field):]
         raise ValueError(message) from None
+    if not (math.isfinite(args.rate) and args.rate > 0):
+        raise ValueError(f"--rate: must be a finite rate > 0 Hz, got "
+                         f"{args.rate}")
     out = ensure_output_dir(args.out, argument="--out")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

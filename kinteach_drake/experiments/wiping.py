@@ -56,6 +56,31 @@ class WipingSetup:
     press_time: float = 0.3  # s
 
 
+def check_setup(setup: WipingSetup) -> None:
+    """Raises ValueError, naming the field, for a setup that would only fail
+    after the teaching (which takes tens of seconds and writes
+    recording.npz)."""
+    from kinteach_drake import topp
+    from kinteach_drake.controllers import ImpactAwareParams
+
+    if not isinstance(setup, WipingSetup):
+        raise ValueError(f"setup: expected a WipingSetup, got "
+                         f"{type(setup).__name__}")
+    n = setup.n_points
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 4:
+        raise ValueError(f"n_points: expected an integer ≥ 4, got {n!r}")
+    if setup.objective not in topp.OBJECTIVES:
+        raise ValueError(f"objective: expected one of {topp.OBJECTIVES}, got "
+                         f"{setup.objective!r}")
+    topp.TOPPLimits(velocity=np.array(PAPER_VELOCITY_LIMITS),
+                    torque=np.array(PAPER_TORQUE_LIMITS),
+                    contact_speed=setup.contact_speed,
+                    contact_neighbors=setup.contact_neighbors)
+    ImpactAwareParams(p_ths=setup.p_ths, v_ths=setup.v_ths,
+                      profile=setup.profile).validated()
+    wiping_script(experiment_participant(), setup)  # lift_height, press_time
+
+
 def experiment_participant():
     from kinteach_drake.operator import Participant
 
@@ -164,6 +189,7 @@ def run_wiping(out_dir, *, setup: WipingSetup = WipingSetup(),
     from kinteach_drake.path import extract_path
     from kinteach_drake.trajectory import resample
 
+    check_setup(setup)
     out_dir = ensure_output_dir(out_dir)
     started = time.perf_counter()
     progress("teaching the wiping task (simulated operator) ...")
@@ -298,18 +324,30 @@ def configure_parser(parser: argparse.ArgumentParser):
                         help="show the teaching in Meshcat")
 
 
+_OPTION_OF = {"n_points": "--points", "contact_speed": "--contact-speed",
+              "contact_neighbors": "--contact-neighbors"}
+
+
 def run(args) -> int:
     if not (args.contact_speed >= 0):
         raise ValueError("--contact-speed: must be ≥ 0 m/s")
+    setup = WipingSetup(contact_speed=args.contact_speed,
+                        contact_neighbors=args.contact_neighbors,
+                        n_points=args.points)
+    try:
+        check_setup(setup)
+    except ValueError as error:
+        message = str(error)
+        for field, option in _OPTION_OF.items():
+            if message.startswith(field + ":"):
+                message = option + message[len(field):]
+        raise ValueError(message) from None
     out = ensure_output_dir(args.out, argument="--out")
     meshcat = None
     if args.meshcat:
         from pydrake.geometry import StartMeshcat
         meshcat = StartMeshcat()
         print(f"Meshcat: {meshcat.web_url()}", flush=True)
-    setup = WipingSetup(contact_speed=args.contact_speed,
-                        contact_neighbors=args.contact_neighbors,
-                        n_points=args.points)
     summary = run_wiping(out, setup=setup, meshcat=meshcat,
                          progress=lambda m: print(m, file=sys.stderr,
                                                   flush=True))
