@@ -215,12 +215,17 @@ def plot_fig4(curves: dict, setup: Setup, v0: float, path):
 
     fig, (ax_zeta, ax_force) = plt.subplots(2, 1, figsize=(8, 7),
                                             sharex=True)
+    colors = {"free motion": "k", "constant d=10": "tab:orange",
+              "constant d=60": "tab:brown", "h2": "tab:blue",
+              "h3": "tab:green", "h4": "tab:red", "h5": "tab:purple"}
     for label, series in curves.items():
         style = "--" if "paper" in label else "-"
-        ax_zeta.plot(series["t"], series["zeta"], style, label=label, lw=1.2)
+        color = colors.get(label.split(" (")[0], None)
+        ax_zeta.plot(series["t"], series["zeta"], style, label=label, lw=1.2,
+                     color=color)
         ax_force.plot(series["t"], series["f_imp"], style, label=label,
-                      lw=1.2)
-    ax_zeta.axhline(0.0, color="k", lw=1.5, label="plane")
+                      lw=1.2, color=color)
+    ax_zeta.axhline(0.0, color="0.4", lw=2.5, alpha=0.5, label="plane")
     ax_zeta.axhline(setup.p_ths, color="gray", lw=0.8, ls=":",
                     label="p_ths")
     ax_zeta.set_ylabel("ζ (m)")
