@@ -5,10 +5,13 @@ side in one process on the same seeded FR3 path and the same grids.
 
 Cases: (a) velocity + acceleration, (b) velocity + torque, (c) velocity
 limits × 4 + torque (torque binds along most of the path), (d) velocity +
-torque + contact approach speed (ours only). Every method's b(s) is checked
-the same way: each limit at the grid points (with the path acceleration of
-both intervals that meet there) and at 4 points inside every interval (b
-linear in s, s̈ constant), against the same rigid-body model.
+torque + contact approach speed (ours only), and (e) the taught path of
+Experiment C (tests/data/wiping_path.npz, its 350 knots, the paper's limits
+and ζ̇_max = 0.01 m/s, j = 3; ours only), with and without the refinement
+between grid points. Every method's b(s) is checked the same way: each
+limit at the grid points (with the path acceleration of both intervals that
+meet there) and at 4 points inside every interval (b linear in s, s̈
+constant), against the same rigid-body model.
 
     .venv/bin/python benchmarks/topp.py [--repeats 5] [--sizes 100 350 ...]
 
@@ -43,6 +46,11 @@ from results import machine, update_section  # noqa: E402
 SIZES = (100, 350, 1000, 3000, 10000)
 CONTACT_SPEED = 0.03  # m/s, case (d)
 CONTACT_NEIGHBORS = 2
+TAUGHT_PATH = ROOT / "tests" / "data" / "wiping_path.npz"
+TAUGHT_LIMITS = dict(  # Experiment C (the paper's limits)
+    velocity=np.array([2.0, 1.0, 1.5, 1.25, 3.0, 1.5, 3.0]),
+    torque=np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]),
+    contact_speed=0.01, contact_neighbors=3)
 INSIDE = 4  # check points inside each interval
 LIMITS = models.GetFr3Limits()
 CASES = {
@@ -73,6 +81,18 @@ def seeded_path() -> Path:
         PathContact(index=40, s=0.0, kind="liftoff", normal=-up)])
 
 
+def taught_path() -> Path:
+    """The path of Experiment C's simulated wiping demonstration (350
+    knots, 6 contact transitions), as the tests use it."""
+    data = np.load(TAUGHT_PATH)
+    return Path.from_knots(data["q"], contacts=[
+        PathContact(index=int(i), s=0.0, kind=str(kind), normal=normal,
+                    time=float(time))
+        for i, kind, normal, time in zip(
+            data["contact_index"], data["contact_kind"],
+            data["contact_normal"], data["contact_time"])])
+
+
 def case_limits(case) -> topp.TOPPLimits:
     if case == "a":
         return topp.TOPPLimits(torque=None, acceleration=LIMITS.acceleration)
@@ -88,11 +108,14 @@ def case_limits(case) -> topp.TOPPLimits:
 # The methods. Each returns (b on the grid, dynamics s, build s, solve s).
 
 
-def run_ours(path, grid, limits, objective, plant, context):
+def run_ours(path, grid, limits, objective, plant, context,
+             refinement=topp.Refinement()):
+    """The TOPPResult's b is on its grid (``r.s``: ``grid`` and what the
+    refinement inserted)."""
     path_ = path if limits.contact_speed is not None else \
         path.without_contacts()
     r = topp.solve_topp(path_, limits=limits, grid=grid, objective=objective,
-                        plant=plant, context=context)
+                        plant=plant, context=context, refinement=refinement)
     return r.b, r.dynamics_time, r.build_time, r.solve_time, r
 
 
@@ -184,7 +207,10 @@ class Checker:
     """Limits evaluated at the grid points (both intervals' s̈) and at
     INSIDE points within every interval, with our rigid-body model."""
 
-    def __init__(self, path, grid, limits, plant, context):
+    def __init__(self, path, grid, limits, plant, context, base_grid=None):
+        """``base_grid``: the grid the contact windows are defined on (a
+        contact's nearest grid point and j neighbours on each side; default
+        ``grid``; the refinement keeps their s ranges)."""
         self.grid, self.limits = grid, limits
         K = grid.size - 1
         frac = np.arange(1, INSIDE + 1) / (INSIDE + 1)
@@ -204,23 +230,27 @@ class Checker:
                           c[K + 1:].reshape(K, INSIDE, 7),
                           g[K + 1:].reshape(K, INSIDE, 7))
         self.contact = None
-        if limits.contact_speed is not None:
-            rows = []
+        if limits.contact_speed is not None and path.contacts:
+            base = grid if base_grid is None else base_grid
+            n_base, j = base.size - 1, limits.contact_neighbors
+            rows, inner = {}, {}
             for contact in path.contacts:
-                k = int(np.argmin(np.abs(grid - contact.s)))
-                for j in range(max(0, k - CONTACT_NEIGHBORS),
-                               min(K, k + CONTACT_NEIGHBORS) + 1):
-                    rows.append((j, contact.normal))
-            idx = np.array([j for j, _ in rows])
+                k = int(np.argmin(np.abs(base - contact.s)))
+                lo, hi = base[max(0, k - j)], base[min(n_base, k + j)]
+                for i in np.flatnonzero((grid >= lo) & (grid <= hi)):
+                    rows.setdefault(int(i), contact.normal)
+                    # inside the intervals of the window
+                    if i < K and grid[i + 1] <= hi:
+                        inner.setdefault(int(i), contact.normal)
+            idx = np.array(sorted(rows), dtype=int)
             zeta = topp.contact_speed_coefficients(
                 plant, path.position(grid[idx]), self.dq[idx],
-                [n for _, n in rows], context)
-            # inside the intervals between constrained points
-            inner_idx = np.array([j for j in idx if j + 1 in set(idx)])
+                [rows[i] for i in idx], context)
+            inner_idx = np.array(sorted(inner), dtype=int)
             s_in = self.inner[inner_idx].ravel()
             zeta_in = topp.contact_speed_coefficients(
                 plant, path.position(s_in), path.velocity(s_in),
-                [dict(rows)[j] for j in inner_idx for _ in frac], context)
+                [inner[i] for i in inner_idx for _ in frac], context)
             self.contact = (idx, zeta, inner_idx,
                             zeta_in.reshape(-1, INSIDE))
 
@@ -265,6 +295,17 @@ class Checker:
 # --------------------------------------------------------------------------
 
 
+def _check_time(out):
+    extra = out[4]
+    return extra.check_time if isinstance(extra, topp.TOPPResult) else \
+        float("nan")
+
+
+def _total(out):
+    """dynamics + build + solve (+ our check between grid points), s."""
+    return sum(x for x in (*out[1:4], _check_time(out)) if np.isfinite(x))
+
+
 def best_of(repeats, fn):
     """The run with the smallest total time; None when the method fails."""
     best = None
@@ -274,7 +315,7 @@ def best_of(repeats, fn):
         except RuntimeError as error:
             print(f"    failed: {error}", flush=True)
             return None
-        total = sum(x for x in out[1:4] if np.isfinite(x))
+        total = _total(out)
         if best is None or total < best[0]:
             best = (total, out)
     return best[1]
@@ -316,30 +357,68 @@ def main(argv=None):
                 methods["Drake Toppra"] = lambda: run_drake_toppra(
                     path, grid, limits, plant)
             for name, fn in methods.items():
-                outcome = best_of(repeats, fn)
-                if outcome is None:
-                    rows.append(dict(case=case, K=K, method=name,
-                                     failed=True))
-                    continue
-                b, dyn, build, solve, extra = outcome
-                T = reconstruct_time(grid, b)[-1]
-                at_grid, inside, worst_at = checker.worst(b)
-                total = sum(x for x in (dyn, build, solve) if np.isfinite(x))
-                row = dict(case=case, K=K, method=name, dyn=dyn, build=build,
-                           solve=solve, total=total, T=T, at_grid=at_grid,
-                           inside=inside, worst_at=worst_at, extra=extra)
+                row = measure(case, K, name, fn, repeats, grid, checker,
+                              path, limits, plant, context)
                 rows.append(row)
-                bars_data[(case, K, name)] = row
-                print(f"({case}) K={K:5d} {name:12s} dyn {1e3 * dyn:8.2f} "
-                      f"build {1e3 * build:8.2f} solve {1e3 * solve:9.2f} "
-                      f"total {1e3 * total:9.2f} ms  T {T:.6f} s  "
-                      f"viol grid {at_grid:.3f} % inside {inside:.3f} %",
-                      flush=True)
+                if not row.get("failed"):
+                    bars_data[(case, K, name)] = row
+    taught = taught_path()
+    limits = topp.TOPPLimits(**TAUGHT_LIMITS)
+    grid = topp.make_grid(taught, "knots")
+    checker = Checker(taught, grid, limits, plant, context)
+    methods = {
+        "ours LP, grid only": lambda: run_ours(
+            taught, grid, limits, "lp", plant, context, refinement=None),
+        "ours LP": lambda: run_ours(taught, grid, limits, "lp", plant,
+                                    context),
+        "ours SOCP": lambda: run_ours(taught, grid, limits, "time", plant,
+                                      context),
+        "ours LP, exact check": lambda: run_ours(
+            taught, grid, limits, "lp", plant, context,
+            refinement=topp.Refinement(screen=False)),
+    }
+    for name, fn in methods.items():
+        row = measure("e", grid.size, name, fn, args.repeats, grid, checker,
+                      taught, limits, plant, context)
+        rows.append(row)
+        bars_data[("e", grid.size, name)] = row
     markdown = report(rows, bars_data, args)
     print(markdown)
     if not args.no_write:
         print("wrote", update_section("topp", markdown))
     return 0
+
+
+def measure(case, K, name, fn, repeats, grid, checker, path, limits, plant,
+            context):
+    """One table row: the best of ``repeats`` runs, checked on the grid the
+    method returned b on."""
+    outcome = best_of(repeats, fn)
+    if outcome is None:
+        return dict(case=case, K=K, method=name, failed=True)
+    b, dyn, build, solve, extra = outcome
+    refinement = None
+    s = grid
+    if isinstance(extra, topp.TOPPResult):
+        refinement = extra.refinement
+        if extra.s.size != grid.size:  # points were inserted
+            s = extra.s
+            checker = Checker(path, s, limits, plant, context,
+                              base_grid=grid)
+    T = reconstruct_time(s, b)[-1]
+    at_grid, inside, worst_at = checker.worst(b)
+    check = _check_time(outcome)
+    row = dict(case=case, K=K, method=name, dyn=dyn, build=build,
+               solve=solve, check=check, total=_total(outcome), T=T,
+               at_grid=at_grid, inside=inside, worst_at=worst_at,
+               extra=extra, points=s.size, refinement=refinement)
+    print(f"({case}) K={K:5d} {name:12s} dyn {1e3 * dyn:8.2f} "
+          f"build {1e3 * build:8.2f} solve {1e3 * solve:9.2f} "
+          f"check {1e3 * check:7.2f} total {1e3 * row['total']:9.2f} ms  "
+          f"T {T:.6f} s  viol grid {at_grid:.3f} % inside {inside:.3f} %"
+          + (f"  ({s.size} points)" if s.size != grid.size else ""),
+          flush=True)
+    return row
 
 
 def _ms(x):
@@ -366,28 +445,74 @@ def report(rows, data, args):
         "method's ṡ² at the grid with t_{k+1} = t_k + 2Δs/(ṡ_k + ṡ_{k+1}). "
         "Violation: largest excess over a limit in % of it, at the grid "
         "(with the s̈ of both intervals meeting there) and at 4 points "
-        "inside every interval, with our rigid-body model.",
+        "inside every interval, with our rigid-body model. Ours includes "
+        "the check of every limit between grid points (`check ms`; "
+        "`solve_topp`'s default `Refinement()`: 0.5 % at 7 points inside "
+        "every interval, grid points inserted where exceeded); on these "
+        "smooth paths it inserts nothing — the answer is the grid "
+        "solution's — except where K shows \"(+n)\": n points inserted.",
         "",
     ]
     for case, title in CASES.items():
         lines += [f"### ({case}) {title}", "",
-                  "| K | method | dynamics ms | build ms | solve ms | total "
-                  "ms | traversal s | viol. grid % | viol. inside % |",
-                  "|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
+                  "| K | method | dynamics ms | build ms | solve ms | check "
+                  "ms | total ms | traversal s | viol. grid % | viol. inside "
+                  "% |",
+                  "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for r in rows:
             if r["case"] != case:
                 continue
             if r.get("failed"):
                 lines.append(f"| {r['K']} | {r['method']} | no solution "
-                             "(reported failure) | | | | | | |")
+                             "(reported failure) | | | | | | | |")
                 continue
+            extra = r["points"] - r["K"]
+            size = f"{r['K']} (+{extra})" if extra else f"{r['K']}"
             lines.append(
-                f"| {r['K']} | {r['method']} | {_ms(r['dyn'])} | "
-                f"{_ms(r['build'])} | {_ms(r['solve'])} | {_ms(r['total'])} | "
-                f"{r['T']:.6f} | {r['at_grid']:.3f} | {r['inside']:.3f} |")
+                f"| {size} | {r['method']} | {_ms(r['dyn'])} | "
+                f"{_ms(r['build'])} | {_ms(r['solve'])} | {_ms(r['check'])} | "
+                f"{_ms(r['total'])} | {r['T']:.6f} | {r['at_grid']:.3f} | "
+                f"{r['inside']:.3f} |")
         lines.append("")
+    lines += taught_table(rows)
     lines += bars(data, args)
     return "\n".join(lines)
+
+
+def taught_table(rows):
+    out = [
+        "### (e) taught path: Experiment C's wiping demonstration (ours)",
+        "",
+        "tests/data/wiping_path.npz: the 350 knots `extract_path` makes of "
+        "the simulated 17 s wiping demonstration (three touch-downs on the "
+        "pipe, near-stops at the contacts), the paper's q̇_max and τ_max, "
+        "ζ̇_max = 0.01 m/s with j = 3; grid = the knots. Its corners defeat "
+        "the interpolation discretization: the grid solution exceeds the "
+        "limits between grid points by the margin shown (the torque of "
+        "joint 3 by 2.7× at its worst), which the refinement removes by "
+        "inserting grid points. \"exact check\": `Refinement(screen=False)`,"
+        " the torque at every check point from the exact dynamics.",
+        "",
+        "| method | grid points | rounds | inserted | exact check points | "
+        "dynamics ms | build ms | solve ms | check ms | total ms | traversal "
+        "s | viol. grid % | viol. inside % |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        if r["case"] != "e" or r.get("failed"):
+            continue
+        report = r["refinement"]
+        if report is None:
+            refined = "— | — | —"
+        else:
+            refined = (f"{report.rounds} | {report.inserted} | "
+                       f"{report.exact_points}")
+        out.append(
+            f"| {r['method']} | {r['points']} | {refined} | "
+            f"{_ms(r['dyn'])} | {_ms(r['build'])} | {_ms(r['solve'])} | "
+            f"{_ms(r['check'])} | {_ms(r['total'])} | {r['T']:.6f} | "
+            f"{r['at_grid']:.3f} | {r['inside']:.3f} |")
+    out.append("")
+    return out
 
 
 def bars(data, args):
@@ -402,7 +527,8 @@ def bars(data, args):
     for name in ("ours LP", "ours SOCP"):
         r = get("d", 350, name)
         if r:
-            bar(f"(d) K = 350, {name}: build + solve incl. dynamics ≤ 10 ms",
+            bar(f"(d) K = 350, {name}: build + solve incl. dynamics and "
+                "the check between grid points ≤ 10 ms",
                 f"{1e3 * r['total']:.2f} ms", r["total"] <= 0.010)
     for case, word in (("b", "faster than"), ("c", "no slower than")):
         ref = get(case, 350, "toppra")
@@ -428,6 +554,12 @@ def bars(data, args):
         if r:
             bar(f"(b) K = 10,000, {name} ≤ 300 ms",
                 f"{1e3 * r['total']:.1f} ms", r["total"] <= 0.300)
+    for (case, K, name), r in data.items():
+        if case == "e" and name in ("ours LP", "ours SOCP"):
+            bar(f"(e) taught path, {name}: every limit within 1 % inside "
+                "every interval", f"{r['inside']:.3f} % at worst "
+                f"({r['refinement'].inserted} points inserted, "
+                f"{1e3 * r['total']:.1f} ms)", r["inside"] <= 1.0)
     sizes = sorted(K for K in args.sizes if get("b", K, "ours LP"))
     if len(sizes) >= 3:
         for name in ("ours LP", "ours SOCP"):

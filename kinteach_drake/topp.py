@@ -6,8 +6,8 @@ acceleration a_k = s̈ is constant on [s_k, s_{k+1}], so that
 b_{k+1} − b_k = 2 a_k Δs_k, and a is eliminated: b is the only variable.
 
 Constraints (each evaluated at both ends of every interval, with that
-interval's a — the "interpolation" discretization of TOPP-RA, which keeps the
-limits between grid points to well under 0.1 % at a few hundred points):
+interval's a — the "interpolation" discretization of TOPP-RA; between grid
+points see below):
 
 - joint velocity (eq. 14) |q′_i ṡ| ≤ q̇_max,i, a bound b_k ≤ q̇_max,i²/q′_i²;
 - joint torque |τ_i| ≤ τ_max,i with τ(s) = m(s) a + c(s) b + g(s), where
@@ -40,6 +40,57 @@ Speed (see benchmarks/topp.py), every step exact:
   a constant. The pins are then certified from the solver's multipliers
   (each must act as an upper bound: the KKT conditions of the problem
   without pins hold); otherwise the problem is solved again without them.
+
+Between grid points. On a smooth path the interpolation discretization
+keeps the limits between grid points to < 0.1 % at a few hundred points,
+but a taught path has sharp corners: near-stops at the contacts become, in
+arc length, knots where q″ changes sign and size within one interval while
+b drops tenfold, and mid-interval the torque of the grid solution reached
+2.7× its limit (and the velocity 1.06×, the contact speed 1.7×). So after
+the solve every limit is checked between the grid points, with the
+solution itself: on interval k, s̈ = a_k is constant and
+b(s) = b_k + 2 a_k (s − s_k) exactly, and q′, q″ come from the spline.
+Where a limit is exceeded by more than ``Refinement.tolerance`` (0.5 %:
+then the 1 kHz reference stays within 1 %), the offending check points are
+inserted into the grid (the spline is unchanged; the contact limit keeps
+its s range, the contact's grid point and j neighbours of the original
+grid) and the problem is solved again, for at most ``max_rounds`` rounds;
+the TOPPResult's RefinementReport says what was inserted and how close
+each limit comes. Inserting grid points (rather than adding rows at the
+check points, also linear in b and also exact there) lets the profile
+follow the dynamics instead of forcing one s̈ over the whole interval,
+which at a corner slows the path down; and it leaves the program as it is.
+
+The check costs little where nothing can be violated (5–15 % of a solve
+on the benchmark paths):
+
+- first a bound over each whole interval: inside one cubic piece of the
+  spline q′ is quadratic, q″ linear and b linear, so the velocity, the
+  acceleration and a torque model (M, C(q, q′)q′ and g linear between the
+  interval's ends, q′ and q″ exact — which keeps the sharp corners) are
+  their chords minus λ(1 − λ) times known bulges (¼ Δu Δv for two linear
+  factors); an interval across one knot is split there. The same for the
+  contact speed with the row nᵀ J_tra linear between the ends;
+- the torque model misses the curvature of M, C q′ and g along the path
+  (the contact model that of nᵀ J_tra): an estimate of it — ESTIMATE_FACTOR
+  (4) × Δs²/8 |h″| with h″ from second differences along the grid, plus
+  the effect of the bend of q′ on the quadratic C q′, plus ESTIMATE_FLOOR
+  (0.1 % of the limit) — is added. This estimate is the one part that is
+  not a bound. It is tested against the exact value at the midpoints of the
+  (up to 4) intervals closest to the limit among those where twice the
+  estimate would change the decision, and at every check point evaluated
+  exactly anyway; if it fails a test, it is dropped and every check point is
+  evaluated exactly (``RefinementReport.screened`` False;
+  ``Refinement(screen=False)`` asks for this from the start);
+- intervals the bounds do not clear are evaluated at ``sub_points`` (7)
+  check points: velocity and acceleration from the spline, the contact
+  speed with the TCP Jacobian, the torque with the model and its estimate,
+  and with the exact dynamics (the batched terms of the grid, each point
+  once) at every check point they do not clear.
+
+On the smooth benchmark paths nothing (or, on a coarse grid, a few points)
+is inserted; on the taught wiping path the refinement inserts a few hundred
+points in 4 rounds (benchmarks/RESULTS.md).
 
 The joint damping of the URDF (a force element of the plant) is left out of
 the torque model, as in the paper: its torque D q′ √b is not linear in b. At
@@ -101,6 +152,13 @@ VERIFY_SLACK = 1e-6
 
 OBJECTIVES = ("time", "lp")
 SOLVERS = ("clarabel", "osqp")
+# The screen between grid points (see the module docstring): its error
+# estimate is this factor times the predicted interpolation error, plus this
+# fraction of the limit; up to this many intervals it clears (closest to the
+# limit, where twice the estimate would not) test the estimate exactly.
+ESTIMATE_FACTOR = 4.0
+ESTIMATE_FLOOR = 1e-3
+VALIDATION_INTERVALS = 4
 
 
 class TOPPError(KinteachError):
@@ -215,6 +273,90 @@ def _scalar(value, name) -> float:
 
 
 @dataclasses.dataclass(frozen=True)
+class Refinement:
+    """How :func:`solve_topp` enforces the limits between grid points.
+
+    Attributes:
+        tolerance: each limit may be exceeded by this fraction of it at the
+            check points (0.005: |value| ≤ 1.005 · limit); > 0.
+        sub_points: check points inside every interval, equally spaced
+            (s_k + i Δs_k/(sub_points + 1)); ≥ 1.
+        max_rounds: re-solves with the violating check points inserted into
+            the grid; ≥ 0 (0: check and report only).
+        screen: True: the torque and the contact speed at a check point
+            are computed exactly (dynamics, TCP Jacobian) only where a model
+            with an error estimate cannot clear its interval (see the module
+            docstring); False: at every check point (about sub_points × the
+            dynamics of the grid).
+    """
+
+    tolerance: float = 0.005
+    sub_points: int = 7
+    max_rounds: int = 6
+    screen: bool = True
+
+    def __post_init__(self):
+        tolerance = _scalar(self.tolerance, "tolerance")
+        if tolerance <= 0:
+            raise ValueError(f"tolerance: must be > 0 (a fraction of the "
+                             f"limit, e.g. 0.005), got {tolerance}")
+        object.__setattr__(self, "tolerance", tolerance)
+        for name, least in (("sub_points", 1), ("max_rounds", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(
+                    value, (int, np.integer)) or value < least:
+                raise ValueError(f"{name}: must be an integer ≥ {least}, got "
+                                 f"{value!r}")
+            object.__setattr__(self, name, int(value))
+        if not isinstance(self.screen, (bool, np.bool_)):
+            raise ValueError(f"screen: expected True or False, got "
+                             f"{self.screen!r}")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class RefinementReport:
+    """What the check between grid points found, for the final grid.
+
+    Attributes:
+        tolerance, sub_points: as in the Refinement.
+        rounds: re-solves after inserting grid points.
+        inserted_s: path coordinates of the inserted grid points, sorted.
+        bound: per constraint family ("velocity", "torque",
+            "acceleration", "contact_speed"), an upper bound of
+            |value|/limit over the check points of the final solution: the
+            largest value where it was computed at the check points, else
+            the interval's bound (for torque: the screen's model plus its
+            error estimate).
+        exact_points: points between grid points where the torque was
+            computed with the exact dynamics (all rounds; each point once).
+        screened: False when an error estimate of the screen failed its
+            test (or screen=False), so that from then on every check point
+            was evaluated exactly (torque, or contact speed).
+        converged: every limit holds to the tolerance at the check points.
+    """
+
+    tolerance: float
+    sub_points: int
+    rounds: int
+    inserted_s: np.ndarray
+    bound: dict
+    exact_points: int
+    screened: bool
+    converged: bool
+
+    @property
+    def inserted(self) -> int:
+        """How many grid points were inserted."""
+        return int(self.inserted_s.size)
+
+    @property
+    def worst_ratio(self) -> float:
+        """The largest bound of |value|/limit at the check points, any
+        family."""
+        return max(self.bound.values(), default=0.0)
+
+
+@dataclasses.dataclass(frozen=True)
 class ConstraintSlack:
     """Normalised slack 1 − |value|/limit of one constraint family.
 
@@ -243,7 +385,8 @@ class TOPPResult:
         status: "optimal".
         message: a one-line summary.
         solver, objective: as requested.
-        s: grid, (K+1,), from 0 to 1.
+        s: grid, (K+1,), from 0 to 1: the requested grid and the points
+            the refinement inserted.
         b: ṡ² at the grid points, (K+1,), 1/s².
         a: s̈ on each interval, (K,), 1/s².
         t: time at each grid point, (K+1,), s (§V-D).
@@ -256,11 +399,16 @@ class TOPPResult:
             both ends of every interval).
         rows_kept: how many of them were in the (final) program; the
             presolve and the pins drop the others, which hold.
-        solves: solver calls (2 when the pins could not be certified).
+        solves: solver calls, all rounds (one more in a round where the
+            pins could not be certified).
         pinned: grid points held at their upper bound (not variables).
-        dynamics_time: path evaluation, dynamics and contact Jacobians, s.
-        build_time: bounds, presolve and MathematicalProgram, s.
-        solve_time: the solver call(s), s.
+        dynamics_time: path evaluation, dynamics and contact Jacobians at
+            the grid points (including inserted ones), s.
+        build_time: bounds, presolve and MathematicalProgram (all rounds), s.
+        solve_time: the solver call(s) (all rounds), s.
+        check_time: the check between grid points (all rounds, including
+            its exact dynamics), s; 0 without refinement.
+        refinement: a RefinementReport, or None when not requested.
     """
 
     status: str
@@ -283,6 +431,8 @@ class TOPPResult:
     dynamics_time: float
     build_time: float
     solve_time: float
+    check_time: float = 0.0
+    refinement: RefinementReport | None = None
 
     @property
     def sd(self) -> np.ndarray:
@@ -291,8 +441,9 @@ class TOPPResult:
 
     @property
     def total_time(self) -> float:
-        """dynamics + build + solve, s."""
-        return self.dynamics_time + self.build_time + self.solve_time
+        """dynamics + build + solve + check, s."""
+        return (self.dynamics_time + self.build_time + self.solve_time
+                + self.check_time)
 
 
 # ---------------------------------------------------------------------------
@@ -309,6 +460,13 @@ def path_torque_coefficients(plant, q, dq, ddq, context=None):
     quadratic in the velocity, so C(q, ṡq′)ṡq′ = ṡ² C(q, q′)q′), and
     CalcGravityGeneralizedForces. Joint damping is not included.
     """
+    m, c, g, _, _ = _path_dynamics(plant, q, dq, ddq, context)
+    return m, c, g
+
+
+def _path_dynamics(plant, q, dq, ddq, context=None):
+    """(m, c, g) of path_torque_coefficients, and the mass matrices M(q)
+    (N, 7, 7) and the velocity products C(q, q′)q′ (N, 7) they come from."""
     if context is None:
         context = plant.CreateDefaultContext()
     n = q.shape[0]
@@ -327,7 +485,7 @@ def path_torque_coefficients(plant, q, dq, ddq, context=None):
         gravity[k] = calc_gravity(context)
     m = np.einsum("kij,kj->ki", mass, dq)
     c = np.einsum("kij,kj->ki", mass, ddq) + bias
-    return m, c, -gravity
+    return m, c, -gravity, mass, bias
 
 
 def contact_speed_coefficients(plant, q, dq, normals, context=None):
@@ -342,19 +500,33 @@ def contact_speed_coefficients(plant, q, dq, normals, context=None):
     """
     if context is None:
         context = plant.CreateDefaultContext()
+    return _contact_terms(plant, q, dq, normals, context)[0]
+
+
+def _contact_terms(plant, q, dq, normals, context):
+    """(ζ′ (N,), the rows nᵀ J_tra (N, 7), NaN for an unknown normal)."""
     tcp = models.GetTcpFrame(plant)
     base = plant.GetFrameByName(
         "fr3_link0", plant.GetModelInstanceByName(models.FR3_MODEL_NAME))
-    out = np.empty(q.shape[0])
-    for k in range(q.shape[0]):
-        plant.SetPositions(context, q[k])
-        J = plant.CalcJacobianTranslationalVelocity(
-            context, JacobianWrtVariable.kV, tcp, np.zeros(3),
-            plant.world_frame(), base)
-        v = J @ dq[k]
-        out[k] = np.linalg.norm(v) if normals[k] is None else \
-            float(np.dot(normals[k], v))
-    return out
+    n = q.shape[0]
+    jacobians = np.empty((n, 3, NUM_JOINTS))
+    set_positions = plant.SetPositions
+    jacobian = plant.CalcJacobianTranslationalVelocity
+    origin, world = np.zeros(3), plant.world_frame()
+    for k in range(n):
+        set_positions(context, q[k])
+        jacobians[k] = jacobian(context, JacobianWrtVariable.kV, tcp, origin,
+                                world, base)
+    v = np.einsum("kij,kj->ki", jacobians, dq)
+    out = np.linalg.norm(v, axis=1)
+    rows = np.full((n, NUM_JOINTS), np.nan)
+    known = np.array([normal is not None for normal in normals], dtype=bool)
+    if known.any():
+        directions = np.array([normal for normal in normals
+                               if normal is not None], dtype=float)
+        rows[known] = np.einsum("ki,kij->kj", directions, jacobians[known])
+        out[known] = np.sum(directions * v[known], axis=1)
+    return out, rows
 
 
 _DEFAULT_PLANT = None
@@ -640,27 +812,149 @@ class _Problem:
     g: np.ndarray | None
 
 
-def _dynamics_terms(path, s, limits, plant, context):
-    q, dq, ddq = path.position(s), path.velocity(s), path.acceleration(s)
-    m = c = g = None
-    if limits.torque is not None:
-        m, c, g = path_torque_coefficients(plant, q, dq, ddq, context)
-    contact_idx = np.zeros(0, dtype=int)
-    contact_coeff = np.zeros(0)
-    if limits.contact_speed is not None and path.contacts:
-        K = s.shape[0] - 1
-        j = limits.contact_neighbors
-        normal_at = {}
-        for index, contact in _contact_grid_indices(path, s):
-            for k in range(max(0, index - j), min(K, index + j) + 1):
-                # A known normal wins over an unknown one at shared points.
-                if k not in normal_at or normal_at[k] is None:
-                    normal_at[k] = contact.normal
-        contact_idx = np.array(sorted(normal_at), dtype=int)
-        contact_coeff = contact_speed_coefficients(
-            plant, q[contact_idx], dq[contact_idx],
-            [normal_at[k] for k in contact_idx], context)
-    return q, dq, ddq, m, c, g, contact_idx, contact_coeff
+def _contact_windows(path, s, limits):
+    """[(s_lo, s_hi, normal)] per contact: the s range of its grid point and
+    the j neighbours on each side on the grid ``s`` (the limit applies at
+    every grid point in it, also at points inserted later)."""
+    if limits.contact_speed is None or not path.contacts:
+        return []
+    K = s.shape[0] - 1
+    j = limits.contact_neighbors
+    return [(s[max(0, index - j)], s[min(K, index + j)], contact.normal)
+            for index, contact in _contact_grid_indices(path, s)]
+
+
+def _contact_points(windows, s):
+    """Indices of the points of ``s`` inside a contact window and the normal
+    at each (a known normal wins over an unknown one where windows
+    overlap)."""
+    normal_at = {}
+    for lo, hi, normal in windows:
+        for k in np.flatnonzero((s >= lo) & (s <= hi)).tolist():
+            if k not in normal_at or normal_at[k] is None:
+                normal_at[k] = normal
+    idx = np.array(sorted(normal_at), dtype=int)
+    return idx, [normal_at[k] for k in idx.tolist()]
+
+
+@dataclasses.dataclass
+class _Terms:
+    """The path and its dynamics at the grid points ``s``: q′, q″ (N, 7);
+    the torque coefficients m, c, g (N, 7) with the mass matrices (N, 7, 7)
+    and C(q, q′)q′ (N, 7) they come from (None without a torque limit); the
+    contact points (indices) and their ζ′."""
+
+    s: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    m: np.ndarray | None
+    c: np.ndarray | None
+    g: np.ndarray | None
+    mass: np.ndarray | None
+    bias: np.ndarray | None
+    contact_idx: np.ndarray
+    contact_coeff: np.ndarray
+    contact_rows: np.ndarray
+
+
+class _PointStore:
+    """Values of ``compute(s)`` (a tuple of arrays over the points s) at
+    points of the path, each point computed once; ``seconds`` accumulates
+    the time spent computing."""
+
+    def __init__(self, compute):
+        self.compute = compute
+        self.seconds = 0.0
+        self._blocks = []  # (s, values)
+        self._where = {}   # s → (block, row), for the blocks indexed
+        self._indexed = 0
+
+    def _index(self):
+        for i in range(self._indexed, len(self._blocks)):
+            x = self._blocks[i][0].tolist()
+            self._where.update(zip(x, zip([i] * len(x), range(len(x)))))
+        self._indexed = len(self._blocks)
+
+    def _add(self, s):
+        tic = time.perf_counter()
+        values = self.compute(s)
+        self.seconds += time.perf_counter() - tic
+        self._blocks.append((s, values))
+        return values
+
+    def get(self, s):
+        """The values at the points ``s`` (1-D), in that order."""
+        s = np.asarray(s, dtype=float).ravel()
+        if not self._blocks:  # nothing known yet
+            unique, inverse = np.unique(s, return_inverse=True)
+            values = self._add(unique)
+            if unique.size == s.size and np.array_equal(unique, s):
+                return values
+            return tuple(v[inverse] for v in values)
+        self._index()
+        keys = s.tolist()
+        where = self._where
+        new = [x for x in dict.fromkeys(keys) if x not in where]
+        if new:
+            self._add(np.array(new))
+            self._index()
+        at = np.array([where[x] for x in keys], dtype=int).reshape(-1, 2)
+        out = []
+        for j in range(len(self._blocks[0][1])):
+            first = self._blocks[at[0, 0]][1][j]
+            value = np.empty((s.size,) + first.shape[1:])
+            for i in np.unique(at[:, 0]).tolist():
+                mine = at[:, 0] == i
+                value[mine] = self._blocks[i][1][j][at[mine, 1]]
+            out.append(value)
+        return tuple(out)
+
+
+class _Evaluator:
+    """Dynamics and contact coefficients at points of the path, each point
+    computed once: check points evaluated exactly and then inserted into the
+    grid are not computed again."""
+
+    def __init__(self, path, limits, plant, context, windows):
+        self.path, self.limits = path, limits
+        self.windows = windows
+        self._dynamics = _PointStore(lambda x: _path_dynamics(
+            plant, path.position(x), path.velocity(x), path.acceleration(x),
+            context))
+
+        def zeta(x):
+            _, normals = _contact_points(windows, x)
+            return _contact_terms(plant, path.position(x), path.velocity(x),
+                                  normals, context)
+        self._contact = _PointStore(zeta)
+
+    @property
+    def seconds(self) -> float:
+        """Time spent computing dynamics and contact coefficients, s."""
+        return self._dynamics.seconds + self._contact.seconds
+
+    def dynamics(self, s):
+        """(m, c, g, mass, bias) at the points ``s`` (1-D)."""
+        return self._dynamics.get(s)
+
+    def contact(self, s):
+        """ζ′ = nᵀ J_tra q′ at the points ``s``, each inside a contact
+        window (its normal is the window's)."""
+        return self._contact.get(s)[0]
+
+
+    def grid(self, s) -> _Terms:
+        """Everything the program needs on the grid ``s``."""
+        path, limits = self.path, self.limits
+        dq, ddq = path.velocity(s), path.acceleration(s)
+        m = c = g = mass = bias = None
+        if limits.torque is not None:
+            m, c, g, mass, bias = self.dynamics(s)
+        contact_idx, _ = _contact_points(self.windows, s)
+        contact_coeff, contact_rows = self._contact.get(s[contact_idx]) \
+            if contact_idx.size else (np.zeros(0), np.zeros((0, NUM_JOINTS)))
+        return _Terms(s, dq, ddq, m, c, g, mass, bias, contact_idx,
+                      contact_coeff, contact_rows)
 
 
 def _build_problem(s, limits, dq, ddq, m, c, g, contact_idx, contact_coeff):
@@ -1126,75 +1420,592 @@ def _slack(problem, limits, b, a):
 
 
 # ---------------------------------------------------------------------------
+# Between grid points
+
+
+@dataclasses.dataclass
+class _CheckState:
+    """Carried across the rounds of one solve: whether the torque screen is
+    trusted, and the check points evaluated with the exact dynamics."""
+
+    screen: bool
+    contact_screen: bool = True
+    exact: set = dataclasses.field(default_factory=set)
+
+    @property
+    def exact_points(self) -> int:
+        return len(self.exact)
+
+
+@dataclasses.dataclass
+class _Check:
+    bound: dict
+    insert: np.ndarray
+    converged: bool
+
+
+@dataclasses.dataclass
+class _Shape:
+    """The spline on each interval of a grid: ``inside`` one cubic piece
+    (K,), where q‴ = ``jerk`` (K, 7) is constant, q′ quadratic and q″
+    linear; ``bend`` (K, 7) bounds |q′ − its chord| (Δs²/8 |q‴|, also
+    across knots with the larger |q‴|; inf across more than one knot).
+    ``one``: the intervals across exactly one knot, at ``knot`` (s), with
+    q′, q″ there and q‴ of the pieces before and after it."""
+
+    inside: np.ndarray
+    jerk: np.ndarray
+    bend: np.ndarray
+    one: np.ndarray
+    knot: np.ndarray
+    dq_knot: np.ndarray
+    ddq_knot: np.ndarray
+    jerk_before: np.ndarray
+    jerk_after: np.ndarray
+
+
+def _spline_shape(path, s) -> _Shape:
+    """The _Shape of the path's cubic spline on the grid ``s``."""
+    knots, coefficients = path.s, path.spline.c  # (4, pieces, 7), cubic first
+    last = knots.shape[0] - 2
+    first = np.clip(np.searchsorted(knots, s[:-1], side="right") - 1, 0, last)
+    end = np.clip(np.searchsorted(knots, s[1:], side="left") - 1, 0, last)
+    across = end - first
+    ds = np.diff(s)
+    jerk = 6.0 * coefficients[0, first]
+    size = 6.0 * np.maximum(np.abs(coefficients[0, first]),
+                            np.abs(coefficients[0, end]))
+    size[across > 1] = np.inf
+    one = np.flatnonzero(across == 1)
+    after = first[one] + 1
+    return _Shape(
+        inside=across == 0, jerk=jerk, bend=(ds * ds / 8.0)[:, None] * size,
+        one=one, knot=knots[after], dq_knot=coefficients[2, after],
+        ddq_knot=2.0 * coefficients[1, after],
+        jerk_before=6.0 * coefficients[0, first[one]],
+        jerk_after=6.0 * coefficients[0, after])
+
+
+def _lerp(h0, h1, lam):
+    """(1 − λ) h0 + λ h1 with λ (n,) over the first axis."""
+    lam = lam.reshape((-1,) + (1,) * (h0.ndim - 1))
+    return (1.0 - lam) * h0 + lam * h1
+
+
+def _stretch_bounds(dq0, dq1, ddq0, ddq1, jerk, h, b0, b1, a, model=None):
+    """Bounds over stretches of the path inside one cubic piece (arrays over
+    the stretches: q′, q″ and b at both ends, q‴, length h, s̈ = a). With
+    λ ∈ [0, 1] along a stretch, b and q″ are linear and q′ is quadratic, so
+    each quantity is its chord (through its end values) minus λ(1 − λ)
+    times a known bulge, at most ¼ of it:
+
+    - q̈ = q′ a + q″ b: bulge E = ½ a h² q‴ + Δq″ Δb;
+    - q′² b: its chord part ℓ² b (ℓ the chord of q′) is a cubic whose chord
+      it leaves by at most 1/8 of its second derivative
+      2 Δℓ² b + 4 ℓ Δℓ Δb, and |q′ − ℓ| ≤ h²/8 |q‴| adds to it;
+    - the torque model M̂ q̈ + Ĉ b + ĝ (``model``: M, C(q, q′)q′ and g at
+      the ends, linear in between): bulge ΔM Δq̈ + ΔC Δb + M̂ E.
+
+    Returns (|q′| ṡ bound (n, 7), |q̈| bound (n, 7), |model| bound (n, 7) or
+    None, X = (q̈ at both ends, E) as (n, 3, 7), (M X at both ends, (n, 3,
+    7) each) or None)."""
+    B0, B1 = b0[:, None], b1[:, None]
+    db = B1 - B0
+    b_max = np.maximum(B0, B1)
+    hh = (h * h)[:, None]
+    bend = 0.125 * hh * np.abs(jerk)
+    step = dq1 - dq0
+    big = np.maximum(np.abs(dq0), np.abs(dq1))
+    squared = np.maximum(dq0 * dq0 * B0, dq1 * dq1 * B1)
+    squared += (0.25 * step * step + (2.0 * big + bend) * bend) * b_max
+    squared += 0.5 * big * np.abs(step * db)
+    speed = np.sqrt(squared, out=squared)
+    A = a[:, None]
+    w0 = dq0 * A + ddq0 * B0
+    w1 = dq1 * A + ddq1 * B1
+    E = 0.5 * hh * A * jerk + (ddq1 - ddq0) * db
+    acceleration = np.maximum(np.abs(w0), np.abs(w1))
+    acceleration += 0.25 * np.abs(E)
+    X = np.stack([w0, w1, E], axis=1)
+    if model is None:
+        return speed, acceleration, None, X, None
+    M0, M1, C0, C1, g0, g1 = model
+    # rows M w0, M w1, M E: X M = (M Xᵀ)ᵀ, M symmetric (Drake fills both
+    # halves with the same values)
+    left, right = X @ M0, X @ M1
+    ends = np.maximum(np.abs(left[:, 0] + C0 * B0 + g0),
+                      np.abs(right[:, 1] + C1 * B1 + g1))
+    bulge = right[:, 1] - right[:, 0] - left[:, 1] + left[:, 0]
+    bulge += (C1 - C0) * db
+    np.abs(bulge, out=bulge)
+    bulge += np.maximum(np.abs(left[:, 2]), np.abs(right[:, 2]))
+    bulge *= 0.25
+    ends += bulge
+    return speed, acceleration, ends, X, (left, right)
+
+
+def _second_difference_weights(s):
+    """(α, β, γ), each (K−1,): h″(s_p) ≈ α h_{p−1} + β h_p + γ h_{p+1} at
+    the interior grid points p = 1 … K−1."""
+    ds = np.diff(s)
+    alpha = 2.0 / (ds[:-1] * (ds[:-1] + ds[1:]))
+    gamma = 2.0 / (ds[1:] * (ds[:-1] + ds[1:]))
+    return alpha, -(alpha + gamma), gamma
+
+
+def _at_both_ends(left, right):
+    """Per interval, the larger of a value at its left end (``left``: at
+    the interior points that are left ends, intervals 1 … K−1) and at its
+    right end (``right``: intervals 0 … K−2); the first and the last
+    interval have one of them."""
+    out = np.empty((left.shape[0] + 1,) + left.shape[1:])
+    out[0] = right[0]
+    out[-1] = left[-1]
+    np.maximum(left[:-1], right[1:], out=out[1:-1])
+    return out
+
+
+def _check_between(path, terms, b, limits, options, evaluator, state):
+    """Every limit between the grid points of the solution ``b`` on the grid
+    of ``terms``, to ``options.tolerance``: on each interval b(s) = b_k +
+    2 a_k (s − s_k) exactly (s̈ = a_k is constant), q′ and q″ come from the
+    spline. First a bound over the whole interval (for an interval inside
+    one cubic piece: products of linear functions bulge by at most ¼ of the
+    product of their changes); where it does not clear the interval, the
+    values at the ``sub_points`` check points σ. Returns the bound of
+    |value|/limit per family over the check points, and the check points to
+    insert into the grid."""
+    s = terms.s
+    K = s.shape[0] - 1
+    ds = np.diff(s)
+    b = np.maximum(b, 0.0)
+    a = np.diff(b) / (2.0 * ds)
+    db = np.diff(b)
+    limit = 1.0 + options.tolerance
+    shape = _spline_shape(path, s)
+    torque = limits.torque is not None
+    mass, bias, g = terms.mass, terms.bias, terms.g
+    model = (mass[:-1], mass[1:], bias[:-1], bias[1:], g[:-1], g[1:]) \
+        if torque else None
+    speed, acceleration, torque_bound, X, MX = _stretch_bounds(
+        terms.dq[:-1], terms.dq[1:], terms.ddq[:-1], terms.ddq[1:],
+        shape.jerk, ds, b[:-1], b[1:], a, model)
+    # across one knot: the same on both sides of it (q′, q″ at the knot
+    # from the spline; b and the model's M, C, g linear through it), both
+    # sides in one batch
+    k = shape.one
+    if k.size:
+        lam = (shape.knot - s[k]) / ds[k]
+        b_knot = b[k] + lam * (b[k + 1] - b[k])
+        both = np.concatenate
+        halves_model = None
+        if torque:
+            at = [_lerp(h[k], h[k + 1], lam) for h in (mass, bias, g)]
+            halves_model = (both([mass[k], at[0]]), both([at[0], mass[k + 1]]),
+                            both([bias[k], at[1]]), both([at[1], bias[k + 1]]),
+                            both([g[k], at[2]]), both([at[2], g[k + 1]]))
+        halves = _stretch_bounds(
+            both([terms.dq[k], shape.dq_knot]),
+            both([shape.dq_knot, terms.dq[k + 1]]),
+            both([terms.ddq[k], shape.ddq_knot]),
+            both([shape.ddq_knot, terms.ddq[k + 1]]),
+            both([shape.jerk_before, shape.jerk_after]),
+            both([lam * ds[k], (1 - lam) * ds[k]]),
+            both([b[k], b_knot]), both([b_knot, b[k + 1]]),
+            both([a[k], a[k]]), halves_model)
+        n = k.size
+        speed[k] = np.maximum(halves[0][:n], halves[0][n:])
+        acceleration[k] = np.maximum(halves[1][:n], halves[1][n:])
+        if torque:
+            torque_bound[k] = np.maximum(halves[2][:n], halves[2][n:])
+    many = ~shape.inside
+    many[k] = False
+    speed[many] = acceleration[many] = np.inf
+    bounds = {"velocity": np.max(speed / limits.velocity, axis=1)}
+    if limits.acceleration is not None:
+        bounds["acceleration"] = np.max(acceleration / limits.acceleration,
+                                        axis=1)
+    curvature = None
+    bend = shape.bend
+    if torque:
+        # what the model misses: an estimate (see _model_error)
+        curvature = _interpolation_terms(s, mass, bias, g, X, *MX,
+                                         np.maximum(b[:-1], b[1:]))
+        error = _model_error(terms, b, curvature,
+                             np.linalg.norm(bend, axis=1), limits.torque)
+        torque_bound[many] = np.inf
+        model_bound = torque_bound / limits.torque
+        bounds["torque"] = np.max(model_bound + error, axis=1)
+        # where twice the estimate would not clear an interval, it matters
+        sensitive = np.max(model_bound + 2.0 * error, axis=1) > limit
+        if not state.screen:  # the estimate is not trusted: no bound
+            bounds["torque"][:] = np.inf
+    # Check points: where the bounds do not clear an interval.
+    cleared = np.all([value <= limit for value in bounds.values()], axis=0)
+    if "torque" in bounds and state.screen:
+        tested = _tests(bounds["torque"], cleared, sensitive)
+        if tested.size and not _estimate_holds(path, terms, tested, b, a,
+                                               curvature, limits, evaluator,
+                                               state):
+            state.screen = False
+            return _check_between(path, terms, b, limits, options,
+                                  evaluator, state)
+    in_window = np.zeros(K, dtype=bool)
+    for lo, hi, _ in evaluator.windows:
+        in_window |= (s[:-1] >= lo) & (s[1:] <= hi)
+    contact = np.full(K, -np.inf)
+    if in_window.any():
+        wk = np.flatnonzero(in_window)
+        contact[wk], doubled, missed = _contact_bound(terms, wk, b, shape,
+                                                      limits, state)
+        if state.contact_screen:
+            order = _tests(contact[wk], contact[wk] <= limit, doubled > limit)
+            if order.size and not _contact_estimate_holds(
+                    path, terms, wk[order], b, missed[order], limits,
+                    evaluator):
+                state.contact_screen = False
+                return _check_between(path, terms, b, limits, options,
+                                      evaluator, state)
+    contact_cleared = contact <= limit
+    ks = np.flatnonzero(~cleared | ~contact_cleared)
+    if not ks.size:  # the bounds clear every interval
+        out = {name: float(np.max(value, initial=0.0))
+               for name, value in bounds.items()}
+        if in_window.any():
+            out["contact_speed"] = float(np.max(contact))
+        return _Check(out, np.zeros(0), True)
+    lam = np.arange(1, options.sub_points + 1) / (options.sub_points + 1)
+    sigma = s[ks, None] + (s[ks + 1] - s[ks])[:, None] * lam
+    b_in = b[ks, None] + db[ks, None] * lam
+    sampled = {}
+    rows = np.flatnonzero(~cleared[ks])
+    if rows.size:
+        trusted = state.screen
+        sampled.update(_sample_limits(path, terms, ks[rows], sigma[rows],
+                                      lam, b, a, b_in[rows], curvature,
+                                      limits, options, evaluator, state))
+        if trusted and not state.screen:
+            # the estimate failed its test: check again without it
+            return _check_between(path, terms, b, limits, options,
+                                  evaluator, state)
+    worst_at = np.full(sigma.shape, np.nan)
+    out = {}
+    for name, value in bounds.items():
+        value = np.where(cleared, value, -np.inf)
+        if name in sampled:
+            value[ks[rows]] = np.max(sampled[name], axis=1)
+            worst_at[rows] = np.fmax(worst_at[rows], sampled[name])
+        out[name] = float(np.max(value, initial=0.0))
+    rows_c = np.flatnonzero(~contact_cleared[ks])
+    if rows_c.size:
+        at = _contact_at(sigma[rows_c], b_in[rows_c], limits, evaluator)
+        contact[ks[rows_c]] = np.max(at, axis=1)
+        worst_at[rows_c] = np.fmax(worst_at[rows_c], at)
+    if in_window.any():
+        out["contact_speed"] = float(np.max(contact))
+    insert = _insertion_points(sigma, worst_at, options)
+    return _Check(out, insert, not insert.size)
+
+
+def _sample_limits(path, terms, ks, sigma, lam, b, a, b_in, curvature,
+                   limits, options, evaluator, state):
+    """|value|/limit at the check points ``sigma`` (len, n) of the
+    intervals ``ks`` for velocity, acceleration and torque. Torque: the
+    screen's model where it and its error estimate stay below
+    1 + tolerance, the exact dynamics elsewhere (module docstring)."""
+    a = a[ks]
+    dq = path.velocity(sigma)
+    out = {"velocity": np.max(np.abs(dq) * np.sqrt(b_in)[..., None]
+                              / limits.velocity, axis=2)}
+    if limits.acceleration is not None or limits.torque is not None:
+        # q̈ = q′ s̈ + q″ ṡ² at the check points
+        ddq = dq * a[:, None, None] + path.acceleration(sigma) * \
+            b_in[..., None]
+    if limits.acceleration is not None:
+        out["acceleration"] = np.max(np.abs(ddq) / limits.acceleration,
+                                     axis=2)
+    if limits.torque is not None:
+        L = lam[None, :, None]
+        chord = (1 - L) * terms.dq[ks, None] + L * terms.dq[ks + 1, None]
+        bend = np.max(np.linalg.norm(dq - chord, axis=2), axis=1)
+        error_ks = _model_error(terms, b, curvature, bend, limits.torque,
+                                ks)
+        out["torque"] = _torque_at(terms, ks, sigma, lam, a, b_in, ddq,
+                                   error_ks, limits, options, evaluator,
+                                   state)
+    return out
+
+
+def _tests(bound, cleared, sensitive):
+    """The intervals where an error estimate is tested against the exact
+    value: of those the bound clears and twice the estimate would not (where
+    it matters), the VALIDATION_INTERVALS that come closest."""
+    order = np.flatnonzero(cleared & sensitive)
+    return order[np.argsort(bound[order])[-VALIDATION_INTERVALS:]]
+
+
+def _estimate_holds(path, terms, ks, b, a, curvature, limits, evaluator,
+                    state):
+    """Whether the torque model is within its error estimate at the
+    midpoints of the intervals ``ks``, against the exact dynamics there."""
+    s = terms.s
+    sigma = 0.5 * (s[ks] + s[ks + 1])
+    b_mid = 0.5 * (b[ks] + b[ks + 1])
+    dq = path.velocity(sigma)
+    ddq = dq * a[ks, None] + path.acceleration(sigma) * b_mid[:, None]
+    mass, bias, g = terms.mass, terms.bias, terms.g
+    model = (0.5 * np.einsum("kij,kj->ki", mass[ks] + mass[ks + 1], ddq)
+             + 0.5 * (bias[ks] + bias[ks + 1]) * b_mid[:, None]
+             + 0.5 * (g[ks] + g[ks + 1])) / limits.torque
+    bend = np.linalg.norm(dq - 0.5 * (terms.dq[ks] + terms.dq[ks + 1]),
+                          axis=1)
+    error = _model_error(terms, b, curvature, bend, limits.torque, ks)
+    m, c, g_, _, _ = evaluator.dynamics(sigma)
+    state.exact.update(sigma.tolist())
+    tau = (m * a[ks, None] + c * b_mid[:, None] + g_) / limits.torque
+    return bool(np.all(np.abs(tau - model) <= error))
+
+
+def _torque_at(terms, ks, sigma, lam, a, b_in, ddq, error, limits, options,
+               evaluator, state):
+    """|τ|/τ_max at the check points (len, n) of the intervals ``ks``."""
+    tau_max = limits.torque
+    n = lam.size
+    L = lam[None, :, None]
+    mass, bias, g = terms.mass, terms.bias, terms.g
+    # The model: M, C(q, q′)q′ and g linear in s between the interval's
+    # ends, q′ and q″ (in q̈) from the spline.
+    model = ((1 - L) * (ddq @ mass[ks]) + L * (ddq @ mass[ks + 1])
+             + ((1 - L) * bias[ks, None] + L * bias[ks + 1, None])
+             * b_in[..., None]
+             + (1 - L) * g[ks, None] + L * g[ks + 1, None]) / tau_max
+    model = model.reshape(-1, NUM_JOINTS)
+    error = np.repeat(error, n, axis=0)
+    ratio = np.max(np.abs(model), axis=1)
+    flat_sigma = sigma.ravel()
+    flat_a, flat_b = np.repeat(a, n), b_in.ravel()
+
+    def exact(points):
+        m, c, g_, _, _ = evaluator.dynamics(flat_sigma[points])
+        state.exact.update(flat_sigma[points].tolist())
+        return (m * flat_a[points, None] + c * flat_b[points, None] + g_) \
+            / tau_max
+
+    if state.screen:
+        points = np.flatnonzero(np.max(np.abs(model) + error, axis=1)
+                                > 1.0 + options.tolerance)
+    else:
+        points = np.arange(flat_sigma.size)
+    if not points.size:
+        return ratio.reshape(sigma.shape)
+    tau = exact(points)
+    if state.screen and np.any(np.abs(tau - model[points]) > error[points]):
+        # a test of the estimate (free where the exact value is needed
+        # anyway) failed: from now on no check point or interval is cleared
+        # with it (the caller checks again)
+        state.screen = False
+    ratio[points] = np.max(np.abs(tau), axis=1)
+    return ratio.reshape(sigma.shape)
+
+
+def _interpolation_terms(s, mass, bias, g, X, left, right, b_max):
+    """Δs²/8 (|M″ q̈| + |C″| b + |g″|) per interval (K, 7), N·m: what the
+    linear interpolation of M, C(q, q′)q′ and g misses, from second
+    differences along the grid at the interval's ends (h″ from the three
+    grid points around each end; the larger end), with q̈ at either end of
+    the interval and its largest b. ``X`` (K, 3, 7) holds q̈ at both ends
+    (and E), ``left``/``right`` (K, 3, 7) = M_k X and M_{k+1} X (rows)."""
+    alpha, beta, gamma = _second_difference_weights(s)
+    K = X.shape[0]
+    if K < 2:
+        return np.zeros((K, NUM_JOINTS))
+    ends = X[:, :2]
+    # M″(s_p) q̈ at p = k (intervals 1 … K−1) and p = k + 1 (0 … K−2), as
+    # (K−1, 14) rows: q̈ at s_k, then at s_{k+1}
+    below = (ends[1:] @ mass[:-2]).reshape(K - 1, -1)
+    above = (ends[:-1] @ mass[2:]).reshape(K - 1, -1)
+    left2 = left[:, :2].reshape(K, -1)
+    right2 = right[:, :2].reshape(K, -1)
+    a2, b2, c2 = alpha[:, None], beta[:, None], gamma[:, None]
+    at_left = np.abs(a2 * below + b2 * left2[1:] + c2 * right2[1:])
+    at_right = np.abs(a2 * left2[:-1] + b2 * right2[:-1] + c2 * above)
+    at_left = np.maximum(at_left[:, :NUM_JOINTS], at_left[:, NUM_JOINTS:])
+    at_right = np.maximum(at_right[:, :NUM_JOINTS], at_right[:, NUM_JOINTS:])
+    d2_mass = _at_both_ends(at_left, at_right)
+
+    def d2(h):
+        value = np.abs(alpha[:, None] * h[:-2] + beta[:, None] * h[1:-1]
+                       + gamma[:, None] * h[2:])
+        return _at_both_ends(value, value)
+
+    ds = np.diff(s)
+    return (ds * ds / 8.0)[:, None] * (d2_mass + d2(bias) * b_max[:, None]
+                                       + d2(g))
+
+
+def _model_error(terms, b, interpolation, bend, tau_max, ks=None):
+    """An estimate of |τ − model|/τ_max on the intervals ``ks`` (default:
+    all), (len, 7): the ``interpolation`` terms (from _interpolation_terms,
+    for all intervals), plus the effect of the bend of q′ from its chord
+    (``bend``, rad, per interval of ``ks``) on the quadratic C(q, q′)q′;
+    times ESTIMATE_FACTOR, plus ESTIMATE_FLOOR."""
+    ks = np.arange(interpolation.shape[0]) if ks is None else ks
+    bias = terms.bias
+    b_max = np.maximum(b[ks], b[ks + 1])
+    speed = np.linalg.norm(terms.dq, axis=1)
+    x = bend / np.maximum(np.minimum(speed[ks], speed[ks + 1]), 1e-300)
+    # a quadratic form changes by at most (2x + x²) of its size when its
+    # argument moves by a fraction x of its length
+    quadratic = b_max[:, None] * np.maximum(np.abs(bias[ks]),
+                                            np.abs(bias[ks + 1])) \
+        * (2.0 * x + x * x)[:, None]
+    return ESTIMATE_FACTOR * (interpolation[ks] + quadratic) / tau_max + \
+        ESTIMATE_FLOOR
+
+
+def _contact_bound(terms, ks, b, shape, limits, state):
+    """A bound of |ζ′| ṡ / ζ̇_max over each interval ``ks`` inside a contact
+    window, from a model: ζ′ = r q′ with the row r = nᵀ J_tra linear in s
+    between the interval's ends and q′ from the spline (ζ′ then bulges
+    from its chord by −λ(1 − λ)(Δr Δq′ + ½ Δs² r q‴) inside a piece),
+    plus an estimate of what the linear r misses (ESTIMATE_FACTOR × Δs²/8
+    |r″| |q′|, r″ from second differences along the window), plus
+    ESTIMATE_FLOOR. inf where the model does not apply (an unknown normal,
+    a window too short for r″) or its estimate is not trusted. Returns
+    (bound, the bound with twice the estimate, the allowance for what the
+    linear r misses, m)."""
+    s = terms.s
+    if not state.contact_screen:
+        return (np.full(ks.shape, np.inf),) * 3
+    n = s.shape[0]
+    ds = s[ks + 1] - s[ks]
+    rows = np.full((n, NUM_JOINTS), np.nan)
+    rows[terms.contact_idx] = terms.contact_rows
+    r0, r1 = rows[ks], rows[ks + 1]
+    dq0, dq1 = terms.dq[ks], terms.dq[ks + 1]
+    zeta0 = np.einsum("ki,ki->k", r0, dq0)
+    zeta1 = np.einsum("ki,ki->k", r1, dq1)
+    cross = np.abs(np.einsum("ki,ki->k", r1 - r0, dq1 - dq0))
+    bend = shape.bend[ks]
+    jerk = shape.jerk[ks]
+    inside = shape.inside[ks]
+    # inside a piece r̂ q′ leaves r̂ ℓ by ½λ(1 − λ) Δs² r̂ q‴; across a knot
+    # by at most |r| |bend|
+    with np.errstate(invalid="ignore"):
+        curve = 0.5 * ds * ds * np.maximum(
+            np.abs(np.einsum("ki,ki->k", r0, jerk)),
+            np.abs(np.einsum("ki,ki->k", r1, jerk)))
+    if not inside.all():
+        out = ~inside
+        size = np.maximum(np.linalg.norm(r0[out], axis=1),
+                          np.linalg.norm(r1[out], axis=1))
+        curve[out] = 4.0 * size * np.linalg.norm(bend[out], axis=1)
+    bulge = 0.25 * (cross + curve)
+    # r″ at both ends of each interval from the window's grid points (NaN
+    # where a neighbour is outside the window)
+    alpha, beta, gamma = _second_difference_weights(s)
+    inner = np.full((n, NUM_JOINTS), np.nan)
+    inner[1:-1] = np.abs(alpha[:, None] * rows[:-2] + beta[:, None]
+                         * rows[1:-1] + gamma[:, None] * rows[2:])
+    with np.errstate(invalid="ignore"):
+        d2 = np.fmax(inner[ks], inner[ks + 1])
+        speed = np.maximum(np.abs(dq0), np.abs(dq1)) + bend
+        missed = ESTIMATE_FACTOR * ds * ds / 8.0 * np.einsum("ki,ki->k",
+                                                             d2, speed)
+    missed = np.nan_to_num(missed, nan=np.inf)
+    b0, b1 = b[ks], b[ks + 1]
+    step = zeta1 - zeta0
+    big = np.maximum(np.abs(zeta0), np.abs(zeta1))
+    b_max = np.maximum(b0, b1)
+    # as for the velocity: (ℓ² b) bulges by 1/8 (2 Δℓ² b + 4 ℓ Δℓ Δb)
+    chord = (np.maximum(zeta0 * zeta0 * b0, zeta1 * zeta1 * b1)
+             + 0.25 * step * step * b_max
+             + 0.5 * big * np.abs(step * (b1 - b0)))
+    out = []
+    for factor in (1.0, 2.0):  # the estimate, and twice it
+        deviation = bulge + factor * missed
+        squared = chord + (2.0 * big + deviation) * deviation * b_max
+        out.append(np.nan_to_num(np.sqrt(squared) / limits.contact_speed
+                                 + factor * ESTIMATE_FLOOR, nan=np.inf))
+    return out[0], out[1], missed
+
+
+def _contact_estimate_holds(path, terms, ks, b, missed, limits, evaluator):
+    """Whether the contact model is within the allowance its bound gave
+    (``missed`` per interval, m, and ESTIMATE_FLOOR) at the midpoints of
+    the intervals ``ks``, against the exact TCP Jacobian there."""
+    s = terms.s
+    sigma = 0.5 * (s[ks] + s[ks + 1])
+    rows = np.full((s.shape[0], NUM_JOINTS), np.nan)
+    rows[terms.contact_idx] = terms.contact_rows
+    r_mid = 0.5 * (rows[ks] + rows[ks + 1])
+    model = np.sum(r_mid * path.velocity(sigma), axis=1)
+    scale = np.sqrt(0.5 * (b[ks] + b[ks + 1])) / limits.contact_speed
+    error = np.abs(evaluator.contact(sigma) - model) * scale
+    return bool(np.all(error <= missed * scale + ESTIMATE_FLOOR))
+
+
+def _contact_at(sigma, b_in, limits, evaluator):
+    """|nᵀ J_tra q′| ṡ / ζ̇_max at the check points inside a contact window
+    (exact: the TCP Jacobian at each; the windows are few), NaN elsewhere."""
+    flat = sigma.ravel()
+    out = np.full(flat.shape, np.nan)
+    idx, _ = _contact_points(evaluator.windows, flat)
+    if idx.size:
+        zeta = evaluator.contact(flat[idx])
+        out[idx] = np.abs(zeta) * np.sqrt(b_in.ravel()[idx]) / \
+            limits.contact_speed
+    return out.reshape(sigma.shape)
+
+
+def _insertion_points(sigma, worst_at, options):
+    """The check points to insert: in each interval with a ratio beyond
+    1 + tolerance, its worst check point, and, since between grid points the
+    excess shrinks with the square of the spacing, the check points that
+    split the interval into r equal parts, r² ≥ excess/tolerance (r = 2, 4,
+    … while r divides sub_points + 1)."""
+    n = sigma.shape[1]
+    over = worst_at > 1.0 + options.tolerance  # NaN: not over
+    if not over.any():
+        return np.zeros(0)
+    excess = np.max(np.nan_to_num(worst_at, nan=-np.inf), axis=1) - 1.0
+    bad = np.flatnonzero(excess > options.tolerance)
+    chosen = np.zeros((bad.size, n), dtype=bool)
+    chosen[np.arange(bad.size), np.argmax(np.nan_to_num(
+        worst_at[bad], nan=-np.inf), axis=1)] = True
+    r = 2
+    while r <= n + 1 and (n + 1) % r == 0:
+        step = (n + 1) // r
+        need = excess[bad] > (r // 2) ** 2 * options.tolerance
+        chosen[np.ix_(need, np.arange(step - 1, n, step))] = True
+        r *= 2
+    return sigma[bad][chosen]
+
+
+# ---------------------------------------------------------------------------
 # Entry point
 
 
-def solve_topp(path: Path, *, limits: TOPPLimits | None = None,
-               grid="knots", objective: str = "lp",
-               solver: str = "clarabel", plant=None,
-               context=None) -> TOPPResult:
-    """Time-optimal parameterization of ``path`` under ``limits`` (§V-C).
+@dataclasses.dataclass
+class _GridSolution:
+    problem: _Problem
+    b: np.ndarray
+    a: np.ndarray
+    rows_total: int
+    rows_kept: int
+    solves: int
+    pinned: int
+    build_time: float
+    solve_time: float
 
-    Args:
-        path: the joint-space path q(s), s ∈ [0, 1].
-        limits: TOPPLimits (default: the FR3 velocity and torque limits).
-        grid: "knots" (the path's knots), a number of uniform grid points, or
-            an increasing array of s values from 0 to 1. Contacts map to their
-            knot, or to the nearest point of another grid.
-        objective: "lp" (maximise Σ w_k b_k: the same optimum, and 2–5
-            times faster) or "time" (the paper's traversal time, an SOCP).
-        solver: "clarabel" or "osqp" (OSQP: "lp" only).
-        plant: a finalized FR3 MultibodyPlant with the wiping tool (default:
-            ``models.MakeFr3Plant(with_tool=True)``, continuous).
-        context: a context of ``plant`` to reuse (optional).
 
-    Returns a TOPPResult. Raises ValueError for a bad argument and TOPPError
-    (naming the grid index and constraint) when the limits cannot be met.
-    """
-    if not isinstance(path, Path):
-        raise ValueError(
-            f"path: expected a kinteach_drake.path.Path, got "
-            f"{type(path).__name__}")
-    if limits is None:
-        limits = TOPPLimits()
-    if not isinstance(limits, TOPPLimits):
-        raise ValueError(
-            f"limits: expected a TOPPLimits, got {type(limits).__name__}")
-    if objective not in OBJECTIVES:
-        raise ValueError(f"objective: expected one of {OBJECTIVES}, got "
-                         f"{objective!r}")
-    if solver not in SOLVERS:
-        raise ValueError(f"solver: expected one of {SOLVERS}, got "
-                         f"{solver!r}")
-    if solver == "osqp" and objective != "lp":
-        raise ValueError(
-            "solver: OSQP cannot solve the SOCP time objective; use "
-            "objective='lp' (same optimum) or solver='clarabel'")
-    if plant is None:
-        plant, default_context = _default_plant()
-        context = default_context if context is None else context
-    else:
-        if not isinstance(plant, MultibodyPlant) or not plant.is_finalized() \
-                or plant.num_positions() != NUM_JOINTS \
-                or plant.num_velocities() != NUM_JOINTS:
-            raise ValueError(
-                "plant: expected a finalized FR3 MultibodyPlant with 7 "
-                "positions (see models.MakeFr3Plant)")
-        if limits.contact_speed is not None and path.contacts and \
-                not plant.HasModelInstanceNamed(models.TOOL_MODEL_NAME):
-            raise ValueError(
-                "plant: the contact limit needs the wiping tool's TCP frame; "
-                "use models.MakeFr3Plant(with_tool=True)")
-        if context is None:
-            context = plant.CreateDefaultContext()
-    s = make_grid(path, grid)
-
-    start = time.perf_counter()
-    _, dq, ddq, m, c, g, contact_idx, contact_coeff = _dynamics_terms(
-        path, s, limits, plant, context)
-    dynamics_done = time.perf_counter()
-    problem = _build_problem(s, limits, dq, ddq, m, c, g, contact_idx,
-                             contact_coeff)
+def _solve_grid(terms, limits, objective, solver) -> _GridSolution:
+    """The program on the grid of ``terms``, built and solved."""
+    started = time.perf_counter()
+    s = terms.s
+    problem = _build_problem(s, limits, terms.dq, terms.ddq, terms.m,
+                             terms.c, terms.g, terms.contact_idx,
+                             terms.contact_coeff)
     _check_bounds(problem, limits)
     u = problem.hi
     if problem.rows:
@@ -1209,14 +2020,14 @@ def solve_topp(path: Path, *, limits: TOPPLimits | None = None,
     rows_total = 2 * sum(rows.alpha.size for rows in problem.rows)
     pinned = _pin_candidates(problem)
     the_solver, options = _solver(solver)
-    build_time = time.perf_counter() - dynamics_done
+    build_time = time.perf_counter() - started
     solve_time = 0.0
     solves = 0
     # First with the pins (if any); if they cannot be certified, or left a
     # limit violated, without them. The presolve is exact, so the problem
     # without pins needs no further check; it is checked anyway.
     attempts = [pinned, None] if pinned is not None else [None]
-    for attempt, pins in enumerate(attempts):
+    for pins in attempts:
         tic = time.perf_counter()
         if not problem.rows:
             masks = []
@@ -1266,6 +2077,126 @@ def solve_topp(path: Path, *, limits: TOPPLimits | None = None,
             f"solver: the path speed is 0 on the whole interval {k}–{k + 1} "
             f"(s = {s[k]:.6g}); the limits leave no motion there",
             index=k, constraint="solver")
+    return _GridSolution(problem, b, a, rows_total, rows_kept, solves,
+                         pinned_count, build_time, solve_time)
+
+
+def solve_topp(path: Path, *, limits: TOPPLimits | None = None,
+               grid="knots", objective: str = "lp",
+               solver: str = "clarabel", plant=None, context=None,
+               refinement: Refinement | None = Refinement()) -> TOPPResult:
+    """Time-optimal parameterization of ``path`` under ``limits`` (§V-C).
+
+    Args:
+        path: the joint-space path q(s), s ∈ [0, 1].
+        limits: TOPPLimits (default: the FR3 velocity and torque limits).
+        grid: "knots" (the path's knots), a number of uniform grid points, or
+            an increasing array of s values from 0 to 1. Contacts map to their
+            knot, or to the nearest point of another grid.
+        objective: "lp" (maximise Σ w_k b_k: the same optimum, and 2–5
+            times faster) or "time" (the paper's traversal time, an SOCP).
+        solver: "clarabel" or "osqp" (OSQP: "lp" only).
+        plant: a finalized FR3 MultibodyPlant with the wiping tool (default:
+            ``models.MakeFr3Plant(with_tool=True)``, continuous).
+        context: a context of ``plant`` to reuse (optional).
+        refinement: how the limits are enforced between grid points
+            (default: to 0.5 % at 7 points inside every interval, inserting
+            grid points where needed; see the module docstring), or None
+            for the grid points only.
+
+    Returns a TOPPResult (on the refined grid: the initial grid and the
+    inserted points). Raises ValueError for a bad argument and TOPPError
+    (naming the grid index and constraint) when the limits cannot be met.
+    """
+    if not isinstance(path, Path):
+        raise ValueError(
+            f"path: expected a kinteach_drake.path.Path, got "
+            f"{type(path).__name__}")
+    if limits is None:
+        limits = TOPPLimits()
+    if not isinstance(limits, TOPPLimits):
+        raise ValueError(
+            f"limits: expected a TOPPLimits, got {type(limits).__name__}")
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective: expected one of {OBJECTIVES}, got "
+                         f"{objective!r}")
+    if solver not in SOLVERS:
+        raise ValueError(f"solver: expected one of {SOLVERS}, got "
+                         f"{solver!r}")
+    if refinement is not None and not isinstance(refinement, Refinement):
+        raise ValueError(
+            f"refinement: expected a Refinement or None, got "
+            f"{type(refinement).__name__}")
+    if solver == "osqp" and objective != "lp":
+        raise ValueError(
+            "solver: OSQP cannot solve the SOCP time objective; use "
+            "objective='lp' (same optimum) or solver='clarabel'")
+    if plant is None:
+        plant, default_context = _default_plant()
+        context = default_context if context is None else context
+    else:
+        if not isinstance(plant, MultibodyPlant) or not plant.is_finalized() \
+                or plant.num_positions() != NUM_JOINTS \
+                or plant.num_velocities() != NUM_JOINTS:
+            raise ValueError(
+                "plant: expected a finalized FR3 MultibodyPlant with 7 "
+                "positions (see models.MakeFr3Plant)")
+        if limits.contact_speed is not None and path.contacts and \
+                not plant.HasModelInstanceNamed(models.TOOL_MODEL_NAME):
+            raise ValueError(
+                "plant: the contact limit needs the wiping tool's TCP frame; "
+                "use models.MakeFr3Plant(with_tool=True)")
+        if context is None:
+            context = plant.CreateDefaultContext()
+    s = make_grid(path, grid)
+
+    start = time.perf_counter()
+    evaluator = _Evaluator(path, limits, plant, context,
+                           _contact_windows(path, s, limits))
+    terms = evaluator.grid(s)
+    dynamics_time = time.perf_counter() - start
+    solution = _solve_grid(terms, limits, objective, solver)
+    build_time, solve_time = solution.build_time, solution.solve_time
+    solves = solution.solves
+    check_time = 0.0
+    report = None
+    if refinement is not None:
+        state = _CheckState(screen=refinement.screen,
+                            contact_screen=refinement.screen)
+        inserted = []
+        rounds = 0
+        while True:
+            tic = time.perf_counter()
+            check = _check_between(path, terms, solution.b, limits,
+                                   refinement, evaluator, state)
+            check_time += time.perf_counter() - tic
+            if check.converged or rounds == refinement.max_rounds:
+                break
+            inserted.append(check.insert)
+            tic = time.perf_counter()
+            seconds = evaluator.seconds
+            terms = evaluator.grid(np.union1d(terms.s, check.insert))
+            # dynamics of check points that become grid points were counted
+            # in the check (they are not computed again)
+            dynamics_time += evaluator.seconds - seconds
+            grid_time = time.perf_counter() - tic - (evaluator.seconds
+                                                     - seconds)
+            solution = _solve_grid(terms, limits, objective, solver)
+            build_time += solution.build_time + grid_time
+            solve_time += solution.solve_time
+            solves += solution.solves
+            rounds += 1
+        report = RefinementReport(
+            tolerance=refinement.tolerance,
+            sub_points=refinement.sub_points, rounds=rounds,
+            inserted_s=np.sort(np.concatenate(inserted)) if inserted
+            else np.zeros(0),
+            bound=check.bound, exact_points=state.exact_points,
+            screened=state.screen and state.contact_screen,
+            converged=check.converged)
+    s, b, a, problem = terms.s, solution.b, solution.a, solution.problem
+    rows_total, rows_kept = solution.rows_total, solution.rows_kept
+    pinned_count = solution.pinned
     t = reconstruct_time(s, b)
     slack = _slack(problem, limits, b, a)
     message = (f"{objective} objective, {solver}: {t[-1]:.6g} s over "
@@ -1273,6 +2204,13 @@ def solve_topp(path: Path, *, limits: TOPPLimits | None = None,
                f"torque/acceleration limit sides and "
                f"{s.shape[0] - pinned_count} free grid points in the "
                f"program, {solves} solve(s)")
+    if report is not None:
+        message += (
+            f"; between grid points: {report.inserted} inserted in "
+            f"{report.rounds} round(s), |value|/limit ≤ "
+            f"{report.worst_ratio:.5f} "
+            + ("(within" if report.converged else "(NOT within")
+            + f" the tolerance {1 + report.tolerance:.5g})")
     return TOPPResult(
         status="optimal", message=message, solver=solver,
         objective=objective, s=s, b=b, a=a, t=t, traversal_time=float(t[-1]),
@@ -1280,5 +2218,5 @@ def solve_topp(path: Path, *, limits: TOPPLimits | None = None,
         contact_indices=problem.contact_indices, slack=slack,
         rows_total=rows_total, rows_kept=rows_kept, solves=solves,
         pinned=pinned_count,
-        dynamics_time=dynamics_done - start, build_time=build_time,
-        solve_time=solve_time)
+        dynamics_time=dynamics_time, build_time=build_time,
+        solve_time=solve_time, check_time=check_time, refinement=report)

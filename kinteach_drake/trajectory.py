@@ -165,6 +165,8 @@ def load_trajectory_csv(path) -> Trajectory:
     strictly increase.
     """
     path = pathlib.Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file")
     try:
         lines = path.read_text().splitlines()
     except UnicodeDecodeError:
@@ -207,7 +209,7 @@ def load_trajectory_csv(path) -> Trajectory:
     if bad.size:
         line_no = line_numbers[int(bad[0]) + 1]
         raise ValueError(f"{path}: line {line_no}, column 't': time "
-                         f"{t[bad[0] + 1]!r} does not increase (previous "
-                         f"{t[bad[0]]!r})")
+                         f"{float(t[bad[0] + 1])!r} does not increase "
+                         f"(previous {float(t[bad[0]])!r})")
     return Trajectory(t=t, q=data[:, 1:8], dq=data[:, 8:15],
                       ddq=data[:, 15:22])

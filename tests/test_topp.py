@@ -2,6 +2,8 @@
 dynamics on the 1 kHz reference, finite differences of the TCP position, a
 closed-form traversal time and the analytic velocity-limited bound."""
 
+import pathlib
+
 import numpy as np
 import pytest
 from pydrake.multibody.tree import MultibodyForces
@@ -9,7 +11,7 @@ from scipy.integrate import quad
 
 from kinteach_drake import models, topp
 from kinteach_drake.path import Path, PathContact
-from kinteach_drake.topp import TOPPError, TOPPLimits, solve_topp
+from kinteach_drake.topp import Refinement, TOPPError, TOPPLimits, solve_topp
 from kinteach_drake.trajectory import resample
 
 LIMITS = models.GetFr3Limits()
@@ -273,8 +275,11 @@ def test_result_reports_status_times_and_slack(path):
     assert result.status == "optimal"
     assert result.dynamics_time > 0 and result.build_time > 0 and \
         result.solve_time > 0
+    assert result.check_time > 0
     assert result.total_time == pytest.approx(
-        result.dynamics_time + result.build_time + result.solve_time)
+        result.dynamics_time + result.build_time + result.solve_time
+        + result.check_time)
+    assert result.refinement.rounds == 0  # a smooth path: nothing inserted
     assert result.s.shape == result.b.shape == (150,)
     assert result.a.shape == (149,)
     np.testing.assert_allclose(result.a, np.diff(result.b)
@@ -285,6 +290,197 @@ def test_result_reports_status_times_and_slack(path):
         assert slack.minimum > -1e-6
         assert slack.values[slack.index] == slack.minimum
     assert result.slack["velocity"].binding.size > 0
+
+
+# --- between grid points: the check and the refinement
+
+TAUGHT_PATH = pathlib.Path(__file__).parent / "data" / "wiping_path.npz"
+# Experiment C's limits (the paper's q̇_max and τ_max)
+TAUGHT_LIMITS = TOPPLimits(
+    velocity=np.array([2.0, 1.0, 1.5, 1.25, 3.0, 1.5, 3.0]),
+    torque=np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]),
+    contact_speed=0.01, contact_neighbors=3)
+
+
+@pytest.fixture(scope="module")
+def taught_path():
+    """The path of the simulated wiping demonstration of Experiment C: its
+    350 knots and 6 contact transitions as ``extract_path(demo,
+    n_points=350)`` made them (see the file's ``provenance``); near-stops
+    at the contacts give it sharp corners."""
+    data = np.load(TAUGHT_PATH)
+    contacts = [PathContact(index=int(i), s=0.0, kind=str(kind),
+                            normal=normal, time=float(time))
+                for i, kind, normal, time in zip(
+                    data["contact_index"], data["contact_kind"],
+                    data["contact_normal"], data["contact_time"])]
+    return Path.from_knots(data["q"], contacts=contacts)
+
+
+def reference_ratios(plant, path, result, limits):
+    """Largest |q̇|/q̇_max and |τ|/τ_max over the 1 kHz reference (τ from
+    Drake's inverse dynamics), and the largest normal TCP speed / ζ̇_max
+    from central differences of the TCP position, over the samples whose
+    stencil lies in a contact's window (its knot and j knots on each
+    side)."""
+    p, context = plant
+    traj = resample(path, result, rate_hz=1000.0)
+    velocity = np.max(np.abs(traj.dq) / limits.velocity)
+    tau = np.array([rigid_body_torque(p, context, *x)
+                    for x in zip(traj.q, traj.dq, traj.ddq)])
+    torque = np.max(np.abs(tau) / limits.torque)
+    contact = 0.0
+    if limits.contact_speed is not None and path.contacts:
+        positions = tcp_positions(p, context, traj.q)
+        v_tcp = (positions[2:] - positions[:-2]) / (2 * 1e-3)
+        j = limits.contact_neighbors
+        for c in path.contacts:
+            lo = path.s[max(0, c.index - j)]
+            hi = path.s[min(path.num_knots - 1, c.index + j)]
+            window = (traj.s[:-2] >= lo) & (traj.s[2:] <= hi)
+            assert np.count_nonzero(window) > 3
+            speed = np.abs(v_tcp[window] @ c.normal) / limits.contact_speed
+            contact = max(contact, speed.max())
+    return velocity, torque, contact
+
+
+def test_taught_path_reference_respects_every_limit(taught_path, plant):
+    """The grid solution exceeds the torque limit 2.7× between grid points
+    at the corners of the taught path; refined, the 1 kHz reference meets
+    every limit within 1 %, and is not slower."""
+    plain = solve_topp(taught_path, limits=TAUGHT_LIMITS, refinement=None)
+    assert plain.refinement is None and plain.check_time == 0.0
+    before = reference_ratios(plant, taught_path, plain, TAUGHT_LIMITS)
+    assert before[0] > 1.03 and before[1] > 2.0 and before[2] > 1.02
+    result = solve_topp(taught_path, limits=TAUGHT_LIMITS)
+    report = result.refinement
+    assert report.converged and report.screened
+    assert report.rounds >= 1 and report.inserted > 0
+    assert result.s.size == plain.s.size + report.inserted
+    assert np.all(np.isin(report.inserted_s, result.s))
+    assert np.all(np.isin(taught_path.s, result.s))  # the knots stay
+    assert report.worst_ratio <= 1.0 + report.tolerance
+    velocity, torque, contact = reference_ratios(plant, taught_path, result,
+                                                 TAUGHT_LIMITS)
+    assert velocity <= 1.01 and torque <= 1.01 and contact <= 1.01
+    # the limits still bind, and the path takes (about) no longer
+    assert min(velocity, torque, contact) > 0.98
+    assert result.traversal_time < 1.01 * plain.traversal_time
+    # the contact limit holds on the same s ranges, at every point in them
+    for c in taught_path.contacts:
+        lo, hi = taught_path.s[c.index - 3], taught_path.s[c.index + 3]
+        inside = np.flatnonzero((result.s >= lo) & (result.s <= hi))
+        assert set(inside.tolist()) <= set(result.contact_indices.tolist())
+
+
+def check_point_ratios(plant, path, result, limits, sub_points=7):
+    """|τ|/τ_max and |q̇|/q̇_max at the check points (sub_points equally
+    spaced inside every interval) of a result, from Drake's inverse
+    dynamics with the interval's s̈ and b linear in s."""
+    p, context = plant
+    lam = np.arange(1, sub_points + 1) / (sub_points + 1)
+    s, b, a = result.s, result.b, result.a
+    sigma = (s[:-1, None] + np.diff(s)[:, None] * lam).ravel()
+    b_in = (b[:-1, None] + np.diff(b)[:, None] * lam).ravel()
+    a_in = np.repeat(a, sub_points)
+    q, dq, ddq = path.position(sigma), path.velocity(sigma), \
+        path.acceleration(sigma)
+    qd = dq * np.sqrt(b_in)[:, None]
+    qdd = ddq * b_in[:, None] + dq * a_in[:, None]
+    tau = np.array([rigid_body_torque(p, context, *x)
+                    for x in zip(q, qd, qdd)])
+    return (np.max(np.abs(tau) / limits.torque),
+            np.max(np.abs(qd) / limits.velocity))
+
+
+def test_report_bounds_the_limits_at_the_check_points(taught_path, plant):
+    """The RefinementReport's bounds (from interval bounds, the torque
+    model with its error estimate, and exact dynamics where needed) are
+    upper bounds of the values at the check points."""
+    result = solve_topp(taught_path, limits=TAUGHT_LIMITS)
+    torque, velocity = check_point_ratios(plant, taught_path, result,
+                                          TAUGHT_LIMITS)
+    bound = result.refinement.bound
+    assert torque <= bound["torque"] + 1e-9
+    assert velocity <= bound["velocity"] + 1e-9
+    assert torque > 0.99 and velocity > 0.99
+
+
+def test_refinement_does_nothing_on_a_smooth_path(path, plant):
+    limits = TOPPLimits(contact_speed=0.03, contact_neighbors=2)
+    plain = solve_topp(path, limits=limits, grid=200, refinement=None)
+    result = solve_topp(path, limits=limits, grid=200)
+    report = result.refinement
+    assert report.converged and report.rounds == 0 and report.inserted == 0
+    assert result.solves == plain.solves
+    np.testing.assert_array_equal(result.s, plain.s)
+    np.testing.assert_array_equal(result.b, plain.b)
+    # the exact dynamics are needed at few check points: the bounds and the
+    # screen clear the others
+    assert report.screened and report.exact_points < 0.01 * 7 * 199
+    torque, velocity = check_point_ratios(plant, path, result, limits)
+    assert torque <= report.bound["torque"] + 1e-9
+    assert velocity <= report.bound["velocity"] + 1e-9
+    assert max(torque, velocity) < 1.001  # well inside the tolerance
+
+
+def test_coarse_grid_is_refined(path, plant):
+    """30 grid points on the smooth path: the grid solution exceeds the
+    velocity and torque limits between grid points; refinement inserts
+    points where they are exceeded, and the 1 kHz reference then meets
+    them."""
+    limits = TOPPLimits()
+    unrefined = solve_topp(path, limits=limits, grid=30,
+                           refinement=Refinement(max_rounds=0))
+    report = unrefined.refinement
+    assert not report.converged and report.rounds == 0
+    assert report.bound["velocity"] > 1.02 and report.bound["torque"] > 1.005
+    assert "NOT within" in unrefined.message
+    velocity, torque, _ = reference_ratios(plant, path, unrefined, limits)
+    assert velocity > 1.02 and torque > 1.005
+    result = solve_topp(path, limits=limits, grid=30)
+    assert result.refinement.converged and result.refinement.inserted > 0
+    velocity, torque, _ = reference_ratios(plant, path, result, limits)
+    assert velocity <= 1.01 and torque <= 1.01
+
+
+def test_screen_changes_the_cost_not_the_answer(taught_path):
+    screened = solve_topp(taught_path, limits=TAUGHT_LIMITS)
+    exact = solve_topp(taught_path, limits=TAUGHT_LIMITS,
+                       refinement=Refinement(screen=False))
+    assert exact.refinement.converged and not exact.refinement.screened
+    assert exact.refinement.exact_points > \
+        5 * screened.refinement.exact_points
+    assert exact.traversal_time == pytest.approx(screened.traversal_time,
+                                                 rel=1e-3)
+
+
+def test_a_failed_estimate_falls_back_to_exact_dynamics(taught_path, plant,
+                                                         monkeypatch):
+    """With (almost) no error allowed for the models, their tests fail and
+    every check point is evaluated exactly; the answer stays right."""
+    monkeypatch.setattr(topp, "ESTIMATE_FACTOR", 0.0)
+    monkeypatch.setattr(topp, "ESTIMATE_FLOOR", 1e-12)
+    result = solve_topp(taught_path, limits=TAUGHT_LIMITS)
+    report = result.refinement
+    assert not report.screened and report.converged
+    assert report.exact_points >= 7 * (result.s.size - 1)
+    torque, _ = check_point_ratios(plant, taught_path, result,
+                                   TAUGHT_LIMITS)
+    assert torque <= report.bound["torque"] + 1e-9 <= 1.005 + 1e-9
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(tolerance=0.0), "tolerance: must be > 0"),
+    (dict(tolerance=np.nan), "tolerance: must be finite"),
+    (dict(sub_points=0), "sub_points: must be an integer ≥ 1"),
+    (dict(sub_points=2.5), "sub_points"),
+    (dict(max_rounds=-1), "max_rounds: must be an integer ≥ 0"),
+    (dict(screen="yes"), "screen: expected True or False"),
+])
+def test_refinement_rejects_bad_values(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        Refinement(**kwargs)
 
 
 # --- TOPPError: infeasible limits name the grid index and the constraint
@@ -401,6 +597,7 @@ def test_limits_reject_bad_values(kwargs, match):
     (dict(objective="time", solver="osqp"), "OSQP cannot solve"),
     (dict(limits=dict(velocity=np.ones(7))), "limits: expected a TOPPLimits"),
     (dict(plant="fr3"), "plant"),
+    (dict(refinement=0.005), "refinement: expected a Refinement"),
 ])
 def test_solve_rejects_bad_arguments(path, kwargs, match):
     with pytest.raises(ValueError, match=match):
