@@ -108,8 +108,8 @@ class ImpactAwareParams:
     translational_stiffness: tuple[float, float, float] = (0.0, 0.0, 0.0)
     rotational_stiffness: float = 10.0
     damping_ratio: float = 1.0
-    null_space_damping: float = 0.5
-    null_space_stiffness: float = 0.0
+    null_space_damping: float = 8.94
+    null_space_stiffness: float = 20.0
     torque_rate_limit: float | None = None
     period: float = 0.001
     normal_decoupling: bool = False

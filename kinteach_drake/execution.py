@@ -21,19 +21,22 @@ from kinteach_drake.models import NUM_JOINTS, Fr3Limits
 DEFAULT_KP = (600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0)
 
 
-def CriticalDampingGains(plant: MultibodyPlant, kp, q=None) -> np.ndarray:
-    """K_d,i = 2·√(K_p,i·M_ii(q)) (N·m·s/rad): critical damping of each
-    joint on the diagonal of the mass matrix at q (default: the ready pose).
+def MatchedDamping(M, sqrt_kp, ratio: float = 1.0) -> np.ndarray:
+    """K_d(q) = ζ(M^½ K_p^½ + K_p^½ M^½) (N·m·s/rad, 7×7 SPD): damping of
+    the error dynamics M ë + K_d ė + K_p e = 0 matched to the mass matrix
+    in the matrix sense (critical for ζ = 1 when K_p ∝ M), the
+    factorization design of Albu-Schäffer et al. (2003) in joint space.
 
-    Franka's example damping (50, 50, 50, 20, 20, 20, 10) assumes the real
-    drives' reflected rotor inertia, which our model (like the URDF) does
-    not have; on joints 5–7 (M_ii ≈ 1.7e-4–3.9e-2 kg·m²) it would make the
-    1 kHz loop unstable.
-    """
-    context = plant.CreateDefaultContext()
-    plant.SetPositions(context, models.FR3_READY_Q if q is None else q)
-    M = plant.CalcMassMatrix(context)
-    return 2.0 * np.sqrt(np.asarray(kp, dtype=float) * np.diag(M))
+    A constant diagonal K_d cannot be right for every posture: where joints
+    1 and 3 align (q2 ≈ 0) their difference is a mode of only ≈ 0.02 kg·m²,
+    and the diagonal damping of the ready pose (≈ 35–48 N·m·s/rad) makes
+    the 1 kHz loop oscillate at the Nyquist frequency (K_d·T/m > 2). Our
+    model, like the URDF, has no reflected rotor inertia, which on the real
+    FR3 masks this."""
+    values, vectors = np.linalg.eigh(M)
+    root = (vectors * np.sqrt(np.maximum(values, 0.0))) @ vectors.T
+    half = root * sqrt_kp[None, :]
+    return ratio * (half + half.T)
 
 
 def _gains(values, name):
@@ -48,7 +51,12 @@ def _gains(values, name):
 class JointPdPlusController(LeafSystem):
     """PD+ joint control (Paden & Panja 1988) at a fixed rate:
 
-        τ = M(q)q̈_ref + C(q, q̇)q̇_ref + g(q) + K_p(q_ref − q) + K_d(q̇_ref − q̇).
+        τ = M(q)q̈_ref + C(q, q̇)q̇_ref + g(q) + K_p(q_ref − q) + K_d(q̇_ref − q̇),
+
+    with K_p diagonal (default: Franka's joint-impedance example stiffness)
+    and K_d either the given diagonal or, by default, ``MatchedDamping``
+    (symmetric positive definite in every posture, so the PD+ argument
+    holds).
 
     Ports: input ``fr3.state`` (q, v: 14), input ``reference`` (21: q_ref
     rad, q̇_ref rad/s, q̈_ref rad/s²), output ``fr3.actuation`` (7 N·m, held
@@ -62,11 +70,11 @@ class JointPdPlusController(LeafSystem):
         if not isinstance(plant, MultibodyPlant) or not plant.is_finalized():
             raise ValueError("plant: must be a finalized MultibodyPlant")
         kp = _gains(kp, "kp")
-        kd = CriticalDampingGains(plant, kp) if kd is None else \
-            _gains(kd, "kd")
+        kd = None if kd is None else _gains(kd, "kd")
         if not (math.isfinite(period) and period > 0):
             raise ValueError(f"period: must be > 0 s, got {period!r}")
         self.kp, self.kd = kp, kd
+        self._sqrt_kp = np.sqrt(kp)
         self._plant = plant
         self._context = plant.CreateDefaultContext()
         self._effort = Fr3Limits.from_plant(plant).effort
@@ -93,7 +101,8 @@ class JointPdPlusController(LeafSystem):
         plant.SetVelocities(ctx, v - v_ref)
         b2 = plant.CalcBiasTerm(ctx)
         tau = M @ a_ref + 0.25 * (b1 - b2) + g + self.kp * (q_ref - q) \
-            + self.kd * (v_ref - v)
+            + (self.kd * (v_ref - v) if self.kd is not None else
+               MatchedDamping(M, self._sqrt_kp) @ (v_ref - v))
         discrete_state.set_value(self._tau, np.minimum(
             np.maximum(tau, -self._effort), self._effort))
 

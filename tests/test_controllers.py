@@ -153,7 +153,8 @@ def reference_torque(plant, params, q, v, X_hold, q_posture):
 
 def test_at_rest_with_no_stiffness_the_torque_is_gravity_compensation(
         plant, q_start):
-    params = ImpactAwareParams(rotational_stiffness=0.0)
+    params = ImpactAwareParams(rotational_stiffness=0.0,
+                               null_space_stiffness=0.0)
     controller = ImpactAwareComplianceController(plant, params)
     tau, diag, _ = evaluate(controller, np.concatenate([q_start,
                                                         np.zeros(7)]))
@@ -213,7 +214,8 @@ def test_coriolis_compensation_equals_brute_force(plant, q_start, seed):
     q = q_start + 0.3 * rng.standard_normal(7)
     v = 2.0 * rng.standard_normal(7)
     params = ImpactAwareParams(rotational_stiffness=0.0,
-                               null_space_damping=0.0)
+                               null_space_damping=0.0,
+                               null_space_stiffness=0.0)
     controller = ImpactAwareComplianceController(plant, params)
     tau, _, _ = evaluate(controller, np.concatenate([q, v]))
     tau_ref, ref = reference_torque(plant, params, q, v, RigidTransform(), q)

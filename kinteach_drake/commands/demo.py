@@ -25,7 +25,9 @@ def table(summary) -> str:
         ("speed-up", f"{summary['speedup']:.2f}×"),
         ("TOPP build + solve",
          f"{1000 * (summary['topp_build_s'] + summary['topp_solve_s']):.1f}"
-         f" ms (+ {1000 * summary['topp_dynamics_s']:.1f} ms dynamics)"),
+         f" ms (total with dynamics and the between-grid check: "
+         f"{1000 * summary['topp_total_s']:.0f} ms, "
+         f"{summary['topp_refinement']['rounds']} refinement rounds)"),
         ("contacts found",
          f"{summary['contacts_detected']} touch-downs "
          f"(true: {summary['contacts_true']})"),
