@@ -44,3 +44,19 @@ def test_model_summary():
     result = run_cli("model")
     assert result.returncode == 0, result.stderr
     assert "actuators 7" in result.stdout
+
+
+@pytest.mark.parametrize("command", [
+    ["demo"], ["execute"], ["teach"], ["experiment", "free-motion"],
+    ["experiment", "comparison"], ["experiment", "wiping"],
+    ["experiment", "safety"]])
+def test_live_meshcat_is_offered(command):
+    result = run_cli(*command, "--help")
+    assert result.returncode == 0 and "--meshcat" in result.stdout
+
+
+@pytest.mark.parametrize("name", sorted(cli.EXPERIMENTS))
+def test_every_experiment_has_help_with_defaults(name):
+    result = run_cli("experiment", name, "--help")
+    assert result.returncode == 0, result.stderr
+    assert "--out" in result.stdout and "default" in result.stdout

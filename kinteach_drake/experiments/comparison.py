@@ -139,7 +139,7 @@ class Setup:
 
 
 def simulate_trial(setup: Setup, participant, method: str,
-                   cycles: int) -> dict:
+                   cycles: int, *, meshcat=None) -> dict:
     """Simulates one trial (``cycles`` cycles of one participant with one
     method); returns the logs (``TeachingDiagram.logs``), the cycle start
     times (s), the end time (s), whether the script completed, and the
@@ -151,7 +151,7 @@ def simulate_trial(setup: Setup, participant, method: str,
 
     script = setup.script(participant)
     teaching = scenarios.MakeTeachingDiagram(
-        params=setup.params(method), environment="pipe",
+        params=setup.params(method), environment="pipe", meshcat=meshcat,
         operator=lambda plant: SimulatedOperator(
             plant, script, participant, normal=setup.normal, cycles=cycles,
             start=setup.start))
@@ -232,9 +232,10 @@ def _median(values):
     return float(np.median(values)) if values else None
 
 
-def _run_trial(job):
+def _run_trial(job, meshcat=None):
     setup, index, participant, method, cycles = job
-    result = simulate_trial(setup, participant, method, cycles)
+    result = simulate_trial(setup, participant, method, cycles,
+                            meshcat=meshcat)
     per_cycle = trial_metrics(setup, result["logs"], result["starts"],
                               result["end"])
     row = {"participant": index, "method": method,
@@ -266,11 +267,13 @@ def _planned_duration(setup: Setup, participant, cycles: int) -> float:
 
 def run_comparison(out_dir, *, participants: int = 11, cycles: int = 4,
                    seed: int = 0, jobs: int = 1, methods=tuple(METHODS),
-                   setup: Setup = Setup(), progress=None) -> dict:
+                   setup: Setup = Setup(), progress=None,
+                   meshcat=None) -> dict:
     """Runs the comparison and writes ``summary.json``, ``table1.md`` and
     ``comparison.png`` to ``out_dir``; returns the summary.
 
-    ``progress(done, total, row)`` is called after each trial."""
+    ``progress(done, total, row)`` is called after each trial; with
+    ``meshcat`` (jobs = 1 only) the trials are shown live."""
     from kinteach_drake.operator import StudyParticipants
 
     for name, value, low in (("participants", participants, 1),
@@ -302,7 +305,7 @@ def run_comparison(out_dir, *, participants: int = 11, cycles: int = 4,
 
     if jobs == 1:
         for j in order:
-            collect(j, _run_trial(work[j]))
+            collect(j, _run_trial(work[j], meshcat))
     else:
         context = multiprocessing.get_context("spawn")
         with concurrent.futures.ProcessPoolExecutor(
@@ -456,6 +459,8 @@ def configure_parser(parser: argparse.ArgumentParser):
                         help="seed of the participants' parameters")
     parser.add_argument("--jobs", type=int, default=1,
                         help="parallel processes")
+    parser.add_argument("--meshcat", action="store_true",
+                        help="show the trials live in Meshcat (one process)")
 
 
 def run(args) -> int:
@@ -485,9 +490,18 @@ def run(args) -> int:
               f"{time.perf_counter() - started:.0f} s elapsed)",
               file=sys.stderr, flush=True)
 
+    meshcat = None
+    if getattr(args, "meshcat", False):
+        from pydrake.geometry import StartMeshcat
+
+        from kinteach_drake.replay import SetDefaultCamera
+        meshcat = StartMeshcat()
+        SetDefaultCamera(meshcat)
+        print(f"Meshcat: {meshcat.web_url()}", flush=True)
     summary = run_comparison(out, participants=args.participants,
                              cycles=args.cycles, seed=args.seed,
-                             jobs=args.jobs, progress=progress)
+                             jobs=1 if meshcat else args.jobs,
+                             progress=progress, meshcat=meshcat)
     print(f"wrote {pathlib.Path(out) / 'summary.json'}, table1.md and "
           f"comparison.png ({len(summary['trials'])} trials, "
           f"{summary['wall_time_s']:.0f} s)")

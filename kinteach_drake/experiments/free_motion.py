@@ -95,13 +95,16 @@ def _params(setup: Setup, method: Method):
         rotational_stiffness=setup.rotational_stiffness)
 
 
-def simulate_run(setup: Setup, method: Method, v0: float) -> dict:
-    """Simulates one run; returns its metrics and the time series."""
+def simulate_run(setup: Setup, method: Method, v0: float, *,
+                 meshcat=None) -> dict:
+    """Simulates one run (shown live in ``meshcat`` if given); returns its
+    metrics and the time series."""
     from pydrake.systems.analysis import Simulator
 
     from kinteach_drake import kinematics, scenarios
 
-    teaching = scenarios.MakeTeachingDiagram(params=_params(setup, method))
+    teaching = scenarios.MakeTeachingDiagram(params=_params(setup, method),
+                                             meshcat=meshcat)
     plant = teaching.plant
     q0 = kinematics.solve_tcp_pose(plant, setup.start)
     v_joint = kinematics.joint_velocity_for_tcp_velocity(plant, q0,
@@ -149,9 +152,9 @@ def run_metrics(logs) -> dict:
     }
 
 
-def _run_one(job):
+def _run_one(job, meshcat=None):
     setup, method, v0, keep_series = job
-    result = simulate_run(setup, method, v0)
+    result = simulate_run(setup, method, v0, meshcat=meshcat)
     row = {"method": method.method, "profile": method.profile,
            "d": method.d, "inertia": method.inertia, "v0": v0,
            **result["metrics"], "wall_time_s": result["wall_time_s"],
@@ -163,7 +166,7 @@ def _run_one(job):
 
 def run_free_motion(out_dir, *, v0s=V0S, methods=METHODS,
                     setup: Setup = Setup(), jobs: int = 1,
-                    progress=None) -> dict:
+                    progress=None, meshcat=None) -> dict:
     """Runs Experiment A and writes ``summary.json`` and ``fig4.png`` (at
     v0 = 0.5 m/s when it is among ``v0s``, else the fastest) to
     ``out_dir``. Returns the summary."""
@@ -173,6 +176,8 @@ def run_free_motion(out_dir, *, v0s=V0S, methods=METHODS,
         raise ValueError(f"v0: approach speeds must be > 0 m/s, got {v0s}")
     if not isinstance(jobs, int) or jobs < 1:
         raise ValueError(f"jobs: must be a positive integer, got {jobs!r}")
+    if meshcat is not None and jobs != 1:
+        raise ValueError("jobs: Meshcat shows one process; use jobs=1")
     figure_v0 = 0.5 if 0.5 in v0s else max(v0s)
     work = [(setup, m, v0, v0 == figure_v0) for v0 in v0s for m in methods]
     rows, curves = [], {}
@@ -187,7 +192,7 @@ def run_free_motion(out_dir, *, v0s=V0S, methods=METHODS,
 
     if jobs == 1:
         for i, job in enumerate(work):
-            collect(i, *_run_one(job))
+            collect(i, *_run_one(job, meshcat))
     else:
         context = multiprocessing.get_context("spawn")
         with concurrent.futures.ProcessPoolExecutor(
@@ -249,7 +254,7 @@ def configure_parser(parser: argparse.ArgumentParser):
     parser.add_argument("--jobs", type=int, default=1,
                         help="parallel processes")
     parser.add_argument("--meshcat", action="store_true",
-                        help="(reserved) show the runs in Meshcat")
+                        help="show the runs live in Meshcat (one process)")
 
 
 def run(args) -> int:
@@ -264,8 +269,17 @@ def run(args) -> int:
               f"{row['inertia'] or ''} v0={row['v0']:g}: {what}",
               file=sys.stderr, flush=True)
 
-    summary = run_free_motion(out, v0s=args.v0, jobs=args.jobs,
-                              progress=progress)
+    meshcat = None
+    if args.meshcat:
+        from pydrake.geometry import StartMeshcat
+
+        from kinteach_drake.replay import SetDefaultCamera
+        meshcat = StartMeshcat()
+        SetDefaultCamera(meshcat)
+        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+    summary = run_free_motion(out, v0s=args.v0,
+                              jobs=1 if meshcat else args.jobs,
+                              progress=progress, meshcat=meshcat)
     print(f"wrote {pathlib.Path(out) / 'summary.json'} and fig4.png "
           f"({len(summary['runs'])} runs, {summary['wall_time_s']:.0f} s)")
     return 0

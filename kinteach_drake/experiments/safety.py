@@ -160,7 +160,7 @@ def initial_state(plant, trial: Trial, *, seeds: int = 6):
     return q, v * scale, trial.speed * scale
 
 
-def run_trial(trial: Trial, law: str) -> dict:
+def run_trial(trial: Trial, law: str, *, meshcat=None) -> dict:
     """Simulates one trial with one law (a key of LAWS); returns its
     metrics."""
     from pydrake.systems.analysis import Simulator
@@ -169,7 +169,7 @@ def run_trial(trial: Trial, law: str) -> dict:
 
     push = np.array(trial.normal) * -trial.push
     teaching = scenarios.MakeTeachingDiagram(
-        params=_params(trial, law),
+        params=_params(trial, law), meshcat=meshcat,
         hand_force=(lambda t: push) if trial.push else None)
     start = initial_state(teaching.plant, trial)
     if start is None:
@@ -252,13 +252,13 @@ def predicted_touchdown_speed(trial: Trial, approach_speed: float,
         .size else 0.0
 
 
-def _run_job(job):
+def _run_job(job, meshcat=None):
     trial, law = job
-    return trial, law, run_trial(trial, law)
+    return trial, law, run_trial(trial, law, meshcat=meshcat)
 
 
 def run_safety(out_dir, *, n: int = 1000, seed: int = 0, jobs: int = 1,
-               push_max: float = 0.0, progress=None) -> dict:
+               push_max: float = 0.0, progress=None, meshcat=None) -> dict:
     """Runs the campaign and writes ``summary.json``, ``trials.json`` and
     ``touchdown.png`` (and, with ``push_max`` > 0, ``push.png``)."""
     out_dir = ensure_output_dir(out_dir)
@@ -283,7 +283,7 @@ def run_safety(out_dir, *, n: int = 1000, seed: int = 0, jobs: int = 1,
     rows = []
     started = time.perf_counter()
     if jobs == 1:
-        results = map(_run_job, work)
+        results = (_run_job(job, meshcat) for job in work)
     else:
         pool = concurrent.futures.ProcessPoolExecutor(
             jobs, mp_context=multiprocessing.get_context("spawn"))
@@ -435,6 +435,8 @@ def configure_parser(parser: argparse.ArgumentParser):
     parser.add_argument("--seed", type=int, default=0, help="random seed")
     parser.add_argument("--jobs", type=int, default=1,
                         help="parallel processes")
+    parser.add_argument("--meshcat", action="store_true",
+                        help="show the trials live in Meshcat (one process)")
     parser.add_argument("--push", type=float, default=0.0,
                         help="largest constant operator push toward the "
                              "surface, N (0: no operator force)")
@@ -448,8 +450,18 @@ def run(args) -> int:
             print(f"[{done}/{total}] trials run", file=sys.stderr,
                   flush=True)
 
-    summary = run_safety(out, n=args.n, seed=args.seed, jobs=args.jobs,
-                         push_max=args.push, progress=progress)
+    meshcat = None
+    if args.meshcat:
+        from pydrake.geometry import StartMeshcat
+
+        from kinteach_drake.replay import SetDefaultCamera
+        meshcat = StartMeshcat()
+        SetDefaultCamera(meshcat)
+        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+    summary = run_safety(out, n=args.n, seed=args.seed,
+                         jobs=1 if meshcat else args.jobs,
+                         push_max=args.push, progress=progress,
+                         meshcat=meshcat)
     for law in OURS:
         for profile, row in summary[law].items():
             print(f"{law} {profile}: safe {row['safe_fraction']} of "
