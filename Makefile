@@ -27,6 +27,9 @@ bench: $(STAMP)
 	$(PY) -m pip install --quiet -e ".[test,bench]"
 	$(PY) benchmarks/controller.py
 	$(PY) benchmarks/topp.py
+	$(PY) benchmarks/comparison.py
+	$(PY) benchmarks/long_run.py
+	$(PY) benchmarks/bad_input.py
 
 clean:
 	rm -rf $(VENV) out .pytest_cache
