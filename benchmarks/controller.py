@@ -172,14 +172,17 @@ def main():
         f"plant step, 5 loggers): real-time factor **{rtf:.2f}**; the "
         f"controller takes {100 * share:.0f} % of the wall time.",
         "",
-        "What dominates: the Drake calls (mass matrix, Jacobian, gravity and "
-        "the two bias-term evaluations that give C(q, q̇)·u and J̇·u by "
-        "polarisation) are about "
-        f"{100 * drake_us / rows[0][1]:.0f} % of an update; the rest is "
-        "Python/numpy overhead of small-matrix operations (≈ 1 µs per numpy "
-        "call at this size), kept low with LAPACK `dposv` solves instead of "
-        "inverses, closed-form square roots of the 2×2/3×3 inertia blocks, "
-        "and state output ports (copied in C++) for logging.",
+        "What dominates: the Drake calls (mass matrix, Jacobian, pose, "
+        "gravity and the two bias-term evaluations that give C(q, q̇)·u and "
+        f"J̇·u by polarisation) take {drake_us:.0f} µs in a tight loop of "
+        "their own and about 40–45 µs inside an update, where they compete "
+        "for the caches with our code (about 55 % of an update); the two "
+        "bias evaluations alone are ≈ 20 µs. The rest is pybind glue "
+        "(input and discrete-state reads and writes, ≈ 10 µs) and numpy "
+        "on 6×7 matrices (≈ 0.5–1.5 µs per call), kept low with LAPACK "
+        "`dposv` solves instead of inverses, one solve for Λ and Λẋ, "
+        "closed-form square roots of the 2×2/3×3 inertia blocks in plain "
+        "floats, and state output ports (copied in C++) for logging.",
     ]
     update_section("controller", "\n".join(lines))
     print("wrote benchmarks/RESULTS.md")
