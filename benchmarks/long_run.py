@@ -8,10 +8,10 @@ Set-up: the study's (``experiments.comparison.Setup``: the pipe, start
 parameters, tremor 0.5 mm) repeating ``WipingScript`` for the whole run,
 and the teaching configuration of the controller (``Setup.params(
 "state_dependent")``: h5, p_ths 0.15 m, v_ths −0.002 m/s, torque rate
-1000 N·m/s; everything else at its default, in particular null-space
-stiffness 0 and null-space damping 0.5 N·m·s/rad). ``--null-space-stiffness
-K`` adds runs with a null-space stiffness K (a diagnosis, not the teaching
-configuration).
+1000 N·m/s; everything else at its default, in particular the null-space
+posture stiffness and damping of ``ImpactAwareParams``, 20 N·m/rad and
+8.94 N·m·s/rad). ``--null-space-stiffness K`` adds runs with a null-space
+stiffness K (a diagnosis; 0 shows the self-motion drift without it).
 
 How it runs: ``Simulator.AdvanceTo`` in chunks (``chunk_s``, 10 s). A
 simulator monitor (called after every step) watches the operator's
@@ -519,8 +519,11 @@ def main(argv=None):
         "`benchmarks/long_run.py`; statistics over the cycle starts from "
         "cycle 1 on (cycle 0 starts at rest).", ""]
     runs = []
+    defaults = Setup().params("state_dependent")
     for stiffness in [None] + args.null_space_stiffness:
-        label = ("teaching configuration (null-space stiffness 0)"
+        label = ("teaching configuration (null-space stiffness "
+                 f"{defaults.null_space_stiffness:g} N·m/rad, damping "
+                 f"{defaults.null_space_damping:g} N·m·s/rad)"
                  if stiffness is None else
                  f"null-space stiffness {stiffness:g} N·m/rad (diagnosis)")
         print(f"long run: {args.duration:g} s, {label}", file=sys.stderr,

@@ -15,6 +15,8 @@ import warnings
 
 import numpy as np
 
+from kinteach_drake.errors import as_option_error
+
 
 def configure_parser(parser):
     parser.add_argument("recording",
@@ -156,11 +158,7 @@ def run(args):
             contact_speed=args.contact_speed,
             contact_neighbors=args.contact_neighbors)
     except ValueError as error:
-        message = str(error)
-        for field, option in _OPTION_OF.items():
-            if message.startswith(field + ":"):
-                message = option + message[len(field):]
-        raise ValueError(message) from None
+        raise as_option_error(error, _OPTION_OF) from None
     if not (math.isfinite(args.rate) and args.rate > 0):
         raise ValueError(f"--rate: must be a finite rate > 0 Hz, got "
                          f"{args.rate}")

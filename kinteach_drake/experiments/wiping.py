@@ -30,6 +30,7 @@ import time
 
 import numpy as np
 
+from kinteach_drake.errors import as_option_error
 from kinteach_drake.fileio import ensure_output_dir, save_figure, write_json
 
 PAPER_VELOCITY_LIMITS = (2.0, 1.0, 1.5, 1.25, 3.0, 1.5, 3.0)  # rad/s
@@ -343,11 +344,7 @@ def run(args) -> int:
     try:
         check_setup(setup)
     except ValueError as error:
-        message = str(error)
-        for field, option in _OPTION_OF.items():
-            if message.startswith(field + ":"):
-                message = option + message[len(field):]
-        raise ValueError(message) from None
+        raise as_option_error(error, _OPTION_OF) from None
     out = ensure_output_dir(args.out, argument="--out")
     meshcat = None
     if args.meshcat:
