@@ -30,6 +30,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/comparison.py
 	$(PY) benchmarks/long_run.py
 	$(PY) benchmarks/bad_input.py
+	$(PY) benchmarks/safety.py
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

@@ -425,6 +425,14 @@ def _ms(x):
     return "—" if not np.isfinite(x) else f"{1e3 * x:.2f}"
 
 
+def _load_note() -> str:
+    """The load average at the end of the run (1 ≈ this process alone)."""
+    import os
+    one, five, _ = os.getloadavg()
+    return (f"Load average at the end: {one:.1f} (1 min), {five:.1f} "
+            "(5 min).")
+
+
 def report(rows, data, args):
     lines = [
         "## TOPP (issue 7): ours vs toppra vs Drake's Toppra",
@@ -432,8 +440,8 @@ def report(rows, data, args):
         f"Measured {machine()}; `benchmarks/topp.py --repeats "
         f"{args.repeats} --repeats-large {args.repeats_large}` (best of "
         f"{args.repeats} runs, {args.repeats_large} at K ≥ 3000). "
-        "Other processes shared the 2 cores during the run, so absolute "
-        "times are noisy; the comparisons are within one run.",
+        f"{_load_note()} Absolute times vary with what else runs on the "
+        "machine; the comparisons are within one run.",
         "",
         "Same seeded FR3 path (60 knots, with the wiping tool), same uniform "
         "grid of K points, same cubic spline, same interpolation scheme "

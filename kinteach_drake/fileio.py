@@ -39,6 +39,27 @@ def ensure_output_dir(path, *, argument: str = "out") -> pathlib.Path:
     return path
 
 
+def check_output_dir(path, *, argument: str = "out") -> pathlib.Path:
+    """Checks, without creating anything, that ``ensure_output_dir(path)``
+    can succeed: ``path`` is a writable folder, or the nearest existing
+    folder above it is writable. For commands that validate all their input
+    before they create the output folder. Raises ValueError naming
+    ``argument``."""
+    path = pathlib.Path(path)
+    if path.exists() and not path.is_dir():
+        raise ValueError(
+            f"{argument}: {path} exists and is not a folder; give a folder "
+            "path")
+    parent = path.absolute()
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(
+            f"{argument}: cannot create folder {path} ({parent} is not a "
+            "writable folder); choose a writable location")
+    return path
+
+
 @contextlib.contextmanager
 def atomic_output(path, suffix: str | None = None):
     """Yields a temporary path next to ``path``; on normal exit it is renamed

@@ -778,7 +778,7 @@ def cli_files(tmp_path_factory):
 
 
 def _optimize(*extra):
-    return lambda f, out: ["optimize", f["recording"], "--out", out,
+    return lambda f, out: ["optimize", f["recording"], "--out", out / "run",
                            "--points", "60", *extra]
 
 
@@ -789,7 +789,7 @@ CLI_CASES = [
                       "1"),
             r"--velocity-limits: limits must be finite and > 0 rad/s"),
     CliCase("cli-optimize-too-few-points", "optimize",
-            lambda f, out: ["optimize", f["recording"], "--out", out,
+            lambda f, out: ["optimize", f["recording"], "--out", out / "run",
                             "--points", "3"],
             r"--points: need at least 4 knots, got 3"),
     CliCase("cli-optimize-unknown-objective", "optimize",
@@ -821,7 +821,7 @@ CLI_CASES = [
                             out],
             r"none\.npz: no such file"),
     CliCase("cli-optimize-nan-in-recording", "optimize",
-            lambda f, out: ["optimize", f["nan_recording"], "--out", out],
+            lambda f, out: ["optimize", f["nan_recording"], "--out", out / "run"],
             r"nan\.csv, line 5, column 'q3': value is nan"),
     CliCase("cli-optimize-out-under-a-file", "optimize",
             lambda f, out: ["optimize", f["recording"], "--out",
@@ -848,15 +848,15 @@ CLI_CASES = [
             r"--plot: folder .*missing does not exist"),
     # execute
     CliCase("cli-execute-non-monotonic-t", "execute",
-            lambda f, out: ["execute", f["traj_backwards"], "--out", out],
+            lambda f, out: ["execute", f["traj_backwards"], "--out", out / "run"],
             r"traj_backwards\.csv: line 4, column 't': time 0\.001 does not "
             r"increase"),
     CliCase("cli-execute-missing-column", "execute",
-            lambda f, out: ["execute", f["traj_no_ddq7"], "--out", out],
+            lambda f, out: ["execute", f["traj_no_ddq7"], "--out", out / "run"],
             r"traj_no_ddq7\.csv: missing column 'ddq7'"),
     CliCase("cli-execute-infinite-settle", "execute",
             lambda f, out: ["execute", f["traj"], "--settle", "inf",
-                            "--out", out],
+                            "--out", out / "run"],
             r"--settle: must be a finite time ≥ 0 s"),
     CliCase("cli-execute-unknown-environment", "execute",
             lambda f, out: ["execute", f["traj"], "--environment", "moon"],
@@ -875,18 +875,18 @@ CLI_CASES = [
             r"--out: the recording must end in \.npz or \.csv"),
     # experiments
     CliCase("cli-comparison-zero-participants", "experiment",
-            lambda f, out: ["experiment", "comparison", "--out", out,
+            lambda f, out: ["experiment", "comparison", "--out", out / "run",
                             "--participants", "0"],
             r"--participants: must be ≥ 1, got 0"),
     CliCase("cli-free-motion-negative-v0", "experiment",
-            lambda f, out: ["experiment", "free-motion", "--out", out,
+            lambda f, out: ["experiment", "free-motion", "--out", out / "run",
                             "--v0", "-0.5"],
-            r"v0: approach speeds must be > 0 m/s"),
+            r"--v0: approach speeds must be > 0 m/s"),
     CliCase("cli-safety-zero-trials", "experiment",
-            lambda f, out: ["experiment", "safety", "--out", out, "--n", "0"],
-            r"n: must be a positive number of trials"),
+            lambda f, out: ["experiment", "safety", "--out", out / "run", "--n", "0"],
+            r"--n: must be a positive number of trials"),
     CliCase("cli-wiping-too-few-points", "experiment",
-            lambda f, out: ["experiment", "wiping", "--out", out,
+            lambda f, out: ["experiment", "wiping", "--out", out / "run",
                             "--points", "2"],
             r"--points: expected an integer ≥ 4, got 2"),
     CliCase("cli-damping-law-out-in-proc", "experiment",
@@ -902,7 +902,7 @@ CLI_CASES = [
             lambda f, out: ["fly"],
             r"^kinteach: error: argument COMMAND: invalid choice: 'fly'"),
     CliCase("cli-demo-zero-replay-fps", "command",
-            lambda f, out: ["demo", "--out", out, "--replay-fps", "0"],
+            lambda f, out: ["demo", "--out", out / "run", "--replay-fps", "0"],
             r"--replay-fps: must be > 0"),
 ]
 
@@ -931,5 +931,6 @@ def test_cli_bad_input(case, cli_files, tmp_path):
     assert not NUMPY_REPR.search(lines[0]), lines[0]
     assert re.search(case.match, lines[0]), lines[0]
     assert result.stdout == ""
-    assert _files_under(out) == []
+    # Nothing at all under --out: not even an empty output folder.
+    assert sorted(p.name for p in out.rglob("*")) == []
     assert _files_under(tmp_path) == [], "a file outside --out was written"

@@ -21,7 +21,8 @@ def configure_parser(parser):
 
 def run(args):
     from kinteach_drake import execution
-    from kinteach_drake.fileio import ensure_output_dir, write_json
+    from kinteach_drake.fileio import (check_output_dir, ensure_output_dir,
+                                        write_json)
     from kinteach_drake.trajectory import load_trajectory_csv
 
     path = pathlib.Path(args.trajectory)
@@ -30,7 +31,8 @@ def run(args):
     if not (math.isfinite(args.settle) and args.settle >= 0):
         raise ValueError(f"--settle: must be a finite time ≥ 0 s, got "
                          f"{args.settle}")
-    out = ensure_output_dir(args.out, argument="--out") if args.out else None
+    if args.out:
+        check_output_dir(args.out, argument="--out")
     trajectory = load_trajectory_csv(path)
     meshcat = None
     if args.meshcat:
@@ -52,7 +54,8 @@ def run(args):
         print(f"  touch-down {k} at {event['time_s']:.3f} s: approach "
               f"{event['approach_speed_mps'] * 1000:.1f} mm/s, peak force "
               f"{event['peak_force_N']:.1f} N")
-    if out is not None:
+    if args.out:
+        out = ensure_output_dir(args.out, argument="--out")
         write_json(out / "summary.json", {
             "trajectory": str(path), "duration_s": trajectory.duration,
             "tracking_rms_rad": tracking["rms_rad"],

@@ -137,7 +137,8 @@ def _plot(result, traj, path, filename):
 
 def run(args):
     from kinteach_drake import models, topp
-    from kinteach_drake.fileio import ensure_output_dir, write_json
+    from kinteach_drake.fileio import (check_output_dir, ensure_output_dir,
+                                        write_json)
     from kinteach_drake.path import extract_path
     from kinteach_drake.recording import load_demonstration
     from kinteach_drake.trajectory import resample
@@ -162,7 +163,7 @@ def run(args):
     if not (math.isfinite(args.rate) and args.rate > 0):
         raise ValueError(f"--rate: must be a finite rate > 0 Hz, got "
                          f"{args.rate}")
-    out = ensure_output_dir(args.out, argument="--out")
+    check_output_dir(args.out, argument="--out")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         demo = load_demonstration(args.recording, time_unit=args.time_unit)
@@ -179,6 +180,7 @@ def run(args):
     velocity_ratio, torque_ratio, approach = _reference_checks(
         plant, traj, limits, path, result)
 
+    out = ensure_output_dir(args.out, argument="--out")
     files = {"trajectory": out / "trajectory.csv",
              "summary": out / "summary.json", "plot": out / "topp.png"}
     traj.save_csv(files["trajectory"])

@@ -164,20 +164,34 @@ def _run_one(job, meshcat=None):
     return row, series
 
 
+def check_arguments(v0s, jobs, names=("v0", "jobs")) -> tuple:
+    """The approach speeds (m/s) as a tuple of floats; ValueError (naming
+    the argument) for a speed that is not > 0 or a bad number of
+    processes."""
+    try:
+        v0s = tuple(float(v) for v in v0s)
+    except (TypeError, ValueError):
+        raise ValueError(f"{names[0]}: approach speeds must be numbers in "
+                         f"m/s, got {v0s!r}") from None
+    if not v0s or any(not (np.isfinite(v) and v > 0) for v in v0s):
+        raise ValueError(f"{names[0]}: approach speeds must be > 0 m/s, "
+                         f"got {v0s}")
+    if not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"{names[1]}: must be a positive integer, got "
+                         f"{jobs!r}")
+    return v0s
+
+
 def run_free_motion(out_dir, *, v0s=V0S, methods=METHODS,
                     setup: Setup = Setup(), jobs: int = 1,
                     progress=None, meshcat=None) -> dict:
     """Runs Experiment A and writes ``summary.json`` and ``fig4.png`` (at
     v0 = 0.5 m/s when it is among ``v0s``, else the fastest) to
     ``out_dir``. Returns the summary."""
-    out_dir = ensure_output_dir(out_dir)
-    v0s = tuple(float(v) for v in v0s)
-    if not v0s or any(not (np.isfinite(v) and v > 0) for v in v0s):
-        raise ValueError(f"v0: approach speeds must be > 0 m/s, got {v0s}")
-    if not isinstance(jobs, int) or jobs < 1:
-        raise ValueError(f"jobs: must be a positive integer, got {jobs!r}")
+    v0s = check_arguments(v0s, jobs)
     if meshcat is not None and jobs != 1:
         raise ValueError("jobs: Meshcat shows one process; use jobs=1")
+    out_dir = ensure_output_dir(out_dir)
     figure_v0 = 0.5 if 0.5 in v0s else max(v0s)
     work = [(setup, m, v0, v0 == figure_v0) for v0 in v0s for m in methods]
     rows, curves = [], {}
@@ -258,6 +272,7 @@ def configure_parser(parser: argparse.ArgumentParser):
 
 
 def run(args) -> int:
+    check_arguments(args.v0, args.jobs, names=("--v0", "--jobs"))
     out = ensure_output_dir(args.out, argument="--out")
 
     def progress(done, total, row):

@@ -257,17 +257,26 @@ def _run_job(job, meshcat=None):
     return trial, law, run_trial(trial, law, meshcat=meshcat)
 
 
+def check_arguments(n, jobs, push_max, names=("n", "jobs", "push_max")):
+    """ValueError (naming the argument) for a bad campaign size, number of
+    processes or push (N)."""
+    if not isinstance(n, int) or n < 1:
+        raise ValueError(f"{names[0]}: must be a positive number of trials, "
+                         f"got {n!r}")
+    if not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"{names[1]}: must be a positive integer, got "
+                         f"{jobs!r}")
+    if not (isinstance(push_max, (int, float)) and math.isfinite(push_max)
+            and push_max >= 0):
+        raise ValueError(f"{names[2]}: must be ≥ 0 N, got {push_max!r}")
+
+
 def run_safety(out_dir, *, n: int = 1000, seed: int = 0, jobs: int = 1,
                push_max: float = 0.0, progress=None, meshcat=None) -> dict:
     """Runs the campaign and writes ``summary.json``, ``trials.json`` and
     ``touchdown.png`` (and, with ``push_max`` > 0, ``push.png``)."""
+    check_arguments(n, jobs, push_max)
     out_dir = ensure_output_dir(out_dir)
-    if not isinstance(n, int) or n < 1:
-        raise ValueError(f"n: must be a positive number of trials, got {n!r}")
-    if not isinstance(jobs, int) or jobs < 1:
-        raise ValueError(f"jobs: must be a positive integer, got {jobs!r}")
-    if not (math.isfinite(push_max) and push_max >= 0):
-        raise ValueError(f"push_max: must be ≥ 0 N, got {push_max!r}")
     from kinteach_drake import models
 
     rng = np.random.default_rng(seed)
@@ -443,6 +452,8 @@ def configure_parser(parser: argparse.ArgumentParser):
 
 
 def run(args) -> int:
+    check_arguments(args.n, args.jobs, args.push,
+                    names=("--n", "--jobs", "--push"))
     out = ensure_output_dir(args.out, argument="--out")
 
     def progress(done, total, row):

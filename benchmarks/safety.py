@@ -1,0 +1,183 @@
+"""Benchmark of the safe-stop campaign (issue 9, items 1 and 2): seeded
+trials over the FR3 workspace without operator force after entry, then the
+same campaign with a constant push of 0–30 N toward the surface.
+
+Bar: 100 % safe (touch-down at ζ = 1 mm no faster than 3·|v_ths|, or a stop
+before the surface) for the state-dependent law wherever the braking stays
+within the FR3's limits; the limited trials are counted separately. Writes
+the "safety" section of benchmarks/RESULTS.md and copies the two figures to
+docs/.
+
+    .venv/bin/python benchmarks/safety.py [--n 300] [--n-push 100]
+        [--jobs 2] [--seed 0] [--out out/safety]
+"""
+
+import argparse
+import json
+import pathlib
+import shutil
+import sys
+import time
+
+import numpy as np
+from results import machine, update_section  # noqa: I100 (local module)
+
+from kinteach_drake.experiments import safety
+
+DOCS = pathlib.Path(__file__).resolve().parents[1] / "docs"
+LABELS = {"state_dependent": "state-dependent (paper: eq. 11 ϱ, eq. 13)",
+          "state_dependent_decoupled": "state-dependent, normal decoupling",
+          "free": "free motion", "constant": "constant d = 60 N·s/m"}
+
+
+def _fmt(value, scale=1.0, digits=1):
+    return "—" if value is None else f"{value * scale:.{digits}f}"
+
+
+def _law_rows(summary):
+    lines = ["| law | profile | trials | within limits | safe (within) | "
+             "1-D analysis predicts > 3·|v_ths| | safe where 1-D predicts "
+             "safe | effort-limited | joint-limited | safe (limited) | "
+             "median / max touch-down (mm/s) |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for law, label in LABELS.items():
+        for profile, row in summary[law].items():
+            pct = (lambda f: "—" if f is None else f"{100 * f:.1f} %")
+            lines.append(
+                f"| {label} | {profile} | {row['trials']} | "
+                f"{row['within_limits']} | {pct(row['safe_fraction'])} | "
+                f"{row.get('predicted_unsafe_by_1d_analysis', '—')} | "
+                f"{pct(row.get('safe_fraction_where_1d_predicts_safe'))} | "
+                f"{row['torque_limited']} | {row['joint_limited']} | "
+                f"{pct(row['limited_safe_fraction'])} | "
+                f"{_fmt(row['touchdown_speed_median'], 1e3)} / "
+                f"{_fmt(row['touchdown_speed_max'], 1e3)} |")
+    return lines
+
+
+def _unsafe_within(rows, law):
+    """Unsafe trials within the limits where the 1-D analysis predicts a
+    safe touch-down: the ones the bar counts against the law."""
+    bound = safety.SAFE_FACTOR * abs(safety.V_THS)
+    return [r for r in rows if r["method"] == law and r["reachable"]
+            and not safety._limited(r) and not r["safe"]
+            and r["touchdown_speed_1d"] <= bound]
+
+
+def _describe(row):
+    trial = row["trial"]
+    off = np.degrees(np.arccos(np.clip(
+        -np.dot(trial["normal"], trial["direction"]), -1, 1)))
+    tilt = np.degrees(np.arccos(np.clip(trial["normal"][2], -1, 1)))
+    return (f"trial {trial['index']}: {trial['profile']}, p_ths "
+            f"{trial['p_ths']:.2f} m, surface tilted {tilt:.0f}°, approach "
+            f"{off:.0f}° off the normal at {row['approach_speed']:.2f} m/s "
+            f"→ {1e3 * row['touchdown_speed']:.1f} mm/s (1-D analysis: "
+            f"{1e3 * row['touchdown_speed_1d']:.1f} mm/s)")
+
+
+def _push_rows(rows):
+    edges = (0.0, 10.0, 20.0, 30.0001)
+    lines = ["| law | push (N) | trials | touched | safe | median / max "
+             "touch-down (mm/s) |", "|---|---|---:|---:|---:|---:|"]
+    for law, label in LABELS.items():
+        for lo, hi in zip(edges[:-1], edges[1:]):
+            group = [r for r in rows if r["method"] == law and r["reachable"]
+                     and lo <= r["trial"]["push"] < hi]
+            touched = [r["touchdown_speed"] for r in group
+                       if r["touchdown_speed"] is not None]
+            safe = sum(r["safe"] for r in group)
+            lines.append(
+                f"| {label} | {lo:.0f}–{min(hi, 30):.0f} | {len(group)} | "
+                f"{len(touched)} | {safe} | "
+                f"{_fmt(np.median(touched) if touched else None, 1e3)} / "
+                f"{_fmt(max(touched) if touched else None, 1e3)} |")
+    return lines
+
+
+def _progress(done, total, row):
+    if done % 100 == 0 or done == total:
+        print(f"[{done}/{total}] trial runs", file=sys.stderr, flush=True)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="out/safety")
+    parser.add_argument("--n", type=int, default=300)
+    parser.add_argument("--n-push", type=int, default=100)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    out = pathlib.Path(args.out)
+
+    started = time.perf_counter()
+    summary = safety.run_safety(out / "no_push", n=args.n, seed=args.seed,
+                                jobs=args.jobs, progress=_progress)
+    wall = time.perf_counter() - started
+    started = time.perf_counter()
+    push = safety.run_safety(out / "push", n=args.n_push, seed=args.seed + 1,
+                             jobs=args.jobs, push_max=30.0,
+                             progress=_progress)
+    wall_push = time.perf_counter() - started
+    rows = json.loads((out / "no_push" / "trials.json").read_text())
+    push_rows = json.loads((out / "push" / "trials.json").read_text())
+    DOCS.mkdir(exist_ok=True)
+    shutil.copyfile(out / "no_push" / "touchdown.png",
+                    DOCS / "safety_touchdown.png")
+    shutil.copyfile(out / "push" / "push.png", DOCS / "safety_push.png")
+
+    lines = [
+        "## Safe-stop campaign (reliability, items 1–2)",
+        "",
+        f"Measured {machine()}; `benchmarks/safety.py --n {args.n} "
+        f"--n-push {args.n_push} --jobs {args.jobs} --seed {args.seed}` "
+        "(`kinteach experiment safety` underneath). Each trial starts the TCP "
+        "at ζ = p_ths with the approach velocity and no operator force; "
+        "every law runs on the same trials. Safe: |ζ̇| ≤ 3·|v_ths| = "
+        f"{1e3 * safety.SAFE_FACTOR * abs(safety.V_THS):.0f} mm/s when ζ "
+        "first reaches 1 mm, or a stop before. *Limited*: an effort limit "
+        "saturated or a joint came within 1 mrad of its stop before the "
+        "touch-down. The 1-D analysis column integrates ϱζ̈ = −d*(ζ, ζ̇)ζ̇ "
+        "for the trial's normal speed and entry ϱ: where it already predicts "
+        "more than 3·|v_ths| at ζ = 1 mm (short regions, h2/h3, fast), no "
+        "controller that realises the law can be safe by this criterion.",
+        "",
+        f"No push: {args.n} trials × {len(safety.LAWS)} laws in "
+        f"{wall / 60:.1f} min.",
+        "",
+        *_law_rows(summary),
+        "",
+    ]
+    for law in safety.OURS:
+        bad = _unsafe_within(rows, law)
+        lines.append(
+            f"{LABELS[law]}: **{len(bad)}** unsafe trial(s) within the "
+            "limits where the 1-D analysis predicts a safe touch-down"
+            + (":" if bad else "."))
+        lines += [f"- {_describe(r)}" for r in
+                  sorted(bad, key=lambda r: -r["touchdown_speed"])[:5]]
+        worst = summary.get(f"worst_case_{law}")
+        if worst:
+            lines.append(f"- worst touch-down within the limits: "
+                         f"{_describe(worst)}")
+        lines.append("")
+    lines += [
+        "![touch-down speed versus approach speed]"
+        "(../docs/safety_touchdown.png)",
+        "",
+        f"Operator who keeps pushing: {args.n_push} trials with a constant "
+        "push of 0–30 N toward the surface after entry, in "
+        f"{wall_push / 60:.1f} min. The guarantee does not hold by theory "
+        "(the law brakes against the approach speed, not against a force).",
+        "",
+        *_push_rows(push_rows),
+        "",
+        "![touch-down speed versus push](../docs/safety_push.png)",
+    ]
+    update_section("safety", "\n".join(lines))
+    print("\n".join(lines))
+    print("wrote benchmarks/RESULTS.md")
+
+
+if __name__ == "__main__":
+    main()
