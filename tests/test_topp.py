@@ -9,7 +9,7 @@ import pytest
 from pydrake.multibody.tree import MultibodyForces
 from scipy.integrate import quad
 
-from kinteach_drake import models, topp
+from kinteach_drake import models, topp, topp_check, topp_program
 from kinteach_drake.path import Path, PathContact
 from kinteach_drake.topp import Refinement, TOPPError, TOPPLimits, solve_topp
 from kinteach_drake.trajectory import resample
@@ -247,8 +247,9 @@ def test_presolve_and_pins_leave_the_answer_unchanged(path, monkeypatch):
     def keep_everything(rows_list, lo, hi, intervals=None):
         return [(np.isfinite(r.upper), np.isfinite(r.lower))
                 for r in rows_list]
-    monkeypatch.setattr(topp, "_presolve", keep_everything)
-    monkeypatch.setattr(topp, "_pin_candidates", lambda problem: None)
+    monkeypatch.setattr(topp_program, "_presolve", keep_everything)
+    monkeypatch.setattr(topp_program, "_pin_candidates",
+                        lambda problem: None)
     plain = solve_topp(path, limits=limits, grid=300)
     assert plain.pinned == 0 and plain.rows_kept == plain.rows_total
     np.testing.assert_allclose(fast.b, plain.b, atol=1e-7 * plain.b.max())
@@ -263,7 +264,7 @@ def test_wrong_pins_are_rejected(path, monkeypatch):
         pins = np.ones(problem.lo.shape, dtype=bool)
         pins[:2] = pins[-2:] = False
         return pins
-    monkeypatch.setattr(topp, "_pin_candidates", pin_everything)
+    monkeypatch.setattr(topp_program, "_pin_candidates", pin_everything)
     result = solve_topp(path, grid=200)
     assert result.solves == 2 and result.pinned == 0
     np.testing.assert_allclose(result.b, reference.b,
@@ -459,8 +460,8 @@ def test_a_failed_estimate_falls_back_to_exact_dynamics(taught_path, plant,
                                                          monkeypatch):
     """With (almost) no error allowed for the models, their tests fail and
     every check point is evaluated exactly; the answer stays right."""
-    monkeypatch.setattr(topp, "ESTIMATE_FACTOR", 0.0)
-    monkeypatch.setattr(topp, "ESTIMATE_FLOOR", 1e-12)
+    monkeypatch.setattr(topp_check, "ESTIMATE_FACTOR", 0.0)
+    monkeypatch.setattr(topp_check, "ESTIMATE_FLOOR", 1e-12)
     result = solve_topp(taught_path, limits=TAUGHT_LIMITS)
     report = result.refinement
     assert not report.screened and report.converged
