@@ -25,8 +25,10 @@ from results import machine, update_section  # noqa: I100 (local module)
 from kinteach_drake.experiments import safety
 
 DOCS = pathlib.Path(__file__).resolve().parents[1] / "docs"
-LABELS = {"state_dependent": "state-dependent (paper: eq. 11 ϱ, eq. 13)",
-          "state_dependent_decoupled": "state-dependent, normal decoupling",
+LABELS = {"state_dependent": "state-dependent (eq. 13; ϱ_S, orientation "
+                             "held: the teaching default)",
+          "state_dependent_decoupled": "state-dependent, normal decoupling "
+                                       "(eq. 11 ϱ)",
           "free": "free motion", "constant": "constant d = 60 N·s/m"}
 
 
@@ -107,18 +109,29 @@ def main():
     parser.add_argument("--n-push", type=int, default=100)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--report-only", action="store_true",
+                        help="rewrite the section from the files of an "
+                        "earlier run in --out (no simulation)")
     args = parser.parse_args()
     out = pathlib.Path(args.out)
 
-    started = time.perf_counter()
-    summary = safety.run_safety(out / "no_push", n=args.n, seed=args.seed,
-                                jobs=args.jobs, progress=_progress)
-    wall = time.perf_counter() - started
-    started = time.perf_counter()
-    push = safety.run_safety(out / "push", n=args.n_push, seed=args.seed + 1,
-                             jobs=args.jobs, push_max=30.0,
-                             progress=_progress)
-    wall_push = time.perf_counter() - started
+    if args.report_only:
+        summary = json.loads((out / "no_push" / "summary.json").read_text())
+        push = json.loads((out / "push" / "summary.json").read_text())
+        args.n, args.n_push = summary["n"], push["n"]
+        args.seed = summary["seed"]
+        wall, wall_push = summary["wall_time_s"], push["wall_time_s"]
+    else:
+        started = time.perf_counter()
+        summary = safety.run_safety(out / "no_push", n=args.n,
+                                    seed=args.seed, jobs=args.jobs,
+                                    progress=_progress)
+        wall = time.perf_counter() - started
+        started = time.perf_counter()
+        push = safety.run_safety(out / "push", n=args.n_push,
+                                 seed=args.seed + 1, jobs=args.jobs,
+                                 push_max=30.0, progress=_progress)
+        wall_push = time.perf_counter() - started
     rows = json.loads((out / "no_push" / "trials.json").read_text())
     push_rows = json.loads((out / "push" / "trials.json").read_text())
     DOCS.mkdir(exist_ok=True)
