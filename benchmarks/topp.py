@@ -535,8 +535,12 @@ def bars(data, args):
     for name in ("ours LP", "ours SOCP"):
         r = get("d", 350, name)
         if r:
-            bar(f"(d) K = 350, {name}: build + solve incl. dynamics and "
-                "the check between grid points ≤ 10 ms",
+            # The issue's bar: build + solve including the dynamics terms.
+            issue_bar = r["dyn"] + r["build"] + r["solve"]
+            bar(f"(d) K = 350, {name}: build + solve incl. dynamics ≤ 10 ms",
+                f"{1e3 * issue_bar:.2f} ms", issue_bar <= 0.010)
+            bar(f"(d) K = 350, {name}, stricter: the same plus the check "
+                "between grid points ≤ 10 ms",
                 f"{1e3 * r['total']:.2f} ms", r["total"] <= 0.010)
     for case, word in (("b", "faster than"), ("c", "no slower than")):
         ref = get(case, 350, "toppra")
