@@ -74,10 +74,12 @@ def section(run: bool) -> str:
     lines.append(f"| **total** | **{n_api}** | **{n_cli}** |")
     if run:
         passed, failed, wall = run_catalogue()
+        import os
+        load = os.getloadavg()[0]
         lines += ["", f"Run: {passed} of {n_api + n_cli} cases pass in "
-                      f"{wall:.1f} s wall time (2 cores shared with other "
-                      "processes; the CLI cases take about 1.5 s each, "
-                      "mostly imports)."]
+                      f"{wall:.1f} s wall time (load average {load:.1f} at "
+                      "the end; each CLI case is a fresh `kinteach` "
+                      "process, most of whose time is imports)."]
         if failed:
             lines.append("Failing: " + ", ".join(f"`{f}`" for f in failed))
     return "\n".join(lines)
