@@ -28,8 +28,8 @@ def _load_note() -> str:
     one, five, fifteen = os.getloadavg()
     return (f"Load average at the end: {one:.1f} (1 min), {five:.1f} "
             f"(5 min), {fifteen:.1f} (15 min); the study's own workers "
-            "account for about 2 of it, the rest is other processes "
-            "competing for the cores.")
+            "account for about 2 of it; anything above 2 is other "
+            "processes competing for the cores.")
 
 
 def main():

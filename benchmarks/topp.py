@@ -16,7 +16,7 @@ constant), against the same rigid-body model.
     .venv/bin/python benchmarks/topp.py [--repeats 5] [--sizes 100 350 ...]
 
 Writes the "topp" section of benchmarks/RESULTS.md. Times are the best of
-``--repeats`` runs (other processes share the CPU).
+``--repeats`` runs (the minimum is the least disturbed by other processes).
 """
 
 from __future__ import annotations
