@@ -13,13 +13,13 @@ import scipy.linalg
 from hypothesis import given, settings, strategies as st
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
-from pydrake.systems.analysis import Simulator
 
-from kinteach_drake import damping, kinematics, models, scenarios
+from kinteach_drake import damping, kinematics, models
 from kinteach_drake.controllers import (DIAGNOSTICS, ImpactAwareParams,
                                         ImpactAwareComplianceController,
                                         effective_inertia)
 from kinteach_drake.surfaces import Hyperplane
+from simulation import simulate_approach
 
 PLANE = Hyperplane([0.0, 0.0, 1.0], [0.0, 0.0, 0.1])
 
@@ -343,23 +343,6 @@ def test_bad_parameters_are_refused(plant):
         ImpactAwareComplianceController("fr3", ImpactAwareParams())
 
 
-def run_approach(start, v0, params, max_time=12.0):
-    teaching = scenarios.MakeTeachingDiagram(params=params)
-    q0 = kinematics.solve_tcp_pose(teaching.plant, start)
-    v = kinematics.joint_velocity_for_tcp_velocity(
-        teaching.plant, q0, -v0 * params.surfaces[0].normal)
-    simulator = Simulator(teaching.diagram)
-    context = simulator.get_mutable_context()
-    teaching.SetInitialState(context, q0, v)
-    simulator.Initialize()
-    sink = teaching.loggers["diagnostics"]
-    while context.get_time() < max_time:
-        simulator.AdvanceTo(context.get_time() + 0.5)
-        if np.any(sink.FindLog(context).data()[0] <= 1e-3):
-            break
-    return teaching.logs(context)
-
-
 @pytest.mark.parametrize("start,v0,profile", [
     ((0.45, 0.0, 0.35), 0.8, "h5"),
     ((0.40, -0.15, 0.32), 0.5, "h3"),
@@ -372,7 +355,8 @@ def test_closed_loop_touch_down_at_about_v_ths(start, v0, profile):
         surfaces=(PLANE,), p_ths=0.2, v_ths=-0.002, profile=profile,
         translational_stiffness=(1000.0, 1000.0, 0.0),
         rotational_stiffness=50.0)
-    logs = run_approach(start, v0, params)
+    logs = simulate_approach(params, start, -v0 * PLANE.normal,
+                             duration=12.0, stop_at_touch=True)
     zeta, zeta_dot = logs["zeta"][1], logs["zeta_dot"][1]
     hit = np.flatnonzero(zeta <= 1e-3)
     assert hit.size, f"did not reach the plane (ζ_min = {zeta.min():.4f})"
@@ -472,20 +456,9 @@ def test_decoupled_law_follows_the_1d_analysis_with_sideways_motion():
             surfaces=(Hyperplane(normal, [0.0, 0.0, 0.2]),), p_ths=0.15,
             profile="h5", normal_decoupling=decoupled,
             torque_rate_limit=1000.0)
-        teaching = scenarios.MakeTeachingDiagram(params=params)
-        q0 = kinematics.solve_tcp_pose(teaching.plant, [0.40, 0.0, 0.35])
-        v = kinematics.joint_velocity_for_tcp_velocity(teaching.plant, q0,
-                                                       0.6 * direction)
-        simulator = Simulator(teaching.diagram)
-        context = simulator.get_mutable_context()
-        teaching.SetInitialState(context, q0, v)
-        simulator.Initialize()
-        sink = teaching.loggers["diagnostics"]
-        while context.get_time() < 6.0:
-            simulator.AdvanceTo(context.get_time() + 0.5)
-            if np.any(sink.FindLog(context).data()[0] <= 1e-3):
-                break
-        zeta, zeta_dot = (sink.FindLog(context).data()[i] for i in (0, 1))
+        logs = simulate_approach(params, [0.40, 0.0, 0.35], 0.6 * direction,
+                                 duration=6.0, stop_at_touch=True)
+        zeta, zeta_dot = logs["zeta"][1], logs["zeta_dot"][1]
         hit = np.flatnonzero(zeta <= 1e-3)
         results[decoupled] = abs(zeta_dot[hit[0]]) if hit.size else 0.0
     assert results[True] <= 1.5 * 0.002

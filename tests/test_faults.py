@@ -22,12 +22,12 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.systems.analysis import Simulator
 
-from kinteach_drake import kinematics, models, scenarios
+from kinteach_drake import models, scenarios
 from kinteach_drake.controllers import (DIAGNOSTICS, ImpactAwareParams,
                                         ImpactAwareComplianceController)
 from kinteach_drake.surfaces import Hyperplane
+from simulation import simulate_approach
 
 PLANE = Hyperplane([0.0, 0.0, 1.0], [0.0, 0.0, 0.1])
 EFFORT = models.GetFr3Limits().effort
@@ -36,16 +36,8 @@ FAULT = DIAGNOSTICS.index("fault")
 
 def approach(params, *, v0=0.5, start=(0.45, 0.0, 0.35), duration=6.0,
              **diagram):
-    teaching = scenarios.MakeTeachingDiagram(params=params, **diagram)
-    q0 = kinematics.solve_tcp_pose(teaching.plant, start)
-    v = kinematics.joint_velocity_for_tcp_velocity(
-        teaching.plant, q0, -v0 * params.surfaces[0].normal)
-    simulator = Simulator(teaching.diagram)
-    context = simulator.get_mutable_context()
-    teaching.SetInitialState(context, q0, v)
-    simulator.Initialize()
-    simulator.AdvanceTo(duration)
-    return teaching.logs(context)
+    return simulate_approach(params, start, -v0 * params.surfaces[0].normal,
+                             duration=duration, **diagram)
 
 
 def exp_a_params(**kwargs):

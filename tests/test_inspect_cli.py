@@ -1,9 +1,6 @@
 """``kinteach inspect``: summary, plot, and every validation error as exit
-code 2 with one line.
-
-Until the lead registers the command in ``cli.COMMANDS``, the in-process
-tests add the entry with monkeypatch and call ``cli.main``; the subprocess
-test runs once it is registered."""
+code 2 with one line (in-process through ``cli.main``, and once as the
+installed command)."""
 
 import re
 import subprocess
@@ -12,26 +9,13 @@ import sys
 import numpy as np
 import pytest
 
-from kinteach_drake import cli
 from kinteach_drake.contacts import add_contact
 from kinteach_drake.recording import Demonstration
 from test_recording import BAD_FILES, make_demo, write_bad_file
 
-ENTRY = ("kinteach_drake.commands.inspect",
-         "summary and contact transitions of a recording")
-
-
 @pytest.fixture
-def kinteach(monkeypatch, capsys):
-    monkeypatch.setitem(cli.COMMANDS, "inspect",
-                        cli.COMMANDS.get("inspect", ENTRY))
-
-    def run(*args):
-        code = cli.main(["inspect", *map(str, args)])
-        out, err = capsys.readouterr()
-        return code, out, err
-
-    return run
+def kinteach(run_kinteach_in_process):
+    return lambda *args: run_kinteach_in_process("inspect", *args)
 
 
 @pytest.fixture(scope="module")
@@ -141,8 +125,6 @@ def test_missing_file(kinteach, tmp_path):
     assert code == 2 and err.strip().endswith("none.csv: no such file")
 
 
-@pytest.mark.skipif("inspect" not in cli.COMMANDS,
-                    reason="kinteach inspect is not registered in cli.py yet")
 def test_installed_command(tmp_path):
     case = next(c for c in BAD_FILES if c[0] == "nan")
     path = write_bad_file(tmp_path, case)

@@ -1,8 +1,6 @@
 """``kinteach optimize``: recording → trajectory.csv, summary.json, topp.png,
-and every bad setting as exit code 2 with one line.
-
-Until the lead registers the command in ``cli.COMMANDS``, the tests add the
-entry with monkeypatch and call ``cli.main`` in-process."""
+and every bad setting as exit code 2 with one line (in-process through
+``cli.main``)."""
 
 import json
 
@@ -14,21 +12,9 @@ from kinteach_drake.contacts import add_contact
 from kinteach_drake.recording import Demonstration
 from kinteach_drake.trajectory import load_trajectory_csv
 
-ENTRY = ("kinteach_drake.commands.optimize",
-         "time-optimal, contact-aware reference from a recording")
-
-
 @pytest.fixture
-def kinteach(monkeypatch, capsys):
-    monkeypatch.setitem(cli.COMMANDS, "optimize",
-                        cli.COMMANDS.get("optimize", ENTRY))
-
-    def run(*args):
-        code = cli.main(["optimize", *map(str, args)])
-        out, err = capsys.readouterr()
-        return code, out, err
-
-    return run
+def kinteach(run_kinteach_in_process):
+    return lambda *args: run_kinteach_in_process("optimize", *args)
 
 
 def synthetic_demo():
