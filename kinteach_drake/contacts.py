@@ -345,8 +345,8 @@ def detection_signals(demo, options: ContactDetectionOptions | None = None,
             raw = raw - _model_torques(demo, options.torque_model)
         rate_threshold, level_threshold = (options.torque_rate_threshold,
                                            options.torque_threshold)
-    level = _filtered(demo, raw, options.cutoff_hz, options.filter_order,
-                      "cutoff_hz")
+    level = low_pass(raw, demo.rate_hz, options.cutoff_hz,
+                     options.filter_order, name="cutoff_hz")
     rate = np.linalg.norm(np.gradient(level, demo.t, axis=0), axis=1)
     return DetectionSignals(t=demo.t, raw=raw, level=level, rate=rate,
                             source=source,
@@ -388,15 +388,18 @@ def _transition_time(t, level, quiet, loud, peak, lo, hi, *, rising):
     return onset if rising else -onset
 
 
-def _filtered(demo, raw, cutoff_hz, order, name):
-    """Zero-phase Butterworth low-pass of ``raw`` along time."""
-    rate_hz = demo.rate_hz
+def low_pass(raw, rate_hz, cutoff_hz, order, *, name="cutoff_hz"):
+    """Zero-phase Butterworth low-pass (``filtfilt``, order ``order``,
+    cutoff ``cutoff_hz`` Hz > 0) of the samples ``raw`` (N × …, along axis 0,
+    sampled at ``rate_hz`` Hz); the filter of the recorded signals for the
+    contact detection and the path. Raises ValueError naming ``name`` for a
+    cutoff at or above half the sampling rate."""
     if cutoff_hz >= 0.5 * rate_hz:
         raise ValueError(
             f"{name}: {cutoff_hz} Hz must be below half the sampling rate "
             f"({rate_hz:.4g} Hz); lower it")
     b, a = signal.butter(order, cutoff_hz / (0.5 * rate_hz))
-    padlen = min(3 * max(len(a), len(b)), demo.num_samples - 1)
+    padlen = min(3 * max(len(a), len(b)), len(raw) - 1)
     return signal.filtfilt(b, a, raw, axis=0, padlen=padlen)
 
 
@@ -439,8 +442,8 @@ def detect_contacts(demo, *, options: ContactDetectionOptions | None = None,
     level, n = sig.level, demo.num_samples
     threshold = sig.level_threshold
 
-    timing = _filtered(demo, sig.raw, options.timing_cutoff_hz,
-                       options.filter_order, "timing_cutoff_hz")
+    timing = low_pass(sig.raw, demo.rate_hz, options.timing_cutoff_hz,
+                      options.filter_order, name="timing_cutoff_hz")
     found = []  # (index, kind, free-motion level, time)
     in_contact = {"free": False, "contact": True, "auto": None}[
         options.initial_state]

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 
 import numpy as np
 from scipy.linalg import lapack
@@ -21,6 +20,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from kinteach_drake import damping
+from kinteach_drake.errors import is_real
 from kinteach_drake.models import Fr3Limits, GetTcpFrame, NUM_JOINTS
 from kinteach_drake.surfaces import Surface
 
@@ -149,7 +149,7 @@ class ImpactAwareParams:
             value = getattr(self, name)
             if value is None and allow_none:
                 return
-            ok = _is_real(value) and math.isfinite(value) and (
+            ok = is_real(value) and math.isfinite(value) and (
                 value >= 0 if allow_zero else value > 0)
             if not ok:
                 bound = "≥ 0" if allow_zero else "> 0"
@@ -157,7 +157,7 @@ class ImpactAwareParams:
                                  f"{value!r}")
 
         positive("p_ths")
-        if not (_is_real(self.v_ths) and
+        if not (is_real(self.v_ths) and
                 math.isfinite(self.v_ths) and self.v_ths < 0):
             raise ValueError(
                 f"v_ths: must be a negative speed (approach), got "
@@ -207,11 +207,6 @@ class ImpactAwareParams:
             self, profile=profile, surfaces=surfaces,
             translational_stiffness=tuple(float(k) for k in stiffness),
             **scalars)
-
-
-def _is_real(value) -> bool:
-    """A real number (numpy scalars included), not a bool."""
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 class _HeldDirections:

@@ -8,11 +8,27 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from kinteach_drake.models import FR3_READY_Q, Fr3Limits, GetTcpFrame
+from kinteach_drake.models import (FR3_READY_Q, NUM_JOINTS, Fr3Limits,
+                                   GetTcpFrame)
+
+
+def _vector(value, name: str, size: int, unit: str) -> np.ndarray:
+    """``value`` as a finite float vector of ``size``; ValueError naming
+    ``name`` otherwise."""
+    try:
+        vector = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected {size} numbers ({unit})") \
+            from None
+    if vector.shape != (size,) or not np.all(np.isfinite(vector)):
+        raise ValueError(f"{name}: expected {size} finite numbers ({unit}), "
+                         f"got shape {vector.shape}")
+    return vector
 
 
 def tcp_jacobian(plant, context, frame=None) -> np.ndarray:
-    """The 6×7 TCP Jacobian in the paper's order (v_WT; ω_WT), world frame."""
+    """The 6×7 TCP Jacobian in the paper's order (v_WT; ω_WT), world frame:
+    rows m/s and rad/s per rad/s of joint velocity."""
     frame = GetTcpFrame(plant) if frame is None else frame
     W = plant.world_frame()
     J = plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV,
@@ -30,10 +46,18 @@ def solve_tcp_pose(plant, p_WT, R_WT: RotationMatrix | None = None, *,
 
     Raises ValueError when the pose is not reached to ``tol`` (m, rad).
     """
-    p_WT = np.asarray(p_WT, dtype=float).reshape(3)
+    p_WT = _vector(p_WT, "p_WT", 3, "m")
     if R_WT is None:
         R_WT = RotationMatrix(np.diag([1.0, -1.0, -1.0]))
-    q = np.array(FR3_READY_Q if q_guess is None else q_guess, dtype=float)
+    elif not isinstance(R_WT, RotationMatrix):
+        raise ValueError("R_WT: expected a pydrake RotationMatrix or None")
+    q = _vector(FR3_READY_Q if q_guess is None else q_guess, "q_guess",
+                NUM_JOINTS, "rad").copy()
+    if not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol: must be a tolerance > 0 (m, rad), got {tol!r}")
+    if not (isinstance(max_iterations, int) and max_iterations >= 1):
+        raise ValueError(f"max_iterations: must be an integer ≥ 1, got "
+                         f"{max_iterations!r}")
     q_home = q.copy()
     limits = Fr3Limits.from_plant(plant)
     lower, upper = limits.position_lower + 1e-3, limits.position_upper - 1e-3
@@ -65,10 +89,11 @@ def joint_velocity_for_tcp_velocity(plant, q, v_WT, w_WT=None) -> np.ndarray:
     """q̇ (rad/s) = J⁺(v_WT, ω_WT): the minimum-norm joint velocity giving
     the TCP linear velocity ``v_WT`` (m/s) and angular ``w_WT`` (rad/s,
     default zero)."""
-    context = plant.CreateDefaultContext()
-    plant.SetPositions(context, np.asarray(q, dtype=float))
-    J = tcp_jacobian(plant, context)
-    twist = np.concatenate([np.asarray(v_WT, dtype=float).reshape(3),
+    q = _vector(q, "q", NUM_JOINTS, "rad")
+    twist = np.concatenate([_vector(v_WT, "v_WT", 3, "m/s"),
                             np.zeros(3) if w_WT is None
-                            else np.asarray(w_WT, dtype=float).reshape(3)])
+                            else _vector(w_WT, "w_WT", 3, "rad/s")])
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    J = tcp_jacobian(plant, context)
     return np.linalg.pinv(J) @ twist

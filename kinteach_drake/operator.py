@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -36,12 +35,9 @@ from pydrake.systems.framework import LeafSystem
 
 from kinteach_drake import models
 from kinteach_drake.controllers import TCP_STATE_SIZE
+from kinteach_drake.errors import is_real
 
 PHASE_KINDS = ("approach", "press", "wipe", "lift", "return")
-
-
-def _is_real(value) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,9 +82,9 @@ class Phase:
                                  f"{self.to!r}")
         for name in ("speed", "duration", "height"):
             value = getattr(self, name)
-            if not (_is_real(value) and math.isfinite(value) and value > 0):
+            if not (is_real(value) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: must be > 0, got {value!r}")
-        if not (_is_real(self.force) and math.isfinite(self.force)
+        if not (is_real(self.force) and math.isfinite(self.force)
                 and self.force >= 0):
             raise ValueError(f"force: must be ≥ 0 N, got {self.force!r}")
 

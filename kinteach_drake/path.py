@@ -13,6 +13,8 @@ import dataclasses
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from kinteach_drake.contacts import low_pass
+
 NUM_JOINTS = 7
 
 
@@ -165,8 +167,6 @@ def extract_path(demo, *, n_points: int = 350, eps: float = 1e-4,
     ValueError for a path shorter than ``min_length`` rad or with fewer than
     4 knots after cleaning.
     """
-    from scipy import signal
-
     if isinstance(n_points, bool) or not isinstance(
             n_points, (int, np.integer)) or n_points < 4:
         raise ValueError(
@@ -191,10 +191,8 @@ def extract_path(demo, *, n_points: int = 350, eps: float = 1e-4,
             raise ValueError(
                 f"filter_order: expected an integer 1..8, got "
                 f"{filter_order!r}")
-        b, a = signal.butter(filter_order,
-                             filter_cutoff_hz / (0.5 * demo.rate_hz))
-        padlen = min(3 * max(len(a), len(b)), q.shape[0] - 1)
-        q = signal.filtfilt(b, a, q, axis=0, padlen=padlen)
+        q = low_pass(q, demo.rate_hz, filter_cutoff_hz, filter_order,
+                     name="filter_cutoff_hz")
 
     contact_samples = sorted({c.index for c in demo.contacts})
     kept, knot_of = _remove_stationary(q, contact_samples, eps)
@@ -224,25 +222,22 @@ def _remove_stationary(q, contact_samples, eps):
     sample."""
     contacts = set(contact_samples)
     kept = [0]
-    knot_of = {}
-    is_contact_knot = {0: 0 in contacts}
-    if 0 in contacts:
-        knot_of[0] = 0
+    knot_of = {0: 0} if 0 in contacts else {}
     for k in range(1, q.shape[0]):
         step = float(np.linalg.norm(q[k] - q[kept[-1]]))
         if step >= eps and step > 0.0:
             kept.append(k)
-            is_contact_knot[k] = k in contacts
             if k in contacts:
                 knot_of[k] = k
         elif k in contacts:
             last = kept[-1]
-            if is_contact_knot[last] or (len(kept) > 1 and not np.any(
+            # A kept sample is a contact knot exactly when it stands for
+            # itself in knot_of.
+            if knot_of.get(last) == last or (len(kept) > 1 and not np.any(
                     q[k] != q[kept[-2]])):
                 knot_of[k] = last  # shares the knot of the previous contact
             else:
                 kept[-1] = k
-                is_contact_knot[k] = True
                 knot_of[k] = k
     return kept, knot_of
 

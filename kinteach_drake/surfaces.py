@@ -10,13 +10,10 @@ from __future__ import annotations
 
 import abc
 import math
-import numbers
 
 import numpy as np
 
-
-def _is_real(value) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+from kinteach_drake.errors import is_real
 
 
 def _finite_vector3(value, name: str) -> np.ndarray:
@@ -89,9 +86,9 @@ def TangentPlaneAboveCylinder(axis_point, radius: float, *,
     zero exactly when the tip touches the pipe (paper §VI-B uses the tangent
     plane at the top of the pipe).
     """
-    if not (_is_real(radius) and math.isfinite(radius) and radius > 0):
+    if not (is_real(radius) and math.isfinite(radius) and radius > 0):
         raise ValueError(f"radius: must be a positive length, got {radius}")
-    if not (_is_real(tip_radius) and math.isfinite(tip_radius)
+    if not (is_real(tip_radius) and math.isfinite(tip_radius)
             and tip_radius >= 0):
         raise ValueError(
             f"tip_radius: must be a length ≥ 0, got {tip_radius}")
