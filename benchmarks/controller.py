@@ -28,7 +28,7 @@ from results import machine, update_section  # noqa: I100 (local module)
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import Simulator
 
-from kinteach_drake import controllers, kinematics, models, scenarios
+from kinteach_drake import kinematics, models, scenarios
 from kinteach_drake.controllers import (ImpactAwareComplianceController,
                                         ImpactAwareParams)
 from kinteach_drake.experiments.free_motion import Setup, _params, Method

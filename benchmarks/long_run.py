@@ -92,6 +92,7 @@ from results import machine, update_section  # noqa: I100 (local module)
 from kinteach_drake.experiments.comparison import Setup
 
 RSS_BOUND_MIB = 10.0
+LOG_PERIOD = 0.001  # s, the teaching loggers' period (_check_samples)
 # The cycle starts from cycle 1 on are statistics of the repeated motion
 # (cycle 0 starts at rest, see the module docstring).
 FIRST_REPEATED_CYCLE = 1
@@ -209,7 +210,7 @@ def simulate_long_run(duration_s: float = 600.0, *, chunk_s: float = 10.0,
     # More cycles than fit in the run: the script never ends by itself.
     cycles = int(duration_s) + 2
     teaching = scenarios.MakeTeachingDiagram(
-        params=params, environment="pipe",
+        params=params, environment="pipe", log_period=LOG_PERIOD,
         operator=lambda plant: SimulatedOperator(
             plant, script, participant, normal=setup.normal, cycles=cycles,
             start=setup.start))
@@ -217,9 +218,8 @@ def simulate_long_run(duration_s: float = 600.0, *, chunk_s: float = 10.0,
     tcp = models.GetTcpFrame(plant)
     effort = models.Fr3Limits.from_plant(plant).effort
     saturated = DIAGNOSTICS.index("saturated")
-    log_period = 0.001  # MakeTeachingDiagram's default
     log_rate = sum(8 * (sink.get_input_port().size() + 1)
-                   for sink in teaching.loggers.values()) / log_period
+                   for sink in teaching.loggers.values()) / LOG_PERIOD
 
     simulator = Simulator(teaching.diagram)
     context = simulator.get_mutable_context()
@@ -253,7 +253,7 @@ def simulate_long_run(duration_s: float = 600.0, *, chunk_s: float = 10.0,
     while context.get_time() < duration_s - 1e-9:
         simulator.AdvanceTo(min(duration_s, context.get_time() + chunk_s))
         logs = _drain(teaching.loggers, context, carry)
-        _check_samples(logs, log_period)
+        _check_samples(logs, LOG_PERIOD)
         held = int(logs["torque"][0].size)
         last = logs["torque"][0][-1] if held else -math.inf
         # Cycle k is complete once the next cycle has started inside the

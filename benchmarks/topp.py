@@ -39,6 +39,7 @@ from pydrake.multibody.tree import MultibodyForces  # noqa: E402
 from pydrake.trajectories import PiecewisePolynomial  # noqa: E402
 
 from kinteach_drake import models, topp  # noqa: E402
+from kinteach_drake.experiments.wiping import WipingSetup  # noqa: E402
 from kinteach_drake.path import Path, PathContact  # noqa: E402
 from kinteach_drake.trajectory import reconstruct_time  # noqa: E402
 from results import machine, update_section  # noqa: E402
@@ -47,10 +48,6 @@ SIZES = (100, 350, 1000, 3000, 10000)
 CONTACT_SPEED = 0.03  # m/s, case (d)
 CONTACT_NEIGHBORS = 2
 TAUGHT_PATH = ROOT / "tests" / "data" / "wiping_path.npz"
-TAUGHT_LIMITS = dict(  # Experiment C (the paper's limits)
-    velocity=np.array([2.0, 1.0, 1.5, 1.25, 3.0, 1.5, 3.0]),
-    torque=np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]),
-    contact_speed=0.01, contact_neighbors=3)
 INSIDE = 4  # check points inside each interval
 LIMITS = models.GetFr3Limits()
 CASES = {
@@ -363,7 +360,7 @@ def main(argv=None):
                 if not row.get("failed"):
                     bars_data[(case, K, name)] = row
     taught = taught_path()
-    limits = topp.TOPPLimits(**TAUGHT_LIMITS)
+    limits = WipingSetup().limits()  # Experiment C (the paper's limits)
     grid = topp.make_grid(taught, "knots")
     checker = Checker(taught, grid, limits, plant, context)
     methods = {

@@ -10,8 +10,10 @@ ends the command with exit code 2 and one line on stderr, never a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import sys
+import warnings
 
 from kinteach_drake import __version__
 
@@ -62,7 +64,7 @@ def _formatter(prog):
     return argparse.ArgumentDefaultsHelpFormatter(prog, max_help_position=36)
 
 
-def _add_commands(subparsers, table, dest_prefix=""):
+def _add_commands(subparsers, table):
     for name, (module, help_text) in table.items():
         sub = subparsers.add_parser(name, help=help_text,
                                     description=help_text,
@@ -72,6 +74,9 @@ def _add_commands(subparsers, table, dest_prefix=""):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``kinteach`` argument parser: one subcommand per entry of
+    COMMANDS, and ``experiment NAME`` for each entry of EXPERIMENTS (each
+    subcommand's module is imported to configure its arguments)."""
     parser = _OneLineParser(
         prog="kinteach",
         description="Kinesthetic teaching with contact transitions and "
@@ -83,16 +88,15 @@ def build_parser() -> argparse.ArgumentParser:
                                        parser_class=_OneLineParser)
     subparsers.required = True
     _add_commands(subparsers, COMMANDS)
-    if EXPERIMENTS:
-        experiment = subparsers.add_parser(
-            "experiment", help="run one of the paper's experiments",
-            description="Run one of the paper's experiments; each writes "
-                        "DIR/summary.json and its figures.",
-            formatter_class=_formatter)
-        names = experiment.add_subparsers(dest="experiment", metavar="NAME",
-                                          parser_class=_OneLineParser)
-        names.required = True
-        _add_commands(names, EXPERIMENTS)
+    experiment = subparsers.add_parser(
+        "experiment", help="run one of the paper's experiments",
+        description="Run one of the paper's experiments; each writes "
+                    "DIR/summary.json and its figures.",
+        formatter_class=_formatter)
+    names = experiment.add_subparsers(dest="experiment", metavar="NAME",
+                                      parser_class=_OneLineParser)
+    names.required = True
+    _add_commands(names, EXPERIMENTS)
     return parser
 
 
@@ -109,9 +113,24 @@ def _show_warning(message, category, filename, lineno, file=None,
     print(f"kinteach: warning: {message}", file=sys.stderr)
 
 
-def main(argv=None) -> int:
-    import warnings
+@contextlib.contextmanager
+def reported_warnings():
+    """Records every warning raised in the block (repeats included) and,
+    once the block has finished without an exception, prints each as the
+    line ``kinteach: warning: MESSAGE`` on stderr."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        yield
+    for warning in caught:
+        _show_warning(warning.message, warning.category, warning.filename,
+                      warning.lineno)
 
+
+def main(argv=None) -> int:
+    """Runs ``kinteach`` with the arguments ``argv`` (default: the command
+    line) and returns the exit code: the command's (0 on success), 2 for
+    bad input (one ``kinteach: error: ...`` line on stderr), 130 when
+    interrupted. Warnings are printed as ``kinteach: warning: ...``."""
     parser = build_parser()
     args = parser.parse_args(argv)
     warnings.showwarning = _show_warning

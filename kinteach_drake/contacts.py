@@ -283,9 +283,6 @@ def _options(options, overrides) -> ContactDetectionOptions:
     return dataclasses.replace(options, **overrides)
 
 
-_MODEL = {}
-
-
 def _model_torques(demo, model: str) -> np.ndarray:
     """The torques the FR3 model (with our tool) needs for the recorded
     motion (N, 7), N·m: M(q)q̈ + C(q, q̇)q̇ − τ_g(q) (Drake's
@@ -293,15 +290,11 @@ def _model_torques(demo, model: str) -> np.ndarray:
     for "inverse_dynamics",
     −τ_g(q) for "gravity". q̇ is ``demo.dq`` (or the derivative of q), q̈
     its derivative."""
-    if "plant" not in _MODEL:
-        from pydrake.multibody.tree import MultibodyForces
-        from kinteach_drake.models import MakeFr3Plant
+    from pydrake.multibody.tree import MultibodyForces
+    from kinteach_drake.models import SharedFr3Plant
 
-        plant = MakeFr3Plant(with_tool=True)
-        _MODEL.update(plant=plant, context=plant.CreateDefaultContext(),
-                      forces=MultibodyForces(plant))
-    plant, context, forces = _MODEL["plant"], _MODEL["context"], \
-        _MODEL["forces"]
+    plant = SharedFr3Plant(with_tool=True)
+    context = plant.CreateDefaultContext()
     q = demo.q
     out = np.empty_like(q)
     if model == "gravity":
@@ -311,6 +304,7 @@ def _model_torques(demo, model: str) -> np.ndarray:
         return out
     v = demo.dq if demo.dq is not None else np.gradient(q, demo.t, axis=0)
     vdot = np.gradient(v, demo.t, axis=0)
+    forces = MultibodyForces(plant)
     for k in range(q.shape[0]):
         plant.SetPositions(context, q[k])
         plant.SetVelocities(context, v[k])
@@ -424,18 +418,30 @@ def _events(rate: np.ndarray, threshold: float, separation: int):
 
 
 def detect_contacts(demo, *, options: ContactDetectionOptions | None = None,
-                    normal=None, **overrides) -> tuple[ContactTransition, ...]:
+                    normal=None, signals: DetectionSignals | None = None,
+                    **overrides) -> tuple[ContactTransition, ...]:
     """Touch-downs and lift-offs of ``demo`` (see the module docstring).
 
     ``options`` (a :class:`ContactDetectionOptions`) or keyword overrides of
     its fields set the thresholds. ``normal`` (3-vector, base frame) imposes
     the surface normal; otherwise it is estimated from the mean contact force
-    (None for the torque source). Returns the transitions in time order;
-    the annotated ``demo.contacts`` are neither used nor included.
+    (None for the torque source). ``signals``: the precomputed
+    ``detection_signals(demo, options)`` (with the same options), to skip
+    computing them again. Returns the transitions in time order; the
+    annotated ``demo.contacts`` are neither used nor included.
     """
     options = _options(options, overrides)
     imposed = None if normal is None else _unit(normal, "normal")
-    sig = detection_signals(demo, options)
+    if signals is None:
+        sig = detection_signals(demo, options)
+    elif not isinstance(signals, DetectionSignals) or \
+            signals.level.shape[0] != demo.num_samples:
+        raise ValueError(
+            "signals: expected the DetectionSignals of this demonstration "
+            "(detection_signals(demo, options)), got "
+            f"{type(signals).__name__}")
+    else:
+        sig = signals
     rate_hz = demo.rate_hz
     separation = int(round(options.min_separation * rate_hz))
     window = max(1, int(round(options.level_window * rate_hz)))

@@ -8,12 +8,12 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.multibody.plant import (AddMultibodyPlantSceneGraph, ContactModel,
-                                     MultibodyPlant)
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
-from kinteach_drake import metrics, models, scenarios
+from kinteach_drake import metrics, scenarios
+from kinteach_drake.errors import is_real
 from kinteach_drake.kinematics import tcp_jacobian
 from kinteach_drake.models import NUM_JOINTS, Fr3Limits
 
@@ -115,13 +115,26 @@ class ReferenceStreamer(LeafSystem):
 
     def __init__(self, trajectory, start_time: float = 0.0):
         LeafSystem.__init__(self)
+        if not (is_real(start_time) and math.isfinite(start_time)):
+            raise ValueError(f"start_time: must be a finite time (s), got "
+                             f"{start_time!r}")
         self._start = float(start_time)
         t = np.asarray(trajectory.t, dtype=float)
-        if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
+        if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)) or \
+                np.any(np.diff(t) <= 0):
             raise ValueError("trajectory: t must be strictly increasing")
         self._t = t
-        self._values = np.hstack([trajectory.q, trajectory.dq,
-                                  trajectory.ddq])
+        columns = []
+        for name in ("q", "dq", "ddq"):
+            values = np.asarray(getattr(trajectory, name), dtype=float)
+            if values.shape != (t.size, NUM_JOINTS) or \
+                    not np.all(np.isfinite(values)):
+                raise ValueError(
+                    f"trajectory: {name} must be {t.size}×{NUM_JOINTS} "
+                    f"finite values (one row per sample of t), got shape "
+                    f"{values.shape}")
+            columns.append(values)
+        self._values = np.hstack(columns)
         end = self._values[-1].copy()
         end[14:] = 0.0
         self._end = end
@@ -153,11 +166,7 @@ class ExecutionDiagram:
 
     def logs(self, root_context) -> dict:
         """{name: (t (N,), data (N, n))} of every logger."""
-        out = {}
-        for name, sink in self.loggers.items():
-            log = sink.FindLog(root_context)
-            out[name] = (log.sample_times().copy(), log.data().T.copy())
-        return out
+        return scenarios._read_logs(self.loggers, root_context)
 
 
 def MakeExecutionDiagram(trajectory, *, environment: str | None = "pipe",
@@ -170,11 +179,8 @@ def MakeExecutionDiagram(trajectory, *, environment: str | None = "pipe",
     streamed from simulation time ``start_time`` (s), loggers and optional
     Meshcat (published every ``meshcat_period`` s)."""
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
-    plant.set_contact_model(ContactModel.kPoint)
-    models.AddFr3(plant)
-    scenarios.AddEnvironment(plant, environment)
-    plant.Finalize()
+    plant, scene_graph = scenarios._AddWorld(
+        builder, environment, time_step=time_step, log_period=log_period)
     controller = builder.AddNamedSystem(
         "pd_plus", JointPdPlusController(plant, kp, kd))
     streamer = builder.AddNamedSystem(
@@ -185,12 +191,7 @@ def MakeExecutionDiagram(trajectory, *, environment: str | None = "pipe",
                     controller.GetInputPort("reference"))
     builder.Connect(controller.GetOutputPort("fr3.actuation"),
                     plant.get_actuation_input_port())
-    wrench = builder.AddNamedSystem("tool_contact_wrench",
-                                    scenarios.ToolContactWrench(plant))
-    builder.Connect(plant.get_contact_results_output_port(),
-                    wrench.GetInputPort("contact_results"))
-    builder.Connect(plant.get_body_poses_output_port(),
-                    wrench.GetInputPort("body_poses"))
+    wrench = scenarios._AddToolContactWrench(builder, plant)
     loggers = {
         "state": LogVectorOutput(plant.get_state_output_port(), builder,
                                  log_period),
@@ -229,6 +230,9 @@ def SimulateExecution(trajectory, *, environment: str | None = "pipe",
     ``record=False`` it only adds to a recording that is already running."""
     from pydrake.systems.analysis import Simulator
 
+    if not (is_real(settle) and math.isfinite(settle) and settle >= 0):
+        raise ValueError(f"settle: must be a finite time ≥ 0 s, got "
+                         f"{settle!r}")
     execution = MakeExecutionDiagram(trajectory, environment=environment,
                                      meshcat=meshcat, start_time=start_time,
                                      **kwargs)

@@ -87,11 +87,14 @@ def atomic_output(path, suffix: str | None = None):
 
 
 def _to_json(value):
+    """The ``json.dumps`` ``default=`` of the package: numpy arrays and
+    scalars, and paths. (write_json turns arrays into lists beforehand, but
+    recording's meta is dumped as is, so that NaN in it is an error.)"""
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):
         return value.item()
-    if isinstance(value, pathlib.Path):
+    if isinstance(value, pathlib.PurePath):
         return str(value)
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 

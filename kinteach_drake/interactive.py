@@ -15,12 +15,11 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import Rgba, Sphere
 from pydrake.math import RigidTransform
-from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import LeafSystem
 
-from kinteach_drake import models, scenarios
+from kinteach_drake import scenarios
 from kinteach_drake.controllers import ImpactAwareParams, TCP_STATE_SIZE
 
 STOP_BUTTON = "Stop teaching"
@@ -37,6 +36,17 @@ class MeshcatHand(LeafSystem):
     world frame); the force is updated every ``period`` s from the current
     TCP state. Ports: input ``tcp_state``; outputs ``spatial_forces``,
     ``hand_force`` (3, N) and ``hand_position`` (3, m).
+
+    Args:
+        plant: the teaching plant (finalized), for the tool body and TCP.
+        meshcat: the Meshcat whose sliders move the hand.
+        start: the hand's start position (3 values, m, world frame).
+        stiffness: K, the hand's spring to the TCP, N/m.
+        damping: D, on the TCP velocity, N·s/m.
+        force_limit: F_max, the largest hand force, N.
+        period: force update period, s.
+        poll_period: slider polling period, s.
+        workspace: the sliders' (low, high) range per axis, m.
     """
 
     def __init__(self, plant, meshcat, start, *, stiffness: float = 300.0,
@@ -48,18 +58,28 @@ class MeshcatHand(LeafSystem):
                             ("force_limit", force_limit)):
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name}: must be ≥ 0, got {value!r}")
+        for name, value in (("period", period),
+                            ("poll_period", poll_period)):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: must be > 0 s, got {value!r}")
+        try:
+            point = np.asarray(start, dtype=float)
+        except (TypeError, ValueError):
+            point = None
+        if point is None or point.shape != (3,) or \
+                not np.all(np.isfinite(point)):
+            raise ValueError(f"start: expected 3 finite numbers (m, the hand "
+                             f"position), got {start!r}")
+        start = point
         self._meshcat = meshcat
         self._k, self._d, self._limit = stiffness, damping, force_limit
-        start = np.asarray(start, dtype=float)
         for (name, down, up), (low, high), value in zip(SLIDERS, workspace,
                                                         start):
             meshcat.AddSlider(name, low, high, 0.005, float(value),
                               decrement_keycode=down, increment_keycode=up)
         meshcat.SetObject(HAND_PATH, Sphere(0.02), Rgba(0.9, 0.7, 0.2, 0.7))
         meshcat.SetTransform(HAND_PATH, RigidTransform(start))
-        tool = plant.GetBodyByName(models.TOOL_MODEL_NAME)
-        self._template = (tool.index(), models.GetTcpFrame(plant)
-                          .GetFixedPoseInBodyFrame().translation())
+        self._template = scenarios._tcp_force_template(plant)
         self._tcp = self.DeclareVectorInputPort("tcp_state", TCP_STATE_SIZE)
         self._hand = self.DeclareDiscreteState(start)
         self._force = self.DeclareDiscreteState(3)
@@ -89,11 +109,8 @@ class MeshcatHand(LeafSystem):
         discrete_state.set_value(self._force, force)
 
     def _calc_spatial_forces(self, context, output):
-        force = ExternallyAppliedSpatialForce()
-        force.body_index, force.p_BoBq_B = self._template
-        force.F_Bq_W = SpatialForce(
-            np.zeros(3), context.get_discrete_state(self._force).value())
-        output.set_value([force])
+        output.set_value([scenarios._tcp_force(
+            self._template, context.get_discrete_state(self._force).value())])
 
 
 def TeachInteractively(meshcat, *, params: ImpactAwareParams | None = None,
@@ -108,7 +125,6 @@ def TeachInteractively(meshcat, *, params: ImpactAwareParams | None = None,
     ``chunk`` s (tests use it to move the sliders).
     """
     from kinteach_drake import kinematics
-    from kinteach_drake.recording import Demonstration
 
     if params is None:
         params = ImpactAwareParams(
@@ -139,11 +155,7 @@ def TeachInteractively(meshcat, *, params: ImpactAwareParams | None = None,
         meshcat.DeleteButton(STOP_BUTTON)
         for name, _, _ in SLIDERS:
             meshcat.DeleteSlider(name)
-    loggers = teaching.loggers
-    return Demonstration.from_vector_logs(
-        loggers["state"].FindLog(context),
-        torque_log=loggers["torque"].FindLog(context),
-        wrench_log=loggers["wrench"].FindLog(context),
-        meta={"source": "kinteach teach (interactive, Meshcat)",
-              "environment": environment, "p_ths": params.p_ths,
-              "v_ths": params.v_ths, "method": params.method})
+    return teaching.demonstration(context, meta={
+        "source": "kinteach teach (interactive, Meshcat)",
+        "environment": environment, "p_ths": params.p_ths,
+        "v_ths": params.v_ths, "method": params.method})

@@ -88,7 +88,8 @@ def touchdown_speeds(v, normal, indices) -> np.ndarray:
         raise ValueError(f"v: expected finite TCP velocities of shape (N, 3) "
                          f"m/s, got {v.shape}")
     n = np.asarray(normal, dtype=float)
-    if n.shape != (3,) or abs(np.linalg.norm(n) - 1.0) > 1e-9:
+    # not (… <= tol): a NaN normal must fail the check too.
+    if n.shape != (3,) or not abs(np.linalg.norm(n) - 1.0) <= 1e-9:
         raise ValueError(f"normal: must be a unit 3-vector, got {normal!r}")
     indices = np.asarray(indices, dtype=int)
     if indices.size and (indices.min() < 0 or indices.max() >= len(v)):

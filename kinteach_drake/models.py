@@ -8,6 +8,7 @@ package map; nothing is downloaded.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import pathlib
 
 import numpy as np
@@ -182,12 +183,32 @@ def MakeFr3Plant(*, with_tool: bool = True, time_step: float = 0.0
     return plant
 
 
+def SharedFr3Plant(with_tool: bool = True) -> MultibodyPlant:
+    """A finalized FR3 plant (``MakeFr3Plant(with_tool=with_tool)``, built
+    once per process and ``with_tool`` value), shared read-only within the
+    process: callers must not modify it and must create their own Context
+    (``plant.CreateDefaultContext()``)."""
+    if not isinstance(with_tool, bool):
+        raise ValueError(
+            f"SharedFr3Plant: with_tool must be True or False, got "
+            f"{with_tool!r}")
+    return _shared_fr3_plant(with_tool)
+
+
+@functools.cache
+def _shared_fr3_plant(with_tool: bool) -> MultibodyPlant:
+    # Called with a positional bool only, so that SharedFr3Plant(),
+    # SharedFr3Plant(True) and SharedFr3Plant(with_tool=True) share one entry.
+    return MakeFr3Plant(with_tool=with_tool)
+
+
 _FR3_LIMITS: Fr3Limits | None = None
 
 
 def GetFr3Limits() -> Fr3Limits:
-    """The FR3 limits of our model (read once from a plant, then cached)."""
+    """The FR3 limits of our model (read once from the shared plant, then
+    cached). The tool adds no joints or actuators, so they are the arm's."""
     global _FR3_LIMITS
     if _FR3_LIMITS is None:
-        _FR3_LIMITS = Fr3Limits.from_plant(MakeFr3Plant(with_tool=False))
+        _FR3_LIMITS = Fr3Limits.from_plant(SharedFr3Plant(with_tool=True))
     return _FR3_LIMITS

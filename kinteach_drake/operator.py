@@ -29,15 +29,26 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
-from kinteach_drake import models
+from kinteach_drake import scenarios
 from kinteach_drake.controllers import TCP_STATE_SIZE
 from kinteach_drake.errors import is_real
 
 PHASE_KINDS = ("approach", "press", "wipe", "lift", "return")
+
+
+def _point(value):
+    """``value`` as a (3,) float array, or None unless it is 3 finite
+    numbers."""
+    try:
+        point = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    if point.shape != (3,) or not np.all(np.isfinite(point)):
+        return None
+    return point
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,11 +84,7 @@ class Phase:
             if self.to is None:
                 raise ValueError(f"to: a {self.kind} phase needs a target "
                                  "point (3 numbers, m)")
-            try:
-                to = np.asarray(self.to, dtype=float)
-            except (TypeError, ValueError):
-                to = None
-            if to is None or to.shape != (3,) or not np.all(np.isfinite(to)):
+            if _point(self.to) is None:
                 raise ValueError(f"to: expected 3 finite numbers (m), got "
                                  f"{self.to!r}")
         for name in ("speed", "duration", "height"):
@@ -118,8 +125,7 @@ class Participant:
             if field.name == "seed":
                 continue
             value = getattr(self, field.name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value)
-                    and value >= 0):
+            if not (is_real(value) and math.isfinite(value) and value >= 0):
                 raise ValueError(
                     f"{field.name}: must be a finite value ≥ 0, got "
                     f"{value!r}")
@@ -188,12 +194,12 @@ def _minimum_jerk(tau):
 _PHASE, _CYCLE, _T0, _DURATION = 0, 1, 2, 3
 _H0 = slice(4, 7)
 _TARGET = slice(7, 10)
-_HAND = slice(13, 16)
-_ANCHOR = slice(16, 19)  # last perceived surface point
-_WRITE = 19
-_STARTED = 20  # 0 until the first update has read the TCP
-_DEPTH = 21  # how far (m) the hand presses below the surface point
-_STATE_SIZE = 22
+_HAND = slice(10, 13)
+_ANCHOR = slice(13, 16)  # last perceived surface point
+_WRITE = 16
+_STARTED = 17  # 0 until the first update has read the TCP
+_DEPTH = 18  # how far (m) the hand presses below the surface point
+_STATE_SIZE = 19
 _DONE = -1.0
 
 
@@ -252,12 +258,8 @@ class SimulatedOperator(LeafSystem):
         self.cycles = cycles
         self._normal = normal
         if start is not None:
-            try:
-                point = np.asarray(start, dtype=float)
-            except (TypeError, ValueError):
-                point = None
-            if point is None or point.shape != (3,) or \
-                    not np.all(np.isfinite(point)):
+            point = _point(start)
+            if point is None:
                 raise ValueError(f"start: expected 3 finite numbers (m, the "
                                  f"TCP position), got {start!r}")
             start = point
@@ -280,10 +282,7 @@ class SimulatedOperator(LeafSystem):
         self._tremor_phase = rng.uniform(0, 2 * math.pi, (3, 3))
         self._tremor_amplitude = participant.tremor / math.sqrt(3.0)
 
-        tool = plant.GetBodyByName(models.TOOL_MODEL_NAME)
-        self._body = tool.index()
-        self._p_BT = models.GetTcpFrame(plant).GetFixedPoseInBodyFrame() \
-            .translation()
+        self._template = scenarios._tcp_force_template(plant)
         self._tcp = self.DeclareVectorInputPort("tcp_state", TCP_STATE_SIZE)
         self._wrench = self.DeclareVectorInputPort("contact_wrench", 6)
         initial = np.zeros(_STATE_SIZE)
@@ -338,7 +337,9 @@ class SimulatedOperator(LeafSystem):
         tcp = self._tcp.Eval(context)
         f_contact = self._wrench.Eval(context)[:3]
         state = context.get_discrete_state(self._state).value().copy()
-        buffer = context.get_discrete_state(self._buffer).value().copy()
+        # Drake fills discrete_state with the current values before the
+        # update: write only the delay-line entries that change.
+        buffer = discrete_state.get_mutable_value(self._buffer)
         start = context.get_discrete_state(self._start_memory).value()
         if state[_STARTED] == 0.0:
             start = self._start_script(state, buffer, t, tcp[:3].copy())
@@ -349,7 +350,6 @@ class SimulatedOperator(LeafSystem):
         buffer[6 * write:6 * write + 3] = tcp[:3]
         buffer[6 * write + 3:6 * write + 6] = f_contact
         state[_WRITE] = (write + 1) % self._delay_steps
-        discrete_state.set_value(self._buffer, buffer)
 
         x, xdot = tcp[:3], tcp[3:6]
         if state[_PHASE] == _DONE:
@@ -457,9 +457,5 @@ class SimulatedOperator(LeafSystem):
     # -- outputs ------------------------------------------------------------
 
     def _calc_spatial_forces(self, context, output):
-        force = ExternallyAppliedSpatialForce()
-        force.body_index = self._body
-        force.p_BoBq_B = self._p_BT
-        force.F_Bq_W = SpatialForce(
-            np.zeros(3), context.get_discrete_state(self._force).value())
-        output.set_value([force])
+        output.set_value([scenarios._tcp_force(
+            self._template, context.get_discrete_state(self._force).value())])

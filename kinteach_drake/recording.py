@@ -239,12 +239,27 @@ class Demonstration:
     meta: dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
-        arrays = _check_arrays(self.t, self.q, self.dq, self.tau, self.wrench)
+        self._set_fields(
+            _check_arrays(self.t, self.q, self.dq, self.tau, self.wrench),
+            self.contacts, self.meta)
+
+    @classmethod
+    def _from_checked(cls, arrays: dict, *, contacts=(),
+                      meta=None) -> "Demonstration":
+        """A demonstration from the output of ``_check_arrays`` (which the
+        file readers call to name the file's lines in their messages),
+        without validating the arrays a second time; contacts and meta are
+        validated as usual."""
+        demo = cls.__new__(cls)
+        demo._set_fields(arrays, contacts, meta)
+        return demo
+
+    def _set_fields(self, arrays: dict, contacts, meta):
         for name, array in arrays.items():
             object.__setattr__(self, name, _readonly(array))
         object.__setattr__(self, "contacts",
-                           _check_contacts(self.contacts, self.t, self.q))
-        meta = {} if self.meta is None else self.meta
+                           _check_contacts(contacts, self.t, self.q))
+        meta = {} if meta is None else meta
         if not isinstance(meta, dict) or not all(
                 isinstance(k, str) for k in meta):
             raise ValueError(
@@ -421,17 +436,10 @@ class Demonstration:
 
 
 def _meta_to_json(meta: dict) -> str:
-    def default(value):
-        if isinstance(value, np.ndarray):
-            return value.tolist()
-        if isinstance(value, np.generic):
-            return value.item()
-        if isinstance(value, pathlib.PurePath):
-            return str(value)
-        raise TypeError(type(value).__name__)
+    from kinteach_drake.fileio import _to_json
 
     try:
-        return json.dumps(meta, default=default, allow_nan=False)
+        return json.dumps(meta, default=_to_json, allow_nan=False)
     except (TypeError, ValueError) as error:
         raise ValueError(
             f"meta: cannot be saved as JSON ({error}); keep meta to numbers, "
@@ -505,9 +513,7 @@ def _read_npz(path: pathlib.Path) -> Demonstration:
             index=index, time=float(time), kind=str(kind),
             q=fields["q"][index],
             normal=None if np.all(np.isnan(normal)) else normal))
-    return Demonstration.from_arrays(
-        fields["t"], fields["q"], dq=fields["dq"], tau=fields["tau"],
-        wrench=fields["wrench"], contacts=contacts, meta=meta)
+    return Demonstration._from_checked(fields, contacts=contacts, meta=meta)
 
 
 # Column names: our own (q1..q7, 1-based) and libfranka / franka_ros ones
@@ -714,14 +720,13 @@ def _read_csv(path: pathlib.Path, time_unit: str) -> Demonstration:
     fields = _check_arrays(
         t, block("q"), block("dq"), block("tau"), block("wrench"),
         row=lambda k: f"{where}, line {line_numbers[k]}", column=column)
-    if time_unit == "s" and np.median(np.diff(fields["t"])) > 1.0:
+    step = np.median(np.diff(fields["t"]))
+    if time_unit == "s" and step > 1.0:
         raise ValueError(
-            f"{where}: the median time step is "
-            f"{np.median(np.diff(fields['t'])):.4g} s; if the time column is "
-            "in nanoseconds, use time_unit='ns' (kinteach: --time-unit ns)")
-    demo = Demonstration.from_arrays(
-        fields["t"], fields["q"], dq=fields["dq"], tau=fields["tau"],
-        wrench=fields["wrench"], meta=meta)
+            f"{where}: the median time step is {step:.4g} s; if the time "
+            "column is in nanoseconds, use time_unit='ns' (kinteach: "
+            "--time-unit ns)")
+    demo = Demonstration._from_checked(fields, meta=meta)
     contacts = []
     for number, record in contacts_records:
         try:
@@ -729,7 +734,6 @@ def _read_csv(path: pathlib.Path, time_unit: str) -> Demonstration:
         except ValueError as error:
             raise ValueError(f"{where}, line {number}: contact {error}") \
                 from None
-        step = np.median(np.diff(demo.t))
         if abs(demo.t[k] - record["time"]) > 0.5 * step:
             raise ValueError(
                 f"{where}, line {number}: contact time {record['time']!r} s "
@@ -741,7 +745,8 @@ def _read_csv(path: pathlib.Path, time_unit: str) -> Demonstration:
         except ValueError as error:
             raise ValueError(f"{where}, line {number}: {error}") from None
     try:
-        return demo.with_contacts(contacts)
+        return Demonstration._from_checked(fields, contacts=contacts,
+                                           meta=demo.meta)
     except ValueError as error:
         raise ValueError(f"{where}: {error}") from None
 

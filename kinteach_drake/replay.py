@@ -6,7 +6,6 @@ from __future__ import annotations
 import pathlib
 
 import numpy as np
-from pydrake.math import RigidTransform
 
 from kinteach_drake.fileio import atomic_output
 
@@ -19,6 +18,19 @@ MAX_REPLAY_BYTES = 10 * 1024 * 1024
 def SetDefaultCamera(meshcat):
     """Points Meshcat's camera at the workspace."""
     meshcat.SetCameraPose(CAMERA_POSITION, CAMERA_TARGET)
+
+
+def StartMeshcatWithCamera():
+    """Starts Meshcat (``pydrake.geometry.StartMeshcat``), points its camera
+    at the workspace (``SetDefaultCamera``) and prints its URL to stdout
+    (``Meshcat: <url>``, flushed); returns the Meshcat. The ``--meshcat``
+    option of the commands."""
+    from pydrake.geometry import StartMeshcat
+
+    meshcat = StartMeshcat()
+    SetDefaultCamera(meshcat)
+    print(f"Meshcat: {meshcat.web_url()}", flush=True)
+    return meshcat
 
 
 def WriteReplayHtml(meshcat, path, *, max_bytes: int = MAX_REPLAY_BYTES

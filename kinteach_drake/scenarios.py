@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (AddMultibodyPlantSceneGraph, ContactModel,
                                      ContactResults,
@@ -30,14 +30,10 @@ from kinteach_drake.surfaces import Hyperplane, TangentPlaneAboveCylinder
 # of models/wiping_tool.sdf.
 PIPE_AXIS_POINT = np.array([0.5, 0.0, 0.20])  # m
 PIPE_RADIUS = 0.05  # m
-PIPE_LENGTH = 0.6  # m
 TOOL_TIP_RADIUS = 0.01  # m
 TABLE_TOP_HEIGHT = 0.10  # m, models/table.sdf placed with its top here
 TABLE_CENTER = np.array([0.5, 0.0, TABLE_TOP_HEIGHT])
 ENVIRONMENTS = (None, "table", "pipe")
-
-# A TCP pose that points the tool straight down (flange z = −world z).
-R_WT_DOWN = RotationMatrix(np.diag([1.0, -1.0, -1.0]))
 
 
 def PipeSurface() -> Hyperplane:
@@ -71,6 +67,50 @@ def AddEnvironment(plant, environment: str | None):
     return instance
 
 
+def _check_period(name: str, value: float) -> None:
+    """ValueError naming ``name`` unless ``value`` is a finite time > 0 s."""
+    if not (np.isfinite(value) and value > 0):
+        raise ValueError(f"{name}: must be > 0 s, got {value}")
+
+
+def _AddWorld(builder, environment: str | None, *, time_step: float,
+              log_period: float):
+    """The plant (discrete, ``time_step`` s, point contact) with the FR3,
+    the wiping tool and the rigid ``environment``, finalized, and its
+    SceneGraph: the world that teaching and execution share. Checks first
+    that ``time_step`` and the builder's ``log_period`` are times > 0 s."""
+    _check_period("time_step", time_step)
+    _check_period("log_period", log_period)
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
+    plant.set_contact_model(ContactModel.kPoint)
+    models.AddFr3(plant)
+    AddEnvironment(plant, environment)
+    plant.Finalize()
+    return plant, scene_graph
+
+
+def _AddToolContactWrench(builder, plant):
+    """Adds a ``ToolContactWrench`` named "tool_contact_wrench", wired to
+    the plant's contact results and body poses; returns it."""
+    wrench = builder.AddNamedSystem("tool_contact_wrench",
+                                    ToolContactWrench(plant))
+    builder.Connect(plant.get_contact_results_output_port(),
+                    wrench.GetInputPort("contact_results"))
+    builder.Connect(plant.get_body_poses_output_port(),
+                    wrench.GetInputPort("body_poses"))
+    return wrench
+
+
+def _read_logs(loggers, root_context) -> dict:
+    """{name: (t (N,), data (N, n))} of every ``VectorLogSink`` in
+    ``loggers`` (copies)."""
+    out = {}
+    for name, sink in loggers.items():
+        log = sink.FindLog(root_context)
+        out[name] = (log.sample_times().copy(), log.data().T.copy())
+    return out
+
+
 class TcpForceSource(LeafSystem):
     """A scripted hand force on the TCP: ``force(t)`` (N, world frame, 3)
     applied at the TCP of the wiping tool, as the plant's
@@ -94,7 +134,12 @@ class TcpForceSource(LeafSystem):
         output.set_value([_tcp_force(self._template, f)])
 
 
+_NO_MOMENT = np.zeros(3)  # N·m: the hand force acts at the TCP
+
+
 def _tcp_force_template(plant):
+    """An ``ExternallyAppliedSpatialForce`` on the wiping tool at its TCP
+    (zero force), for ``_tcp_force``."""
     tool = plant.GetBodyByName(models.TOOL_MODEL_NAME)
     tcp = models.GetTcpFrame(plant)
     force = ExternallyAppliedSpatialForce()
@@ -104,11 +149,11 @@ def _tcp_force_template(plant):
 
 
 def _tcp_force(template, f_W):
-    force = ExternallyAppliedSpatialForce()
-    force.body_index = template.body_index
-    force.p_BoBq_B = template.p_BoBq_B
-    force.F_Bq_W = SpatialForce(np.zeros(3), f_W)
-    return force
+    """``template`` (from ``_tcp_force_template``) set to the force f_W (N,
+    world frame, no moment) and returned: it is updated in place, not
+    copied, so give it to an output at once (``set_value`` copies it)."""
+    template.F_Bq_W = SpatialForce(_NO_MOMENT, f_W)
+    return template
 
 
 class ToolContactWrench(LeafSystem):
@@ -123,6 +168,7 @@ class ToolContactWrench(LeafSystem):
 
     def __init__(self, plant, period: float = 0.001):
         LeafSystem.__init__(self)
+        _check_period("period", period)
         self._tool = plant.GetBodyByName(models.TOOL_MODEL_NAME).index()
         self._p_BT = models.GetTcpFrame(plant).GetFixedPoseInBodyFrame() \
             .translation()
@@ -217,12 +263,14 @@ class StateSensor(LeafSystem):
                  faults=(), seed: int = 0, period: float = 0.001):
         LeafSystem.__init__(self)
         for name, value in (("q_resolution", q_resolution),
-                            ("v_noise", v_noise), ("period", period)):
+                            ("v_noise", v_noise)):
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"{name}: must be ≥ 0, got {value!r}")
+        _check_period("period", period)
         self._resolution, self._noise = q_resolution, v_noise
-        self._faults = [(float(a), float(b)) for a, b in faults]
+        self._faults = _fault_intervals(faults)
         self._seed, self._period = int(seed), period
+        self._draw = None  # (sample index, its noise): the last draw
         self._input = self.DeclareVectorInputPort("state", 14)
         self.DeclareVectorOutputPort("measured", 14, self._measure)
 
@@ -235,10 +283,32 @@ class StateSensor(LeafSystem):
             if self._resolution > 0:
                 x[:7] = np.round(x[:7] / self._resolution) * self._resolution
             if self._noise > 0:
-                sample = int(round(t / self._period))
-                rng = np.random.default_rng([self._seed, sample])
-                x[7:] += self._noise * rng.standard_normal(7)
+                x[7:] += self._velocity_noise(int(round(t / self._period)))
         output.SetFromVector(x)
+
+    def _velocity_noise(self, sample: int) -> np.ndarray:
+        """The q̇ noise (rad/s, 7) of ``sample``: seeded by (seed, sample),
+        and kept for the evaluations of the same sample."""
+        if self._draw is None or self._draw[0] != sample:
+            rng = np.random.default_rng([self._seed, sample])
+            self._draw = (sample, self._noise * rng.standard_normal(7))
+        return self._draw[1]
+
+
+def _fault_intervals(faults) -> list:
+    """``faults`` as [(t_start, t_end), ...] floats (s); ValueError unless
+    each is a pair with a finite t_start < t_end."""
+    intervals = []
+    for fault in faults:
+        try:
+            a, b = (float(value) for value in fault)
+        except (TypeError, ValueError):
+            a = b = None
+        if a is None or not (np.isfinite(a) and a < b):
+            raise ValueError(f"faults: expected (t_start, t_end) pairs with "
+                             f"t_start < t_end (s), got {fault!r}")
+        intervals.append((a, b))
+    return intervals
 
 
 @dataclasses.dataclass
@@ -266,14 +336,22 @@ class TeachingDiagram:
         """{name: (t (N,), data (N, n))} of every logger; the diagnostics
         are also split into one entry per name (``zeta``, ``d_star``, ...,
         each (t, (N,)))."""
-        out = {}
-        for name, sink in self.loggers.items():
-            log = sink.FindLog(root_context)
-            out[name] = (log.sample_times().copy(), log.data().T.copy())
+        out = _read_logs(self.loggers, root_context)
         t, values = out["diagnostics"]
         for i, name in enumerate(DIAGNOSTICS):
             out[name] = (t, values[:, i].copy())
         return out
+
+    def demonstration(self, root_context, meta=None):
+        """The logged run as a ``recording.Demonstration`` (state, torque
+        and the tool's contact wrench) with ``meta``."""
+        from kinteach_drake.recording import Demonstration
+
+        return Demonstration.from_vector_logs(
+            self.loggers["state"].FindLog(root_context),
+            torque_log=self.loggers["torque"].FindLog(root_context),
+            wrench_log=self.loggers["wrench"].FindLog(root_context),
+            meta=meta)
 
     def SetInitialState(self, root_context, q, v=None):
         """Sets the arm's initial joint positions q (rad) and velocities v
@@ -321,16 +399,9 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
     """
     if operator is not None and hand_force is not None:
         raise ValueError("operator, hand_force: give at most one of them")
-    if not (np.isfinite(time_step) and time_step > 0):
-        raise ValueError(f"time_step: must be > 0 s, got {time_step}")
-    if not (np.isfinite(log_period) and log_period > 0):
-        raise ValueError(f"log_period: must be > 0 s, got {log_period}")
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
-    plant.set_contact_model(ContactModel.kPoint)
-    models.AddFr3(plant)
-    AddEnvironment(plant, environment)
-    plant.Finalize()
+    plant, scene_graph = _AddWorld(builder, environment, time_step=time_step,
+                                   log_period=log_period)
 
     controller = builder.AddNamedSystem(
         "controller", ImpactAwareComplianceController(plant, params))
@@ -364,12 +435,7 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
     loggers["diagnostics"] = LogVectorOutput(
         controller.GetOutputPort("diagnostics"), builder, log_period)
 
-    wrench = builder.AddNamedSystem("tool_contact_wrench",
-                                    ToolContactWrench(plant))
-    builder.Connect(plant.get_contact_results_output_port(),
-                    wrench.GetInputPort("contact_results"))
-    builder.Connect(plant.get_body_poses_output_port(),
-                    wrench.GetInputPort("body_poses"))
+    wrench = _AddToolContactWrench(builder, plant)
     loggers["wrench"] = LogVectorOutput(wrench.GetOutputPort("wrench"),
                                         builder, log_period)
 

@@ -409,17 +409,6 @@ def contact_speed_coefficients(plant, q, dq, normals, context=None):
     return _contact_terms(plant, q, dq, normals, context)[0]
 
 
-_DEFAULT_PLANT = None
-
-
-def _default_plant():
-    global _DEFAULT_PLANT
-    if _DEFAULT_PLANT is None:
-        plant = models.MakeFr3Plant(with_tool=True)
-        _DEFAULT_PLANT = (plant, plant.CreateDefaultContext())
-    return _DEFAULT_PLANT
-
-
 # ---------------------------------------------------------------------------
 # Problem data
 
@@ -470,7 +459,7 @@ def solve_topp(path: Path, *, limits: TOPPLimits | None = None,
             times faster) or "time" (the paper's traversal time, an SOCP).
         solver: "clarabel" or "osqp" (OSQP: "lp" only).
         plant: a finalized FR3 MultibodyPlant with the wiping tool (default:
-            ``models.MakeFr3Plant(with_tool=True)``, continuous).
+            the shared ``models.SharedFr3Plant(with_tool=True)``).
         context: a context of ``plant`` to reuse (optional).
         refinement: how the limits are enforced between grid points
             (default: to 0.5 % at 7 points inside every interval, inserting
@@ -505,8 +494,9 @@ def solve_topp(path: Path, *, limits: TOPPLimits | None = None,
             "solver: OSQP cannot solve the SOCP time objective; use "
             "objective='lp' (same optimum) or solver='clarabel'")
     if plant is None:
-        plant, default_context = _default_plant()
-        context = default_context if context is None else context
+        plant = models.SharedFr3Plant(with_tool=True)
+        if context is None:
+            context = plant.CreateDefaultContext()
     else:
         if not isinstance(plant, MultibodyPlant) or not plant.is_finalized() \
                 or plant.num_positions() != NUM_JOINTS \

@@ -55,6 +55,11 @@ def reconstruct_time(s, b) -> np.ndarray:
     with both ends at rest would take forever and raises ValueError.
     """
     s, b = _grid_and_b(s, b)
+    return _time_at_grid(s, b)
+
+
+def _time_at_grid(s, b) -> np.ndarray:
+    """reconstruct_time for ``s``, ``b`` already checked by _grid_and_b."""
     root = np.sqrt(b)
     speed_sum = root[:-1] + root[1:]
     stopped = np.flatnonzero(speed_sum <= 0.0)
@@ -72,7 +77,12 @@ def sample_path_parameter(s, b, times):
     state (s = s_K, ṡ = √b_K, s̈ = 0). Returns three arrays shaped like
     ``times``."""
     s, b = _grid_and_b(s, b)
-    t_grid = reconstruct_time(s, b)
+    return _sample_at(s, b, _time_at_grid(s, b), times)
+
+
+def _sample_at(s, b, t_grid, times):
+    """sample_path_parameter for ``s``, ``b`` already checked by _grid_and_b
+    and their grid times ``t_grid`` (_time_at_grid)."""
     times = np.asarray(times, dtype=float)
     root = np.sqrt(b)
     a = np.diff(b) / (2.0 * np.diff(s))
@@ -134,21 +144,24 @@ def resample(path, result, *, rate_hz: float = 1000.0) -> Trajectory:
     with grid ``s`` and ``b`` = ṡ²), sampled at ``rate_hz`` (Hz) from t = 0
     (§V-D). The last sample is the first one at or after the traversal time;
     samples past it hold the end state (q(1), q′(1)·ṡ_end, q̈ = 0)."""
-    rate = float(rate_hz) if not isinstance(rate_hz, bool) else math.nan
+    try:
+        rate = float(rate_hz) if not isinstance(rate_hz, bool) else math.nan
+    except (TypeError, ValueError):
+        rate = math.nan
     if not math.isfinite(rate) or rate <= 0:
         raise ValueError(f"rate_hz: must be a finite rate > 0 Hz, got "
                          f"{rate_hz!r}")
-    s_grid = np.asarray(result.s, dtype=float)
+    s_grid, b = _grid_and_b(result.s, result.b)
     if s_grid[0] != 0.0 or s_grid[-1] != 1.0:
         raise ValueError("result: its grid s must run from 0 to 1")
-    duration = reconstruct_time(s_grid, result.b)[-1]
+    t_grid = _time_at_grid(s_grid, b)
+    duration = t_grid[-1]
     # A last sample within 1 ns (at 1 kHz) of the end counts as the end.
     slack = 1e-6 / rate
     n = int(math.ceil((duration - slack) * rate)) + 1
     t = np.arange(n) / rate
     past = t >= duration - slack
-    s, sd, sdd = sample_path_parameter(s_grid, result.b,
-                                       np.where(past, duration, t))
+    s, sd, sdd = _sample_at(s_grid, b, t_grid, np.where(past, duration, t))
     dqds = path.velocity(s)
     q = path.position(s)
     dq = dqds * sd[:, None]

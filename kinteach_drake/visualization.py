@@ -68,6 +68,8 @@ class DampingForceArrow(LeafSystem):
     def __init__(self, meshcat, normal, *, scale: float = 0.01,
                  period: float = 1 / 30, path: str = "/damping_force"):
         LeafSystem.__init__(self)
+        if not (math.isfinite(period) and period > 0):
+            raise ValueError(f"period: must be > 0 s, got {period!r}")
         self._meshcat, self._path = meshcat, path
         self._normal = np.asarray(normal, dtype=float)
         self._scale = scale

@@ -5,6 +5,7 @@ detected, the path extracted, the time-optimal contact-aware trajectory
 computed and the execution simulated (Experiment C), with a Meshcat replay
 of the teaching and the execution."""
 
+import math
 import sys
 import time
 
@@ -58,8 +59,9 @@ def run(args):
     from kinteach_drake.experiments.wiping import run_wiping
     from kinteach_drake.fileio import ensure_output_dir, write_json
 
-    if not (args.replay_fps > 0):
-        raise ValueError("--replay-fps: must be > 0")
+    if not (math.isfinite(args.replay_fps) and args.replay_fps > 0):
+        raise ValueError(f"--replay-fps: must be > 0 and finite, got "
+                         f"{args.replay_fps}")
     out = ensure_output_dir(args.out, argument="--out")
     started = time.perf_counter()
     meshcat = Meshcat()

@@ -26,8 +26,6 @@ def run(args):
     from kinteach_drake.trajectory import load_trajectory_csv
 
     path = pathlib.Path(args.trajectory)
-    if not path.is_file():
-        raise ValueError(f"{path}: no such file")
     if not (math.isfinite(args.settle) and args.settle >= 0):
         raise ValueError(f"--settle: must be a finite time ≥ 0 s, got "
                          f"{args.settle}")
@@ -36,12 +34,8 @@ def run(args):
     trajectory = load_trajectory_csv(path)
     meshcat = None
     if args.meshcat:
-        from pydrake.geometry import StartMeshcat
-
-        from kinteach_drake.replay import SetDefaultCamera
-        meshcat = StartMeshcat()
-        SetDefaultCamera(meshcat)
-        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+        from kinteach_drake.replay import StartMeshcatWithCamera
+        meshcat = StartMeshcatWithCamera()
     environment = None if args.environment == "none" else args.environment
     logs = execution.SimulateExecution(trajectory, environment=environment,
                                        settle=args.settle, meshcat=meshcat)

@@ -4,7 +4,6 @@ contact transitions are (paper §V-A, Fig. 6(a)/(b))."""
 from __future__ import annotations
 
 import pathlib
-import warnings
 
 from kinteach_drake.contacts import ContactDetectionOptions
 
@@ -134,8 +133,7 @@ def plot(demo, detected, signals, filename):
 
 
 def run(args):
-    import sys
-
+    from kinteach_drake.cli import reported_warnings
     from kinteach_drake.contacts import detect_contacts, detection_signals
     from kinteach_drake.recording import load_demonstration
 
@@ -144,8 +142,7 @@ def run(args):
         if not folder.is_dir():
             raise ValueError(f"--plot: folder {folder} does not exist; "
                              "create it or choose another path")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with reported_warnings():
         demo = load_demonstration(args.recording, time_unit=args.time_unit)
         options = ContactDetectionOptions(
             source=args.source, rate_threshold=args.rate_threshold,
@@ -155,9 +152,8 @@ def run(args):
         signals, detected = None, ()
         if demo.wrench is not None or demo.tau is not None:
             signals = detection_signals(demo, options)
-            detected = detect_contacts(demo, options=options)
-    for warning in caught:
-        print(f"kinteach: warning: {warning.message}", file=sys.stderr)
+            detected = detect_contacts(demo, options=options,
+                                       signals=signals)
     print(summary(demo, args.recording, detected, signals))
     if args.plot:
         plot(demo, detected, signals, args.plot)

@@ -10,8 +10,6 @@ recording → contacts (annotated in the file, else detected) → path of
 from __future__ import annotations
 
 import math
-import sys
-import warnings
 
 import numpy as np
 
@@ -75,13 +73,13 @@ def _contacts(demo):
     return detect_contacts(demo), "detected"
 
 
-def _reference_checks(plant, traj, limits, path, result):
+def _reference_checks(plant, traj, limits, path):
     """Largest |q̇|/q̇_max and |τ|/τ_max over the reference (rigid-body
     torque M q̈ + C q̇ − τ_g), and the normal TCP speed at each contact."""
     from kinteach_drake import topp
 
     velocity_ratio = float(np.max(np.abs(traj.dq) / limits.velocity))
-    m, c, g = topp.path_torque_coefficients(plant, traj.q, traj.dq, traj.ddq)
+    _, c, g = topp.path_torque_coefficients(plant, traj.q, traj.dq, traj.ddq)
     torque = c + g  # ṡ = 1, s̈ = 0 with q′ = q̇ and q″ = q̈
     torque_ratio = float(np.max(np.abs(torque) / limits.torque)) \
         if limits.torque is not None else None
@@ -137,6 +135,7 @@ def _plot(result, traj, path, filename):
 
 def run(args):
     from kinteach_drake import models, topp
+    from kinteach_drake.cli import reported_warnings
     from kinteach_drake.fileio import (check_output_dir, ensure_output_dir,
                                         write_json)
     from kinteach_drake.path import extract_path
@@ -164,21 +163,18 @@ def run(args):
         raise ValueError(f"--rate: must be a finite rate > 0 Hz, got "
                          f"{args.rate}")
     check_output_dir(args.out, argument="--out")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with reported_warnings():
         demo = load_demonstration(args.recording, time_unit=args.time_unit)
         contacts, source = _contacts(demo)
         path = extract_path(demo.with_contacts(contacts),
                             n_points=args.points)
-    for warning in caught:
-        print(f"kinteach: warning: {warning.message}", file=sys.stderr)
-    plant = models.MakeFr3Plant(with_tool=True)
+    plant = models.SharedFr3Plant(with_tool=True)
     result = topp.solve_topp(path, limits=limits, grid="knots",
                              objective=args.objective, solver=args.solver,
                              plant=plant)
     traj = resample(path, result, rate_hz=args.rate)
     velocity_ratio, torque_ratio, approach = _reference_checks(
-        plant, traj, limits, path, result)
+        plant, traj, limits, path)
 
     out = ensure_output_dir(args.out, argument="--out")
     files = {"trajectory": out / "trajectory.csv",

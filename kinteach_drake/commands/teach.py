@@ -23,11 +23,10 @@ def configure_parser(parser):
 
 
 def run(args):
-    from pydrake.geometry import StartMeshcat
-
-    from kinteach_drake import interactive, scenarios
-    from kinteach_drake.controllers import ImpactAwareParams
+    from kinteach_drake import interactive, models, scenarios
     from kinteach_drake.contacts import detect_contacts
+    from kinteach_drake.controllers import ImpactAwareParams
+    from kinteach_drake.replay import StartMeshcatWithCamera
 
     out = pathlib.Path(args.out)
     if out.suffix not in (".npz", ".csv"):
@@ -41,9 +40,9 @@ def run(args):
         scenarios.TableSurface()
     params = ImpactAwareParams(
         surfaces=(surface,), p_ths=args.p_ths, v_ths=args.v_ths,
-        profile=args.profile, torque_rate_limit=1000.0).validated()
-    meshcat = StartMeshcat()
-    print(f"Meshcat: {meshcat.web_url()}", flush=True)
+        profile=args.profile,
+        torque_rate_limit=models.FR3_TORQUE_RATE_LIMIT).validated()
+    meshcat = StartMeshcatWithCamera()
     demo = interactive.TeachInteractively(
         meshcat, params=params, environment=args.environment,
         max_duration=args.max_duration)

@@ -62,7 +62,6 @@ from __future__ import annotations
 import argparse
 import concurrent.futures
 import dataclasses
-import math
 import multiprocessing
 import pathlib
 import sys
@@ -492,12 +491,8 @@ def run(args) -> int:
 
     meshcat = None
     if getattr(args, "meshcat", False):
-        from pydrake.geometry import StartMeshcat
-
-        from kinteach_drake.replay import SetDefaultCamera
-        meshcat = StartMeshcat()
-        SetDefaultCamera(meshcat)
-        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+        from kinteach_drake.replay import StartMeshcatWithCamera
+        meshcat = StartMeshcatWithCamera()
     summary = run_comparison(out, participants=args.participants,
                              cycles=args.cycles, seed=args.seed,
                              jobs=1 if meshcat else args.jobs,

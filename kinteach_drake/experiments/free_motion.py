@@ -115,13 +115,14 @@ def simulate_run(setup: Setup, method: Method, v0: float, *,
     simulator.Initialize()
     sink = teaching.loggers["diagnostics"]
     wall = time.perf_counter()
-    end = setup.max_time
+    end, touched = setup.max_time, False
     while context.get_time() < end - 1e-9:
         simulator.AdvanceTo(min(end, context.get_time() + 0.25))
-        if end == setup.max_time:
+        if not touched:
             zeta = sink.FindLog(context).data()[0]
             hit = np.flatnonzero(zeta <= TOUCH_DISTANCE)
             if hit.size:
+                touched = True
                 t_hit = sink.FindLog(context).sample_times()[hit[0]]
                 end = min(setup.max_time, t_hit + setup.after_touch)
     wall = time.perf_counter() - wall
@@ -286,12 +287,8 @@ def run(args) -> int:
 
     meshcat = None
     if args.meshcat:
-        from pydrake.geometry import StartMeshcat
-
-        from kinteach_drake.replay import SetDefaultCamera
-        meshcat = StartMeshcat()
-        SetDefaultCamera(meshcat)
-        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+        from kinteach_drake.replay import StartMeshcatWithCamera
+        meshcat = StartMeshcatWithCamera()
     summary = run_free_motion(out, v0s=args.v0,
                               jobs=1 if meshcat else args.jobs,
                               progress=progress, meshcat=meshcat)

@@ -291,19 +291,20 @@ def run_safety(out_dir, *, n: int = 1000, seed: int = 0, jobs: int = 1,
     work = [(trial, law) for trial in trials for law in LAWS]
     rows = []
     started = time.perf_counter()
+
+    def collect(results):
+        for trial, method, metrics in results:
+            rows.append({"trial": dataclasses.asdict(trial),
+                         "method": method, **metrics})
+            if progress:
+                progress(len(rows), len(work), rows[-1])
+
     if jobs == 1:
-        results = (_run_job(job, meshcat) for job in work)
+        collect(_run_job(job, meshcat) for job in work)
     else:
-        pool = concurrent.futures.ProcessPoolExecutor(
-            jobs, mp_context=multiprocessing.get_context("spawn"))
-        results = pool.map(_run_job, work, chunksize=4)
-    for trial, method, metrics in results:
-        rows.append({"trial": dataclasses.asdict(trial), "method": method,
-                     **metrics})
-        if progress:
-            progress(len(rows), len(work), rows[-1])
-    if jobs > 1:
-        pool.shutdown()
+        with concurrent.futures.ProcessPoolExecutor(
+                jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            collect(pool.map(_run_job, work, chunksize=4))
     summary = summarize(rows)
     summary.update({"n": n, "seed": seed, "push_max_N": push_max,
                     "draws_for_reachability": draws,
@@ -463,12 +464,8 @@ def run(args) -> int:
 
     meshcat = None
     if args.meshcat:
-        from pydrake.geometry import StartMeshcat
-
-        from kinteach_drake.replay import SetDefaultCamera
-        meshcat = StartMeshcat()
-        SetDefaultCamera(meshcat)
-        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+        from kinteach_drake.replay import StartMeshcatWithCamera
+        meshcat = StartMeshcatWithCamera()
     summary = run_safety(out, n=args.n, seed=args.seed,
                          jobs=1 if meshcat else args.jobs,
                          push_max=args.push, progress=progress,

@@ -56,6 +56,16 @@ class WipingSetup:
     lift_height: float = 0.08  # m
     press_time: float = 0.3  # s
 
+    def limits(self):
+        """The TOPP limits of the experiment: the paper's q̇_max and τ_max
+        and this setup's contact-approach limit (ζ̇_max, j)."""
+        from kinteach_drake import topp
+
+        return topp.TOPPLimits(velocity=np.array(PAPER_VELOCITY_LIMITS),
+                               torque=np.array(PAPER_TORQUE_LIMITS),
+                               contact_speed=self.contact_speed,
+                               contact_neighbors=self.contact_neighbors)
+
 
 def check_setup(setup: WipingSetup) -> None:
     """Raises ValueError, naming the field, for a setup that would only fail
@@ -73,10 +83,7 @@ def check_setup(setup: WipingSetup) -> None:
     if setup.objective not in topp.OBJECTIVES:
         raise ValueError(f"objective: expected one of {topp.OBJECTIVES}, got "
                          f"{setup.objective!r}")
-    topp.TOPPLimits(velocity=np.array(PAPER_VELOCITY_LIMITS),
-                    torque=np.array(PAPER_TORQUE_LIMITS),
-                    contact_speed=setup.contact_speed,
-                    contact_neighbors=setup.contact_neighbors)
+    setup.limits()
     ImpactAwareParams(p_ths=setup.p_ths, v_ths=setup.v_ths,
                       profile=setup.profile).validated()
     wiping_script(experiment_participant(), setup)  # lift_height, press_time
@@ -118,7 +125,6 @@ def teach(setup: WipingSetup, *, meshcat=None, meshcat_period=1 / 64,
     from kinteach_drake import kinematics, scenarios
     from kinteach_drake.controllers import ImpactAwareParams
     from kinteach_drake.operator import SimulatedOperator
-    from kinteach_drake.recording import Demonstration
 
     participant = experiment_participant()
     script = wiping_script(participant, setup)
@@ -144,14 +150,10 @@ def teach(setup: WipingSetup, *, meshcat=None, meshcat_period=1 / 64,
         if phase.Eval(operator_context)[0] < 0:  # the script is done
             simulator.AdvanceTo(context.get_time() + 0.5)  # at rest
             break
-    loggers = teaching.loggers
-    demo = Demonstration.from_vector_logs(
-        loggers["state"].FindLog(context),
-        torque_log=loggers["torque"].FindLog(context),
-        wrench_log=loggers["wrench"].FindLog(context),
-        meta={"source": "kinteach experiment wiping (simulated operator)",
-              "p_ths": setup.p_ths, "v_ths": setup.v_ths,
-              "profile": setup.profile})
+    demo = teaching.demonstration(context, meta={
+        "source": "kinteach experiment wiping (simulated operator)",
+        "p_ths": setup.p_ths, "v_ths": setup.v_ths,
+        "profile": setup.profile})
     return demo, teaching.logs(context), teaching.plant
 
 
@@ -207,11 +209,7 @@ def run_wiping(out_dir, *, setup: WipingSetup = WipingSetup(),
     touchdowns_found = [c for c in found if c.kind == "touchdown"]
 
     path = extract_path(demo, n_points=setup.n_points)
-    limits = topp.TOPPLimits(
-        velocity=np.array(PAPER_VELOCITY_LIMITS),
-        torque=np.array(PAPER_TORQUE_LIMITS),
-        contact_speed=setup.contact_speed,
-        contact_neighbors=setup.contact_neighbors)
+    limits = setup.limits()
     progress(f"  {len(found)} transitions; path of {path.num_knots} knots; "
              "time-optimal parameterization ...")
     result = topp.solve_topp(path, limits=limits, objective=setup.objective)
@@ -226,9 +224,7 @@ def run_wiping(out_dir, *, setup: WipingSetup = WipingSetup(),
     if meshcat is not None:
         meshcat.PublishRecording()
     executed = execution.touchdowns(logs, logs["plant"], NORMAL)
-    taught = execution.touchdowns(
-        {"wrench": teaching_logs["wrench"], "state": teaching_logs["state"]},
-        plant, NORMAL)
+    taught = execution.touchdowns(teaching_logs, plant, NORMAL)
     tracking = execution.tracking_error(logs)
     ratios = reference_ratios(logs["plant"], trajectory, limits)
 
@@ -348,9 +344,8 @@ def run(args) -> int:
     out = ensure_output_dir(args.out, argument="--out")
     meshcat = None
     if args.meshcat:
-        from pydrake.geometry import StartMeshcat
-        meshcat = StartMeshcat()
-        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+        from kinteach_drake.replay import StartMeshcatWithCamera
+        meshcat = StartMeshcatWithCamera()
     summary = run_wiping(out, setup=setup, meshcat=meshcat,
                          progress=lambda m: print(m, file=sys.stderr,
                                                   flush=True))
