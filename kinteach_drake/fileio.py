@@ -122,7 +122,14 @@ def _replace_nonfinite(value):
 
 
 def save_figure(fig, path) -> pathlib.Path:
-    """Saves a matplotlib figure atomically (PNG at 120 dpi by default)."""
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, dpi=120, bbox_inches="tight")
+    """Saves a matplotlib figure atomically (PNG at 120 dpi by default) and
+    closes it (also when saving fails): every figure here is made to be
+    written once."""
+    import matplotlib.pyplot as plt
+
+    try:
+        with atomic_output(path) as tmp:
+            fig.savefig(tmp, dpi=120, bbox_inches="tight")
+    finally:
+        plt.close(fig)
     return pathlib.Path(path)

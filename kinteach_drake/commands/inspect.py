@@ -126,10 +126,7 @@ def plot(demo, detected, signals, filename):
                         loc="center left", bbox_to_anchor=(1.0, 0.5))
     axes[-1].set_xlabel("time (s)")
     fig.tight_layout()
-    try:
-        save_figure(fig, filename)
-    finally:
-        plt.close(fig)
+    save_figure(fig, filename)
 
 
 def run(args):

@@ -127,10 +127,7 @@ def _plot(result, traj, path, filename):
     bottom.set_ylabel("q_ref (rad)")
     bottom.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
     fig.tight_layout()
-    try:
-        save_figure(fig, filename)
-    finally:
-        plt.close(fig)
+    save_figure(fig, filename)
 
 
 def run(args):

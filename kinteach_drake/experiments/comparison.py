@@ -444,7 +444,6 @@ def plot_comparison(summary: dict, path):
                  "cycles")
     fig.tight_layout()
     save_figure(fig, path)
-    plt.close(fig)
 
 
 def configure_parser(parser: argparse.ArgumentParser):

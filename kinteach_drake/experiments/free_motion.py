@@ -258,7 +258,6 @@ def plot_fig4(curves: dict, setup: Setup, v0: float, path):
     ax_force.set_xlim(0, min(6.0, max(s["t"][-1] for s in curves.values())))
     fig.tight_layout()
     save_figure(fig, path)
-    plt.close(fig)
 
 
 def configure_parser(parser: argparse.ArgumentParser):

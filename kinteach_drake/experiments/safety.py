@@ -408,7 +408,6 @@ def plot_touchdown(rows, path):
     ax.legend(fontsize=8)
     fig.tight_layout()
     save_figure(fig, path)
-    plt.close(fig)
 
 
 def plot_push(rows, path):
@@ -434,7 +433,6 @@ def plot_push(rows, path):
     ax.legend(fontsize=8)
     fig.tight_layout()
     save_figure(fig, path)
-    plt.close(fig)
 
 
 def configure_parser(parser: argparse.ArgumentParser):

@@ -307,7 +307,6 @@ def plot_fig6(demo, trajectory, path):
     c.set_xlim(demo.t[0], demo.t[-1])
     fig.tight_layout()
     save_figure(fig, path)
-    plt.close(fig)
 
 
 def configure_parser(parser: argparse.ArgumentParser):
