@@ -50,6 +50,8 @@ import warnings
 import numpy as np
 from scipy import signal
 
+from kinteach_drake.errors import is_real
+
 KINDS = ("touchdown", "liftoff")
 # A peak's transient spans the samples where the rate exceeds this fraction
 # of the peak's prominence (scipy.signal.peak_widths(rel_height=0.9)).
@@ -387,7 +389,20 @@ def low_pass(raw, rate_hz, cutoff_hz, order, *, name="cutoff_hz"):
     cutoff ``cutoff_hz`` Hz > 0) of the samples ``raw`` (N × …, along axis 0,
     sampled at ``rate_hz`` Hz); the filter of the recorded signals for the
     contact detection and the path. Raises ValueError naming ``name`` for a
-    cutoff at or above half the sampling rate."""
+    cutoff at or above half the sampling rate (and for a bad rate, order or
+    sample array)."""
+    if not (is_real(rate_hz) and math.isfinite(rate_hz) and rate_hz > 0):
+        raise ValueError(f"rate_hz: must be a sampling rate > 0 Hz, got "
+                         f"{rate_hz!r}")
+    if not (is_real(cutoff_hz) and cutoff_hz > 0):
+        raise ValueError(f"{name}: must be a cutoff > 0 Hz, got "
+                         f"{cutoff_hz!r}")
+    if not (isinstance(order, numbers.Integral) and not isinstance(
+            order, bool) and 1 <= order <= 8):
+        raise ValueError(f"order: expected an integer 1..8, got {order!r}")
+    raw = np.asarray(raw, dtype=float)
+    if raw.ndim == 0 or raw.shape[0] < 2:
+        raise ValueError("raw: need at least 2 samples along axis 0")
     if cutoff_hz >= 0.5 * rate_hz:
         raise ValueError(
             f"{name}: {cutoff_hz} Hz must be below half the sampling rate "
