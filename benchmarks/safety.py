@@ -25,10 +25,10 @@ from results import machine, update_section  # noqa: I100 (local module)
 from kinteach_drake.experiments import safety
 
 DOCS = pathlib.Path(__file__).resolve().parents[1] / "docs"
-LABELS = {"state_dependent": "state-dependent (eq. 13; ϱ_S, orientation "
-                             "held: the teaching default)",
-          "state_dependent_decoupled": "state-dependent, normal decoupling "
-                                       "(eq. 11 ϱ)",
+LABELS = {"state_dependent": "state-dependent, default law (ϱ_S, hold "
+                             "reaction, normal decoupling)",
+          "state_dependent_paper": "state-dependent, the paper's law (eq. 3 "
+                                   "and 13, ϱ_S)",
           "free": "free motion", "constant": "constant d = 60 N·s/m"}
 
 
@@ -39,9 +39,12 @@ def _fmt(value, scale=1.0, digits=1):
 def _law_rows(summary):
     lines = ["| law | profile | trials | within limits | safe (within) | "
              "1-D analysis predicts > 3·|v_ths| | safe where 1-D predicts "
-             "safe | effort-limited | joint-limited | safe (limited) | "
+             "safe | effort-limited | rate-limited | joint-limited | "
+             "safe (limited) | "
+             "safe (all trials) | stopped short | timed out | "
              "median / max touch-down (mm/s) |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+             "---:|---:|---:|"]
     for law, label in LABELS.items():
         for profile, row in summary[law].items():
             pct = (lambda f: "—" if f is None else f"{100 * f:.1f} %")
@@ -50,8 +53,11 @@ def _law_rows(summary):
                 f"{row['within_limits']} | {pct(row['safe_fraction'])} | "
                 f"{row.get('predicted_unsafe_by_1d_analysis', '—')} | "
                 f"{pct(row.get('safe_fraction_where_1d_predicts_safe'))} | "
-                f"{row['torque_limited']} | {row['joint_limited']} | "
+                f"{row['torque_limited']} | {row['rate_limited']} | "
+                f"{row['joint_limited']} | "
                 f"{pct(row['limited_safe_fraction'])} | "
+                f"{pct(row['safe_fraction_all_trials'])} | "
+                f"{row['stopped_short']} | {row['timed_out']} | "
                 f"{_fmt(row['touchdown_speed_median'], 1e3)} / "
                 f"{_fmt(row['touchdown_speed_max'], 1e3)} |")
     return lines
@@ -97,6 +103,24 @@ def _push_rows(rows):
     return lines
 
 
+def _resummarize(folder):
+    """summary.json, touchdown.png (and push.png) of ``folder`` rewritten
+    from its trials.json; returns the summary."""
+    from kinteach_drake.fileio import write_json
+
+    old = json.loads((folder / "summary.json").read_text())
+    rows = json.loads((folder / "trials.json").read_text())
+    summary = safety.summarize(rows)
+    summary.update({key: old[key] for key in (
+        "n", "seed", "push_max_N", "draws_for_reachability", "v_ths",
+        "safe_factor", "wall_time_s")})
+    write_json(folder / "summary.json", summary)
+    safety.plot_touchdown(rows, folder / "touchdown.png")
+    if summary["push_max_N"]:
+        safety.plot_push(rows, folder / "push.png")
+    return summary
+
+
 def _progress(done, total, row):
     if done % 100 == 0 or done == total:
         print(f"[{done}/{total}] trial runs", file=sys.stderr, flush=True)
@@ -116,8 +140,11 @@ def main():
     out = pathlib.Path(args.out)
 
     if args.report_only:
-        summary = json.loads((out / "no_push" / "summary.json").read_text())
-        push = json.loads((out / "push" / "summary.json").read_text())
+        # Summaries and figures again from the saved trials (the campaign's
+        # own meta data kept), so that a change of the summary needs no new
+        # simulation.
+        summary, push = (_resummarize(out / name) for name in
+                         ("no_push", "push"))
         args.n, args.n_push = summary["n"], push["n"]
         args.seed = summary["seed"]
         wall, wall_push = summary["wall_time_s"], push["wall_time_s"]
@@ -149,8 +176,15 @@ def main():
         "every law runs on the same trials. Safe: |ζ̇| ≤ 3·|v_ths| = "
         f"{1e3 * safety.SAFE_FACTOR * abs(safety.V_THS):.0f} mm/s when ζ "
         "first reaches 1 mm, or a stop before. *Limited*: an effort limit "
-        "saturated or a joint came within 1 mrad of its stop before the "
-        "touch-down. The 1-D analysis column integrates ϱζ̈ = −d*(ζ, ζ̇)ζ̇ "
+        "saturated, the FR3's torque-rate limit (1000 N·m/s) held the "
+        "command back, or a joint came within 1 mrad of its stop before the "
+        "touch-down or the stop (braking along n with free translation "
+        "throws the TCP sideways, Λ couples the directions, and the glide "
+        "can run into a joint stop, which can throw the tool onto the "
+        "surface). *Stopped short*: ζ̇ ≥ 0 for 20 ms before ζ = 1 mm (the "
+        "glide carries the braked TCP away; it never rests). *Timed out*: still approaching at the "
+        "end of the horizon (1.25× the 1-D arrival time + 1 s, 8–20 s), "
+        "counted safe. The 1-D analysis column integrates ϱζ̈ = −d*(ζ, ζ̇)ζ̇ "
         "for the trial's normal speed and entry ϱ: where it already predicts "
         "more than 3·|v_ths| at ζ = 1 mm (short regions, h2/h3, fast), no "
         "controller that realises the law can be safe by this criterion.",

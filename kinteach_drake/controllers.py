@@ -21,7 +21,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from kinteach_drake import damping
 from kinteach_drake.errors import is_real
-from kinteach_drake.models import Fr3Limits, GetTcpFrame, NUM_JOINTS
+from kinteach_drake.models import (Fr3Limits, GetTcpFrame, MakeWeldMergedPlant,
+                                   NUM_JOINTS)
 from kinteach_drake.surfaces import Surface
 
 METHODS = ("free", "constant", "potential_field", "state_dependent")
@@ -79,19 +80,31 @@ class ImpactAwareParams:
         torque_rate_limit: |Δτ|/T bound on the commanded torque, N·m/s
             (None: no limit; the FR3 allows 1000 N·m/s).
         period: control period T, s (1 kHz like the FR3's loop).
-        normal_decoupling: beyond the paper, for ``state_dependent``: make
-            the normal channel the exact 1-D system of the damping analysis
-            (η ξ̈ = −d ξ̇ with η = ϱ of eq. 11). While the TCP approaches
-            within p_ths, the modelled accelerations along n that the rest
-            of eq. 3, the Coriolis coupling Γẋ, the virtual constraints and
-            the joint damping of the model produce are cancelled where they
-            push toward the surface (never where they push away: the term
-            only adds force along +n), blended in by a smooth step over the
-            first tenth of the region and by the approach speed up to
-            |v_ths|. Without it, a
-            persistent push of a few tenths of a newton along −n — which
-            lateral motion with free translation readily produces — raises
-            the touch-down speed to several |v_ths| (see the README).
+        normal_decoupling: beyond the paper, for ``state_dependent``
+            (default on): make the normal channel the exact 1-D system of
+            the damping analysis, ϱ ζ̈ = −d*ζ̇ (eq. 7 with η = ϱ). While the
+            TCP approaches within p_ths, the modelled accelerations along n
+            that the rest of eq. 3 produces — the task-space Coriolis
+            coupling Γẋ, the springs and dampers of the held directions,
+            the model's joint damping — are cancelled where they push
+            toward the surface (never where they push away: the term only
+            adds force along +n, so it only dissipates), blended in by a
+            smooth step over the first tenth of the region and by the
+            approach speed up to |v_ths|. Without it a persistent push of a
+            few tenths of a newton along −n, which motion off the normal
+            with free translation readily produces, raises the touch-down
+            speed to several |v_ths| (the safety campaign). Costs one more
+            bias evaluation per update while it acts.
+        hold_reaction: beyond the paper, with the constrained inertia
+            (default on): apply F_IMP together with the reaction that rigid
+            virtual constraints on the held directions would add to it (a
+            wrench in the held directions only), so that F_IMP accelerates
+            no held direction and ϱ_S is exactly the inertia it meets. The
+            paper's pure force (False) deflects the compliant hold, whose
+            spring then pushes the TCP on toward the surface. Normal
+            decoupling with the constrained inertia needs it.
+        For eq. 3 and eq. 13 exactly as in the paper, set
+        ``normal_decoupling=False, hold_reaction=False`` (Experiment A does).
     """
 
     method: str = "state_dependent"
@@ -112,7 +125,8 @@ class ImpactAwareParams:
     null_space_stiffness: float = 20.0
     torque_rate_limit: float | None = None
     period: float = 0.001
-    normal_decoupling: bool = False
+    normal_decoupling: bool = True
+    hold_reaction: bool = True
 
     def validated(self) -> "ImpactAwareParams":
         """Checks every field; returns a copy with the profile resolved and
@@ -191,11 +205,19 @@ class ImpactAwareParams:
                 f"{self.inertia!r}")
         if not isinstance(self.normal_decoupling, bool):
             raise ValueError("normal_decoupling: must be True or False")
-        if self.normal_decoupling and self.inertia == "constrained":
+        if not isinstance(self.hold_reaction, bool):
+            raise ValueError("hold_reaction: must be True or False")
+        holds = self.rotational_stiffness > 0 or any(
+            k > 0 for k in stiffness)
+        if (self.normal_decoupling and not self.hold_reaction
+                and self.method == "state_dependent"
+                and (self.inertia == "constrained"
+                     or (self.inertia is None and holds))):
             raise ValueError(
-                "inertia: with normal_decoupling the normal channel is "
-                "decoupled explicitly and ϱ is eq. 11's; use inertia="
-                "'paper' or None")
+                "hold_reaction: normal decoupling with the constrained "
+                "inertia needs hold_reaction=True (the decoupling would "
+                "cancel the hold's reaction that ϱ_S counts on); or use "
+                "inertia='paper'")
         scalars = {name: float(getattr(self, name)) for name in (
             "p_ths", "v_ths", "eps", "constant_damping", "potential_gain",
             "potential_force_max", "rotational_stiffness", "damping_ratio",
@@ -411,7 +433,8 @@ def _task_inertia_solve(Lambda_inv, rhs):
     """Λ·rhs with Λ = (JM⁻¹Jᵀ)⁻¹, damped near singularities; returns
     (solution, damped)."""
     factor, X, info = _dposv(Lambda_inv, rhs)
-    if info == 0 and factor.diagonal().min() ** 2 >= TASK_INERTIA_DAMPING:
+    if info == 0 and \
+            min(factor.diagonal().tolist()) ** 2 >= TASK_INERTIA_DAMPING:
         return X, False
     damped = Lambda_inv + TASK_INERTIA_DAMPING * _EYE6
     return _spd_solve(damped, rhs, "JM⁻¹Jᵀ + μI"), True
@@ -458,20 +481,32 @@ def effective_inertia(Lambda_inv, n, S=None) -> float:
 def _schur_inertia(G) -> float:
     """ϱ_S of :func:`effective_inertia` from G = PᵀΛP (flattened column by
     column; a list of floats), with
-    P = [(n, 0) | Q] and Q (q ≥ 1 columns) the directions left free
+    P = [(n, 0) | Q] and Q (q ≥ 0 columns) the directions left free
     (``_free_basis``): by the block-inverse identity, ϱ_S = Λ_nn −
-    Λ_nQ Λ_QQ⁻¹ Λ_Qn. q ≤ 2 in the usual cases, in closed form for the
-    1 kHz loop."""
+    Λ_nQ Λ_QQ⁻¹ Λ_Qn (``_schur_and_coefficients``)."""
+    return _schur_and_coefficients(G)[0]
+
+
+def _schur_and_coefficients(G):
+    """(ϱ_S, c) from G as in :func:`_schur_inertia`, with c = Λ_QQ⁻¹Λ_Qn
+    (a list of q floats): the free directions' part of the acceleration
+    under a rigid hold, for the hold's reaction. q ≤ 2 in the usual cases,
+    in closed form for the 1 kHz loop."""
+    if len(G) == 1:
+        return G[0], []
     if len(G) == 4:
-        return G[0] - G[1] * G[2] / G[3]
+        c = G[1] / G[3]
+        return G[0] - G[2] * c, [c]
     if len(G) == 9:
         b0, b1 = G[1], G[2]
         c00, c01, c11 = G[4], G[5], G[8]
-        return G[0] - (c11 * b0 * b0 - 2 * c01 * b0 * b1 + c00 * b1 * b1) / (
-            c00 * c11 - c01 * c01)
+        det = c00 * c11 - c01 * c01
+        c0, c1 = (c11 * b0 - c01 * b1) / det, (c00 * b1 - c01 * b0) / det
+        return G[0] - (b0 * c0 + b1 * c1), [c0, c1]
     m = math.isqrt(len(G))
     G = np.array(G).reshape((m, m), order="F")
-    return float(G[0, 0] - G[0, 1:] @ np.linalg.solve(G[1:, 1:], G[1:, 0]))
+    c = np.linalg.solve(G[1:, 1:], G[1:, 0])
+    return float(G[0, 0] - G[0, 1:] @ c), c.tolist()
 
 
 class ImpactAwareComplianceController(LeafSystem):
@@ -485,6 +520,13 @@ class ImpactAwareComplianceController(LeafSystem):
     K (captured at initialization), τ_null a joint damping (and optional
     stiffness) torque projected into ker(JM⁻¹) with the dynamically
     consistent projector I − JᵀΛJM⁻¹, and D_IMP = d*·nnᵀ (eq. 13).
+
+    By default two additions beyond the paper make the 1-D analysis behind
+    d* hold on the arm (see ``ImpactAwareParams``): F_IMP comes with the
+    reaction of rigid virtual constraints on the held directions
+    (``hold_reaction``), and the other modelled accelerations toward the
+    surface are cancelled while approaching (``normal_decoupling``).
+    ``normal_decoupling=False, hold_reaction=False`` is the paper's law.
 
     Ports: input ``fr3.state`` (q rad, v rad/s: 14); optional input
     ``surface_offset`` (one per surface: how far it moved along its normal,
@@ -518,17 +560,20 @@ class ImpactAwareComplianceController(LeafSystem):
         if not isinstance(params, ImpactAwareParams):
             raise ValueError("params: must be an ImpactAwareParams")
         self.params = params = params.validated()
-        self._plant = plant
-        self._context = plant.CreateDefaultContext()
-        self._tcp = tcp_frame if tcp_frame is not None else GetTcpFrame(plant)
-        self._world = plant.world_frame()
+        tcp_frame = tcp_frame if tcp_frame is not None else GetTcpFrame(plant)
+        # The law's own model: the plant with its welded bodies merged (the
+        # same dynamics, three bodies fewer for the recursive algorithms),
+        # and a private context of it.
+        self._plant, self._tcp = MakeWeldMergedPlant(plant, tcp_frame)
+        self._context = self._plant.CreateDefaultContext()
+        self._world = self._plant.world_frame()
         self._effort = Fr3Limits.from_plant(plant).effort
         self._neg_effort = -self._effort
         self._effort_list = self._effort.tolist()
         self._held = _HeldDirections(params)
         self._decouple = (params.normal_decoupling
                           and params.method == "state_dependent")
-        self._use_constrained = not params.normal_decoupling and (
+        self._use_constrained = (
             params.inertia == "constrained" or (
                 params.inertia is None and self._held.any))
         # The model's joint viscous damping (N·m·s/rad), which the normal
@@ -544,6 +589,10 @@ class ImpactAwareComplianceController(LeafSystem):
         self.inertia_model = "constrained" if self._use_constrained \
             else "paper"
         self._inertia_basis = {}
+        # The hold's reaction belongs to the state-dependent law (whose ϱ_S
+        # it makes exact); the baselines apply their force as published.
+        self._hold_reaction = (self._use_constrained and params.hold_reaction
+                               and params.method == "state_dependent")
         self._null_stiffness = params.null_space_stiffness
         self._null_damping = params.null_space_damping
         # numpy multiplies by a constant array faster than by a Python float.
@@ -702,45 +751,38 @@ class ImpactAwareComplianceController(LeafSystem):
         F = np.dot(Lambda, r)
 
         diag = list(_NO_SURFACE)
-        held, surfaces = self._held.any, self._surfaces
-        if held or surfaces:
-            # −(D + diag(D_IMP, 0))·ẋ̃ − K·x̃, in floats (Drake order).
-            extra = (self._held.force(Lambda_inv.tolist(), xdot.tolist(),
-                                      X_WT.tolist(), hold.tolist())
-                     if held else [0.0] * 6)
-            if surfaces:
-                unforced = None
-                if self._decouple:
-                    F_base = F + extra
-                    unforced = (lambda: self._unforced_acceleration(
-                        F_base, M_inv_Jt, Lambda_inv, v, tau_0))
-                fx, fy, fz = self._surface_force(X_WT[:, 3], xdot[3:],
-                                                 Lambda_inv, Lambda, diag,
-                                                 unforced, offsets)
-                extra[3] += fx
-                extra[4] += fy
-                extra[5] += fz
-            F += extra
+        if self._held.any:
+            # −(D + K) terms of the held directions, in floats (Drake order).
+            F += self._held.force(Lambda_inv.tolist(), xdot.tolist(),
+                                  X_WT.tolist(), hold.tolist())
         tau = np.dot(F, J)
         tau += tau_0
+        if self._surfaces:
+            # −diag(D_IMP, 0)·ẋ (eq. 13), or a baseline's surface force; τ
+            # so far is the command without it (for the decoupling).
+            wrench = self._surface_force(
+                X_WT[:, 3], xdot[3:], Lambda_inv, Lambda, diag,
+                (tau, M_inv_Jt, v) if self._decouple else None, offsets)
+            if wrench is not None:
+                tau += np.dot(wrench, J)
         tau -= tau_g
         # One concatenation and one gather (3 µs less than four pieces).
         tcp_state = np.concatenate((X_WT.ravel("F"), xdot))[_TCP_ORDER]
         return tau, diag, tcp_state, tau_g
 
-    def _unforced_acceleration(self, F_base, M_inv_Jt, Lambda_inv, v, tau_0):
-        """The TCP's linear acceleration (m/s², world) that the commanded
-        torque without the surface forces would give on the model:
-        ẍ = J M⁻¹(JᵀF + τ₀ − C(q, q̇)q̇ − D_j q̇) + J̇q̇, with F the task force
-        of eq. 3 without D_IMP (Drake order), D_j the joint damping (the
-        gravity compensation cancels gravity)."""
+    def _unforced_acceleration(self, tau, M_inv_Jt, v):
+        """The TCP's linear acceleration (m/s², world) that the command
+        ``tau`` (N·m, eq. 3 without the surface term and without the
+        gravity compensation, which cancels gravity) gives on the model:
+        ẍ = J M⁻¹(τ − C(q, q̇)q̇ − D_j q̇) + J̇q̇, D_j the joint damping."""
         plant, ctx = self._plant, self._context
         plant.SetVelocities(ctx, v)
-        joint_force = tau_0 - plant.CalcBiasTerm(ctx) - self._joint_damping * v
-        a = np.dot(Lambda_inv, F_base) + np.dot(joint_force, M_inv_Jt)
-        a += plant.CalcBiasSpatialAcceleration(
+        joint_force = tau - plant.CalcBiasTerm(ctx)
+        joint_force -= self._joint_damping * v
+        a = plant.CalcBiasSpatialAcceleration(
             ctx, _KV, self._tcp, self._zero3, self._world,
             self._world).get_coeffs()
+        a += np.dot(joint_force, M_inv_Jt)
         return a[3:]
 
     def _coriolis_products(self, v_minus_h, h):
@@ -773,19 +815,22 @@ class ImpactAwareComplianceController(LeafSystem):
     def _surface_force(self, p_WT, v_WT, Lambda_inv, Lambda, diag,
                        unforced=None, offsets=None):
         """F_IMP = −D_IMP·ẋ = −d*·n nᵀẋ (eq. 13), or the baseline's force,
-        summed over the surfaces (3 floats, N, world frame); fills the
-        diagnostics of the nearest. ``unforced()`` (normal decoupling)
-        gives the task acceleration without the surface forces."""
+        summed over the surfaces, as a task wrench (6 values, Drake order:
+        moment N·m, then force N, world frame; with ``hold_reaction`` it
+        includes the held directions' reaction), or None when no surface
+        pushes; fills the diagnostics of the nearest surface. ``unforced``
+        (normal decoupling) holds the arguments of
+        ``_unforced_acceleration``."""
         params = self.params
         method = params.method
-        fx = fy = fz = 0.0
+        F = None
         acceleration = None
         for i, surface in enumerate(params.surfaces):
             zeta, zeta_dot, n = surface.evaluate(p_WT, v_WT)
             if offsets is not None:
                 zeta -= offsets[i]
             d_star = f = 0.0
-            rho = self._effective_inertia(Lambda_inv, Lambda, n)
+            rho, reaction = self._effective_inertia(Lambda_inv, Lambda, n)
             if method == "potential_field":
                 f = self._potential_field(zeta)
             elif method != "free":
@@ -807,17 +852,25 @@ class ImpactAwareComplianceController(LeafSystem):
                     blend = y * y * (3.0 - 2.0 * y) * min(
                         1.0, zeta_dot / params.v_ths)
                     if acceleration is None:
-                        acceleration = unforced()
+                        acceleration = self._unforced_acceleration(
+                            *unforced)
                     zeta_ddot = float(np.dot(acceleration, n))
                     if zeta_ddot < 0.0 and blend > 0.0:
                         f -= blend * rho * zeta_ddot
-            nx, ny, nz = n.tolist()
-            fx += f * nx
-            fy += f * ny
-            fz += f * nz
+            if f != 0.0:
+                if reaction is not None:  # f·(n₆ + r): force and reaction
+                    reaction = reaction * f
+                    F = reaction if F is None else F + reaction
+                else:
+                    nx, ny, nz = n.tolist()
+                    if F is None:
+                        F = [0.0, 0.0, 0.0, f * nx, f * ny, f * nz]
+                    else:
+                        F = F + np.array([0.0, 0.0, 0.0, f * nx, f * ny,
+                                          f * nz])
             if zeta < diag[_SURFACE_DIAG.start]:  # the nearest surface
                 diag[_SURFACE_DIAG] = zeta, zeta_dot, d_star, f, rho
-        return fx, fy, fz
+        return F
 
     def _potential_field(self, zeta):
         """Khatib's FIRAS repulsion η(1/ζ − 1/p_ths)/ζ², capped (N)."""
@@ -829,24 +882,52 @@ class ImpactAwareComplianceController(LeafSystem):
         return min(f, params.potential_force_max)
 
     def _effective_inertia(self, Lambda_inv, Lambda, n):
-        """ϱ (kg) along n for Λ⁻¹ and Λ in Drake's task order: eq. 11, or
-        the constrained ϱ_S (``_schur_inertia``). Both need G = PᵀΛ⁽⁻¹⁾P
-        for P = (0, n) or [(0, n) | Q], cached per normal as the matrix
-        W = Pᵀ ⊗ Pᵀ with vec(G) = W·vec(Λ⁽⁻¹⁾): one product per update."""
+        """(ϱ, wrench) along the unit normal n for Λ⁻¹ and Λ in Drake's task
+        order.
+
+        ϱ (kg) is eq. 11, or the constrained ϱ_S (``_schur_inertia``): both
+        come from G = PᵀΛ⁽⁻¹⁾P for P = (0, n) or [(0, n) | Q] (Q: the free
+        directions), as one product W·vec(Λ⁽⁻¹⁾) with W = Pᵀ ⊗ Pᵀ cached per
+        normal.
+
+        ``wrench`` is None when the law applies the paper's pure force
+        f·(0, n). With ``hold_reaction`` (constrained ϱ_S) it is the task
+        wrench per newton of F_IMP, (0, n) + r (6 values): r is the reaction
+        that rigid virtual constraints on the held directions S would add,
+        Λ(n₆ − Q·Λ_QQ⁻¹Λ_Qn)/ϱ_S − n₆. The wrench has normal component 1, none
+        along Q, and gives no acceleration along S, so its normal
+        acceleration is exactly 1/ϱ_S. ΛP comes from the same product
+        (rows Pᵀ ⊗ I of W)."""
         key = n.tobytes()
-        W = self._inertia_basis.get(key)
-        if W is None:
+        basis = self._inertia_basis.get(key)
+        if basis is None:
             n6 = np.concatenate([np.zeros(3), n])  # (0, n): Drake's order
-            Q = (_free_basis(self._held.S, n)[_PAPER_ORDER]
-                 if self._use_constrained else np.zeros((6, 0)))
-            # P = (0, n) alone (a vector: G is then a scalar) or [(0, n) | Q].
-            P = np.column_stack([n6, Q]) if Q.shape[1] else n6
-            W = self._inertia_basis[key] = np.kron(P.T, P.T)
+            if self._use_constrained:
+                Q = _free_basis(self._held.S, n)[_PAPER_ORDER]
+                P = np.column_stack([n6, Q])
+                W = np.kron(P.T, P.T)
+                if self._hold_reaction:
+                    W = np.vstack([W, np.kron(P.T, _EYE6)])
+                m = P.shape[1]
+            else:
+                W, m = np.kron(n6, n6), 1
+            basis = self._inertia_basis[key] = W, m
+        W, m = basis
         if not self._use_constrained:  # eq. 11; Λ⁻¹ is C-ordered
-            return 1.0 / float(np.dot(W, Lambda_inv.ravel()))
+            return 1.0 / float(np.dot(W, Lambda_inv.ravel())), None
         # Λ is a Fortran-ordered view: column-major vec without a copy.
-        G = np.dot(W, Lambda.ravel("F"))
-        return float(G) if W.ndim == 1 else _schur_inertia(G.tolist())
+        Y = np.dot(W, Lambda.ravel("F"))
+        G = Y[:m * m].tolist()  # m = 1 + q columns of P
+        if not self._hold_reaction:
+            return _schur_inertia(G), None
+        # (n₆ + r) = Λ(n₆ − Q c)/ϱ_S with c = Λ_QQ⁻¹Λ_Qn: the columns of ΛP
+        # (rows m² on of Y) weighted by (1, −c)/ϱ_S.
+        rho, c = _schur_and_coefficients(G)
+        inverse = 1.0 / rho
+        weights = [inverse]
+        for ck in c:
+            weights.append(-ck * inverse)
+        return rho, np.dot(weights, Y[m * m:].reshape(m, 6))
 
     def _clip(self, tau, tau_prev, diag):
         """Rate limit (if any), then the effort limits; flags saturation."""

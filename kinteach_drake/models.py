@@ -212,3 +212,123 @@ def GetFr3Limits() -> Fr3Limits:
     if _FR3_LIMITS is None:
         _FR3_LIMITS = Fr3Limits.from_plant(SharedFr3Plant(with_tool=True))
     return _FR3_LIMITS
+
+
+def MakeWeldMergedPlant(plant: MultibodyPlant, frame):
+    """A dynamics-only copy of a finalized tree ``plant`` in which every body
+    welded to another is merged into it: (merged plant, ``frame`` on it).
+
+    A weld joint costs the recursive algorithms (mass matrix, bias terms,
+    gravity) a body each although it moves nothing; the FR3 with the tool
+    has three (``fr3_link0`` to the world, ``fr3_link8`` and the tool to
+    link 7). The copy has one body per moving joint, carrying the composite
+    spatial inertia of everything welded to it, the same revolute joints
+    (axes, frames, viscous damping), the same gravity, and ``frame`` (a
+    frame of ``plant``) as a fixed offset frame on the merged body. Its
+    kinematics and dynamics equal the original's (tests compare M, C·v, g,
+    J, J̇·v and the pose); it has no geometry, actuators or limits, so it is
+    for computation only (the 1 kHz controller). Only revolute joints and
+    welds are supported."""
+    from pydrake.multibody.tree import (RevoluteJoint, SpatialInertia,
+                                        UnitInertia, WeldJoint)
+
+    if not isinstance(plant, MultibodyPlant) or not plant.is_finalized():
+        raise ValueError("plant: must be a finalized MultibodyPlant")
+    context = plant.CreateDefaultContext()
+    world = plant.world_body()
+    joints = [plant.get_joint(i) for i in plant.GetJointIndices()]
+    inboard = {}
+    for joint in joints:
+        if not isinstance(joint, (RevoluteJoint, WeldJoint)):
+            raise ValueError(
+                f"plant: joint {joint.name()!r} is a {joint.type_name()}; "
+                "only revolute and weld joints can be merged")
+        inboard[joint.child_body().index()] = joint
+
+    def anchor(body):
+        """(the moving body or the world that ``body`` is welded to, X_AB)."""
+        X_AB = RigidTransform()
+        while body.index() != world.index():
+            joint = inboard[body.index()]
+            if not isinstance(joint, WeldJoint):
+                break
+            X_PB = (joint.frame_on_parent().GetFixedPoseInBodyFrame()
+                    @ joint.X_FM()
+                    @ joint.frame_on_child().GetFixedPoseInBodyFrame()
+                    .inverse())
+            X_AB = X_PB @ X_AB
+            body = joint.parent_body()
+        return body, X_AB
+
+    merged = MultibodyPlant(0.0)
+    composite = {}  # moving body index -> 6×6 spatial inertia about Ao in A
+    for body in (plant.get_body(b) for b in _body_indices(plant)):
+        if body.index() == world.index():
+            continue
+        A, X_AB = anchor(body)
+        if A.index() == world.index():
+            continue  # welded to the world: it never moves
+        M_BBo_A = body.CalcSpatialInertiaInBodyFrame(context).ReExpress(
+            X_AB.rotation())
+        M_BAo_A = M_BBo_A.Shift(-X_AB.translation())
+        composite[A.index()] = composite.get(A.index(), 0.0) + \
+            M_BAo_A.CopyToFullMatrix6()
+    new_body = {}
+    for index, matrix in composite.items():
+        mass = matrix[3, 3]
+        cross = matrix[:3, 3:] / mass  # [p_AoAcm]×
+        p = np.array([cross[2, 1], cross[0, 2], cross[1, 0]])
+        I = matrix[:3, :3] / mass
+        unit = UnitInertia(I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2],
+                           I[1, 2])
+        new_body[index] = merged.AddRigidBody(
+            plant.get_body(index).name(), SpatialInertia(mass, p, unit))
+    for joint in joints:
+        if isinstance(joint, WeldJoint):
+            continue
+        P, X_AP = anchor(joint.parent_body())
+        parent = (merged.world_body() if P.index() == world.index()
+                  else new_body[P.index()])
+        C, X_AC = anchor(joint.child_body())
+        frame_on_parent = merged.AddFrame(_fixed_frame(
+            f"{joint.name()}_parent", parent,
+            X_AP @ joint.frame_on_parent().GetFixedPoseInBodyFrame()))
+        frame_on_child = merged.AddFrame(_fixed_frame(
+            f"{joint.name()}_child", new_body[C.index()],
+            X_AC @ joint.frame_on_child().GetFixedPoseInBodyFrame()))
+        merged.AddJoint(RevoluteJoint(
+            joint.name(), frame_on_parent, frame_on_child,
+            joint.revolute_axis(), joint.default_damping()))
+    B, X_AB = anchor(frame.body())
+    if B.index() == world.index():
+        raise ValueError(f"frame: {frame.name()!r} does not move with the "
+                         "arm")
+    X_AF = X_AB @ frame.GetFixedPoseInBodyFrame()
+    if frame.index() == B.body_frame().index():
+        merged_frame = new_body[B.index()].body_frame()
+    else:
+        name = frame.name()
+        if merged.HasFrameNamed(name):
+            name += "_frame"
+        merged_frame = merged.AddFrame(_fixed_frame(
+            name, new_body[B.index()], X_AF))
+    merged.mutable_gravity_field().set_gravity_vector(
+        plant.gravity_field().gravity_vector())
+    merged.Finalize()
+    for joint in joints:
+        if not isinstance(joint, WeldJoint) and merged.GetJointByName(
+                joint.name()).velocity_start() != joint.velocity_start():
+            raise ValueError(
+                "plant: the merged tree orders the joints differently; "
+                "only serial chains are supported")
+    return merged, merged_frame
+
+
+def _body_indices(plant):
+    from pydrake.multibody.tree import BodyIndex
+    return [BodyIndex(i) for i in range(plant.num_bodies())]
+
+
+def _fixed_frame(name, body, X_BF):
+    from pydrake.multibody.tree import FixedOffsetFrame
+    return FixedOffsetFrame(name, body.body_frame(), X_BF)

@@ -431,6 +431,11 @@ API_CASES = [
             r"^d_max: must be finite and > 0"),
     ApiCase("method-unknown-params", "thresholds", _params(method="magic"),
             r"^method: must be one of"),
+    ApiCase("hold-reaction-not-bool-params", "thresholds",
+            _params(hold_reaction="yes"), r"^hold_reaction: must be True"),
+    ApiCase("decoupling-without-reaction-params", "thresholds",
+            _params(hold_reaction=False),
+            r"^hold_reaction: normal decoupling with the constrained"),
     ApiCase("controller-bad-params", "thresholds",
             lambda i, o: ImpactAwareComplianceController(
                 _plant(), ImpactAwareParams(p_ths=-0.1)),

@@ -197,3 +197,18 @@ def test_clip_and_rate_limit(plant, q_start):
     step = np.abs(tau - tau_prev)
     assert np.all(step <= rate * period + 1e-12)
     assert np.any(np.isclose(step, rate * period))
+
+
+@pytest.mark.parametrize("q_free", [0, 1, 2, 3])
+def test_schur_and_coefficients_equal_a_linear_solve(q_free):
+    """The closed forms against numpy for q = 0–3 free directions."""
+    rng = np.random.default_rng(q_free)
+    m = 1 + q_free
+    A = rng.standard_normal((m, m))
+    G = A @ A.T + m * np.eye(m)
+    rho, c = controllers._schur_and_coefficients(G.ravel("F").tolist())
+    c_ref = np.linalg.solve(G[1:, 1:], G[1:, 0]) if q_free else np.zeros(0)
+    np.testing.assert_allclose(c, c_ref, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(rho, G[0, 0] - G[0, 1:] @ c_ref, rtol=1e-12)
+    np.testing.assert_allclose(
+        rho, controllers._schur_inertia(G.ravel("F").tolist()), rtol=1e-12)

@@ -137,7 +137,15 @@ def reference_torque(plant, params, q, v, X_hold, q_posture):
             zeta, zeta_dot, rho, params.p_ths, params.v_ths,
             damping.PROFILES[params.profile], eps=params.eps,
             d_max=params.d_max)
-        D_imp[:3, :3] += d_star * np.outer(n, n)  # eq. 13
+        n6 = np.concatenate([n, np.zeros(3)])
+        direction = n6
+        if params.hold_reaction and S is not None:
+            # The constraint force of rigid constraints Sᵀẍ = 0 on a force
+            # f·n6: F = f·(n6 + Sλ), Sᵀ Λ⁻¹ F = 0.
+            lam = -np.linalg.solve(S.T @ Lambda_inv @ S,
+                                   S.T @ Lambda_inv @ n6)
+            direction = n6 + S @ lam
+        D_imp += d_star * np.outer(direction, n6)  # eq. 13 (+ reaction)
     N_T = np.eye(7) - J.T @ Lambda @ J @ M_inv
     tau_null = N_T @ (-params.null_space_damping * v
                       - params.null_space_stiffness * (q - q_posture))
@@ -167,10 +175,16 @@ def test_at_rest_with_no_stiffness_the_torque_is_gravity_compensation(
     assert diag["zeta"] == math.inf and diag["fault"] == 0.0
 
 
+@pytest.mark.parametrize("hold_reaction", [False, True])
 @pytest.mark.parametrize("seed", range(4))
 @pytest.mark.parametrize("stiffness", [(0.0, 0.0, 0.0), (800.0, 600.0, 0.0),
                                        (0.0, 300.0, 0.0)])
-def test_law_equals_brute_force_equation_3(plant, q_start, seed, stiffness):
+def test_law_equals_brute_force_equation_3(plant, q_start, seed, stiffness,
+                                           hold_reaction):
+    """Eq. 3 as in the paper (hold_reaction False) and with the hold's
+    reaction, whose brute-force form is the constraint force of rigid
+    constraints on the held directions (normal decoupling off: it is tested
+    against forward dynamics below)."""
     rng = np.random.default_rng(seed)
     q = q_start + 0.15 * rng.standard_normal(7)
     v = 0.4 * rng.standard_normal(7)
@@ -183,7 +197,8 @@ def test_law_equals_brute_force_equation_3(plant, q_start, seed, stiffness):
     params = ImpactAwareParams(
         surfaces=(plane,), p_ths=0.1, profile="h5",
         translational_stiffness=stiffness, rotational_stiffness=12.0,
-        null_space_damping=0.7, null_space_stiffness=3.0)
+        null_space_damping=0.7, null_space_stiffness=3.0,
+        normal_decoupling=False, hold_reaction=hold_reaction)
     X_hold = RigidTransform(RotationMatrix.MakeXRotation(0.1) @ RotationMatrix(
         np.diag([1.0, -1.0, -1.0])), p + [0.01, -0.02, 0.005])
     q_posture = q_start
@@ -303,16 +318,23 @@ def test_damping_force_dissipates_and_vanishes_when_inactive(state):
     plant.SetPositions(context, q)
     p = models.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
     plane = Hyperplane([0.0, 0.0, 1.0], p - [0.0, 0.0, offset])
-    controller = ImpactAwareComplianceController(
-        plant, ImpactAwareParams(surfaces=(plane,), p_ths=0.2))
-    _, diag, _ = evaluate(controller, np.concatenate([q, v]))
-    # F_IMP = −d*·n nᵀẋ: power ẋᵀF_IMP = −d*ζ̇² ≤ 0, d* ≥ 0 (D_IMP ⪰ 0).
-    assert diag["d_star"] >= 0
-    assert diag["f_imp"] * diag["zeta_dot"] <= 0
-    np.testing.assert_allclose(diag["f_imp"],
-                               -diag["d_star"] * diag["zeta_dot"])
-    if diag["zeta_dot"] >= -0.002 or diag["zeta"] > 0.2:
-        assert diag["d_star"] == 0 and diag["f_imp"] == 0
+    for decoupled in (False, True):
+        controller = ImpactAwareComplianceController(plant, ImpactAwareParams(
+            surfaces=(plane,), p_ths=0.2, normal_decoupling=decoupled))
+        _, diag, _ = evaluate(controller, np.concatenate([q, v]))
+        # F_IMP = −d*·n nᵀẋ: power ẋᵀF_IMP = −d*ζ̇² ≤ 0, d* ≥ 0 (D_IMP ⪰
+        # 0); the decoupling only adds force along +n while approaching.
+        assert diag["d_star"] >= 0
+        assert diag["f_imp"] * diag["zeta_dot"] <= 0
+        if decoupled:
+            assert diag["f_imp"] >= -diag["d_star"] * diag["zeta_dot"]
+        else:
+            np.testing.assert_allclose(diag["f_imp"],
+                                       -diag["d_star"] * diag["zeta_dot"])
+        if diag["zeta"] > 0.2 or diag["zeta_dot"] >= 0.0:
+            assert diag["d_star"] == 0 and diag["f_imp"] == 0
+        elif diag["zeta_dot"] >= -0.002:
+            assert diag["d_star"] == 0
 
 
 _PLANT = models.MakeFr3Plant()
@@ -440,7 +462,7 @@ def test_decoupled_law_is_unilateral_and_inactive_away(plant, q_start):
         assert diag["f_imp"] >= 0.0  # only ever pushes away from it
         if diag["zeta"] > 0.2 or diag["zeta_dot"] >= 0.0:
             assert diag["f_imp"] == 0.0
-        assert controller.inertia_model == "paper"
+        assert controller.inertia_model == "constrained"
 
 
 def test_decoupled_law_follows_the_1d_analysis_with_sideways_motion():
@@ -455,7 +477,7 @@ def test_decoupled_law_follows_the_1d_analysis_with_sideways_motion():
         params = ImpactAwareParams(
             surfaces=(Hyperplane(normal, [0.0, 0.0, 0.2]),), p_ths=0.15,
             profile="h5", normal_decoupling=decoupled,
-            torque_rate_limit=1000.0)
+            hold_reaction=decoupled, torque_rate_limit=1000.0)
         logs = simulate_approach(params, [0.40, 0.0, 0.35], 0.6 * direction,
                                  duration=6.0, stop_at_touch=True)
         zeta, zeta_dot = logs["zeta"][1], logs["zeta_dot"][1]
@@ -463,3 +485,28 @@ def test_decoupled_law_follows_the_1d_analysis_with_sideways_motion():
         results[decoupled] = abs(zeta_dot[hit[0]]) if hit.size else 0.0
     assert results[True] <= 1.5 * 0.002
     assert results[False] > results[True]
+
+
+def test_baselines_apply_their_force_as_published(plant, q_start):
+    """The hold's reaction and the decoupling belong to the state-dependent
+    law: constant damping and the potential field are the same with and
+    without them."""
+    rng = np.random.default_rng(11)
+    q = q_start + 0.1 * rng.standard_normal(7)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    p = models.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
+    J = kinematics.tcp_jacobian(plant, context)
+    v = np.linalg.pinv(J[:3]) @ np.array([0.1, 0.0, -0.5])
+    plane = Hyperplane([0.0, 0.0, 1.0], p - [0.0, 0.0, 0.05])
+    for method in ("constant", "potential_field"):
+        torques = []
+        for additions in (False, True):
+            controller = ImpactAwareComplianceController(
+                plant, ImpactAwareParams(
+                    method=method, surfaces=(plane,), p_ths=0.1,
+                    normal_decoupling=additions, hold_reaction=additions))
+            tau, diag, _ = evaluate(controller, np.concatenate([q, v]))
+            assert diag["f_imp"] > 0
+            torques.append(tau)
+        np.testing.assert_array_equal(torques[0], torques[1])

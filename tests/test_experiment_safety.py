@@ -27,12 +27,14 @@ def test_a_small_campaign_writes_its_files(tmp_path):
     assert (tmp_path / "touchdown.png").stat().st_size > 5000
     rows = json.loads((tmp_path / "trials.json").read_text())
     assert len(rows) == 2 * len(safety.LAWS)
-    decoupled = [r for r in rows if r["method"] == "state_dependent_decoupled"]
-    for row in decoupled:
+    default = [r for r in rows if r["method"] == "state_dependent"]
+    for row in default:
         if not safety._limited(row) and row["touchdown_speed_1d"] <= \
                 3 * abs(safety.V_THS):
             assert row["safe"], row
-    assert on_disk["n"] == 2 and "state_dependent_decoupled" in summary
+    assert on_disk["n"] == 2 and "state_dependent_paper" in summary
+    assert all(r["horizon"] >= safety.MIN_TIME for r in rows
+               if r["reachable"])
 
 
 def test_bad_arguments(tmp_path):
@@ -40,3 +42,14 @@ def test_bad_arguments(tmp_path):
         safety.run_safety(tmp_path, n=0)
     with pytest.raises(ValueError, match="^push_max"):
         safety.run_safety(tmp_path, n=1, push_max=-1.0)
+
+
+def test_limited_counts_effort_rate_and_joint_limits():
+    base = {"saturated": False, "joint_limited": False,
+            "peak_torque_rate": 640.0}
+    assert not safety._limited(base)
+    assert safety._limited({**base, "saturated": True})
+    assert safety._limited({**base, "joint_limited": True})
+    # A logged 1 ms step at the FR3's 1000 N·m/s: the limiter held it back.
+    assert safety._limited({**base, "peak_torque_rate": 1000.0000000003})
+    assert not safety._limited({**base, "peak_torque_rate": 998.0})

@@ -6,11 +6,15 @@ Stated bounds (checked here):
   * with the FR3's measurement levels (q quantized to 2e-5 rad, q̇ noise
     σ = 1e-3 rad/s; our assumption of the real interface) and at 10× the
     noise, f_IMP never steps by more than 0.5 N × (noise / FR3 level)
-    between two 1 ms samples: d* does toggle on and off near ζ̇ = v_ths,
-    but its value goes to zero there continuously, so the toggling moves
-    the force by amounts proportional to the velocity noise; the torques
-    stay finite and within the effort limits, and the touch-down speed
-    stays within 3·|v_ths| at the FR3's level;
+    between two 1 ms samples with the paper's law, and by more than
+    1 N × (noise / FR3 level) with the default law: d* does toggle on and
+    off near ζ̇ = v_ths, but its value goes to zero there continuously, so
+    the toggling moves the force by amounts proportional to the velocity
+    noise; the normal decoupling adds the noise of the modelled damping
+    forces it cancels (measured: 0.16 / 1.6 N with the paper's law, 0.64 /
+    4.7 N with the default law, at 1× / 10×); the torques stay finite and
+    within the effort limits, and the touch-down speed stays within
+    3·|v_ths| at the FR3's level;
   * a NaN/inf state gives the gravity-plus-damping torque, the fault flag,
     and full recovery; the torque never becomes NaN;
   * near a singularity the torque stays bounded (the damped task inertia);
@@ -47,18 +51,22 @@ def exp_a_params(**kwargs):
                              torque_rate_limit=1000.0, **kwargs)
 
 
+@pytest.mark.parametrize("paper_law", [False, True])
 @pytest.mark.parametrize("noise_scale", [1.0, 10.0])
-def test_measurement_noise_and_quantization(noise_scale):
+def test_measurement_noise_and_quantization(noise_scale, paper_law):
     sensor = scenarios.StateSensor(q_resolution=2e-5,
                                    v_noise=1e-3 * noise_scale, seed=4)
-    logs = approach(exp_a_params(), sensor=sensor)
+    params = (exp_a_params(normal_decoupling=False, hold_reaction=False)
+              if paper_law else exp_a_params())
+    logs = approach(params, sensor=sensor)
     _, tau = logs["torque"]
     _, f_imp = logs["f_imp"]
     _, d_star = logs["d_star"]
     zeta, zeta_dot = logs["zeta"][1], logs["zeta_dot"][1]
     assert np.all(np.isfinite(tau))
     assert np.all(np.abs(tau) <= EFFORT + 1e-9)
-    assert np.max(np.abs(np.diff(f_imp))) <= 0.5 * noise_scale
+    assert np.max(np.abs(np.diff(f_imp))) <= (
+        0.5 if paper_law else 1.0) * noise_scale
     switches = int(np.sum((d_star[1:] > 0) != (d_star[:-1] > 0)))
     print(f"noise ×{noise_scale:g}: d* switched {switches} times, largest "
           f"f_IMP step {np.max(np.abs(np.diff(f_imp))):.3f} N")

@@ -212,3 +212,58 @@ def test_limits_need_a_finalized_plant():
     models.AddFr3(plant)
     with pytest.raises(ValueError, match="finalized"):
         models.Fr3Limits.from_plant(plant)
+
+
+@pytest.mark.parametrize("frame_name", ["tcp", "fr3_link8", "fr3_link4"])
+def test_weld_merged_plant_has_the_same_dynamics(frame_name):
+    """The merged copy (welded bodies folded into their parents) against the
+    original: mass matrix, bias term, gravity, frame Jacobian, pose and bias
+    acceleration at random states, and the body count it saves."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    plant = models.MakeFr3Plant()
+    frame = (models.GetTcpFrame(plant) if frame_name == "tcp"
+             else plant.GetFrameByName(frame_name))
+    merged, merged_frame = models.MakeWeldMergedPlant(plant, frame)
+    assert merged.num_bodies() == plant.num_bodies() - 3  # link0, 8, tool
+    assert merged.num_velocities() == 7
+    c1, c2 = plant.CreateDefaultContext(), merged.CreateDefaultContext()
+    W1, W2, z = plant.world_frame(), merged.world_frame(), np.zeros(3)
+    kv = JacobianWrtVariable.kV
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        q = models.FR3_READY_Q + 0.6 * rng.standard_normal(7)
+        v = rng.standard_normal(7)
+        for p, c in ((plant, c1), (merged, c2)):
+            p.SetPositions(c, q)
+            p.SetVelocities(c, v)
+        pairs = [
+            (plant.CalcMassMatrix(c1), merged.CalcMassMatrix(c2)),
+            (plant.CalcBiasTerm(c1), merged.CalcBiasTerm(c2)),
+            (plant.CalcGravityGeneralizedForces(c1),
+             merged.CalcGravityGeneralizedForces(c2)),
+            (plant.CalcJacobianSpatialVelocity(c1, kv, frame, z, W1, W1),
+             merged.CalcJacobianSpatialVelocity(c2, kv, merged_frame, z,
+                                                W2, W2)),
+            (frame.CalcPoseInWorld(c1).GetAsMatrix4(),
+             merged_frame.CalcPoseInWorld(c2).GetAsMatrix4()),
+            (plant.CalcBiasSpatialAcceleration(c1, kv, frame, z, W1, W1)
+             .get_coeffs(),
+             merged.CalcBiasSpatialAcceleration(c2, kv, merged_frame, z, W2,
+                                                W2).get_coeffs()),
+        ]
+        for original, copy in pairs:
+            np.testing.assert_allclose(copy, original, rtol=0, atol=1e-12)
+    damping = [merged.get_joint(i).default_damping()
+               for i in merged.GetJointIndices()]
+    expected = [plant.GetJointByName(f"fr3_joint{k}").default_damping()
+                for k in range(1, 8)]
+    assert damping == expected
+
+
+def test_weld_merged_plant_refuses_an_unfinalized_plant():
+    from pydrake.multibody.plant import MultibodyPlant
+
+    plant = MultibodyPlant(0.0)
+    with pytest.raises(ValueError, match="plant: must be a finalized"):
+        models.MakeWeldMergedPlant(plant, plant.world_frame())

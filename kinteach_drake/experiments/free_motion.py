@@ -92,7 +92,10 @@ def _params(setup: Setup, method: Method):
         constant_damping=method.d or 0.0,
         inertia=method.inertia,
         translational_stiffness=(k, k, 0.0),
-        rotational_stiffness=setup.rotational_stiffness)
+        rotational_stiffness=setup.rotational_stiffness,
+        # The paper's law (eq. 3, eq. 13), whose two inertia models this
+        # experiment compares.
+        normal_decoupling=False, hold_reaction=False)
 
 
 def simulate_run(setup: Setup, method: Method, v0: float, *,

@@ -15,20 +15,27 @@ Each seeded trial draws
   * a smooth profile h2–h5 and p_ths ∈ {0.05, 0.10, 0.15, 0.20, 0.25} m;
   * for the "pushing" campaign, a constant operator force of 0–30 N
     toward the surface (along −n) applied from the start.
-There is no operator force otherwise. The state-dependent law as in the
-paper (eq. 3, constrained inertia, orientation held, translation free,
-v_ths = −0.002 m/s, torque-rate limit 1000 N·m/s), the same law with normal
-decoupling (``ImpactAwareParams.normal_decoupling``), and the baselines free
-motion and constant damping (d = 60 N·s/m) run on the same trials. A trial
-is *safe* when the TCP reaches ζ = 1 mm at no more than 3·|v_ths|, or never
-reaches it. A trial whose commanded torque hit an effort limit, or whose
-arm came within 1 mrad of a joint limit before touch-down, is *limited*
-(the braking it needed was beyond the FR3, or a joint stop cut the motion)
-and is counted separately, never dropped. For the state-dependent laws
-each trial also carries the 1-D analysis' prediction of its touch-down
-speed (eq. 10 integrated from the entry with the inertia the law saw): at
-ζ = 1 mm the law has not finished braking, and for h2 (and h3) with a short
-region and a fast approach the prediction itself exceeds 3·|v_ths|.
+There is no operator force otherwise. The teaching default law
+(state-dependent damping with the constrained inertia, orientation held,
+translation free, with the hold's reaction and the normal decoupling;
+v_ths = −0.002 m/s, torque-rate limit 1000 N·m/s), the same law exactly as
+in the paper (eq. 3 and eq. 13, ``normal_decoupling=False,
+hold_reaction=False``), and the baselines free motion and constant damping
+(d = 60 N·s/m) run on the same trials. A trial runs until ζ first reaches
+1 mm, until it *stops short* (ζ̇ ≥ 0 for 20 ms: the approach has ended;
+with free translation the braked TCP glides on sideways and never rests),
+or for 1.25× the 1-D analysis' arrival time + 1 s (8–20 s); one still
+approaching then is counted as *timed out*. A trial is *safe* when the TCP
+reaches ζ = 1 mm at no more than 3·|v_ths|, or stops short. A trial whose
+commanded torque hit an effort limit, or whose arm came within 1 mrad of a
+joint limit before the touch-down or the stop, or whose command the FR3's
+torque-rate limit (1000 N·m/s) held back, is *limited* (the braking it
+needed was beyond the FR3's torque limits, or a joint stop cut the motion)
+and is counted separately, never dropped. For the state-dependent laws each trial also carries the 1-D
+analysis' prediction of its touch-down speed (eq. 10 integrated from the
+entry): at ζ = 1 mm the law has not finished braking, and for h2 (and h3)
+with a short region and a fast approach the prediction itself exceeds
+3·|v_ths|.
 """
 
 from __future__ import annotations
@@ -50,16 +57,18 @@ P_THS = (0.05, 0.10, 0.15, 0.20, 0.25)
 V_THS = -0.002
 TOUCH = 1e-3  # m
 SAFE_FACTOR = 3.0
-MAX_TIME = 8.0  # s simulated per trial
-# label -> (controller method, constant d (N·s/m), normal decoupling)
+MIN_TIME, MAX_TIME = 8.0, 20.0  # s simulated per trial (see above)
+# label -> (controller method, constant d (N·s/m), the default law's
+# additions beyond the paper (hold reaction, normal decoupling))
 LAWS = {
-    "state_dependent": ("state_dependent", None, False),
-    "state_dependent_decoupled": ("state_dependent", None, True),
+    "state_dependent": ("state_dependent", None, True),
+    "state_dependent_paper": ("state_dependent", None, False),
     "free": ("free", None, False),
     "constant": ("constant", 60.0, False),
 }
-OURS = ("state_dependent", "state_dependent_decoupled")
+OURS = ("state_dependent", "state_dependent_paper")
 JOINT_LIMIT_MARGIN = 1e-3  # rad: closer than this counts as at the limit
+TORQUE_RATE_LIMIT = 1000.0  # N·m/s, the FR3's (the controller applies it)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,14 +124,15 @@ def _params(trial: Trial, law: str):
     from kinteach_drake.controllers import ImpactAwareParams
     from kinteach_drake.surfaces import Hyperplane
 
-    method, d, decoupled = LAWS[law]
+    method, d, additions = LAWS[law]
     n = np.array(trial.normal)
     plane = Hyperplane(n, np.array(trial.start) - trial.p_ths * n)
     return ImpactAwareParams(method=method, profile=trial.profile,
                              surfaces=(plane,), p_ths=trial.p_ths,
                              v_ths=V_THS, constant_damping=d or 0.0,
-                             torque_rate_limit=1000.0,
-                             normal_decoupling=decoupled)
+                             torque_rate_limit=TORQUE_RATE_LIMIT,
+                             normal_decoupling=additions,
+                             hold_reaction=additions)
 
 
 def initial_state(plant, trial: Trial, *, seeds: int = 6):
@@ -166,6 +176,7 @@ def run_trial(trial: Trial, law: str, *, meshcat=None) -> dict:
     from pydrake.systems.analysis import Simulator
 
     from kinteach_drake import scenarios
+    from kinteach_drake.models import GetFr3Limits
 
     push = np.array(trial.normal) * -trial.push
     teaching = scenarios.MakeTeachingDiagram(
@@ -175,59 +186,91 @@ def run_trial(trial: Trial, law: str, *, meshcat=None) -> dict:
     if start is None:
         return {"reachable": False}
     q, v, speed = start
+    # The horizon: ϱ hardly enters the 1-D kinematics (d*/ϱ is free of it
+    # below d_max), so a typical 3 kg serves.
+    _, arrival_1d = predict_touchdown(trial, speed, rho=3.0)
+    horizon = float(np.clip(1.25 * arrival_1d + 1.0, MIN_TIME, MAX_TIME))
     simulator = Simulator(teaching.diagram)
     context = simulator.get_mutable_context()
     teaching.SetInitialState(context, q, v)
     simulator.Initialize()
     sink = teaching.loggers["diagnostics"]
-    touched_at = None
-    while context.get_time() < MAX_TIME - 1e-9:
-        simulator.AdvanceTo(min(MAX_TIME, context.get_time() + 0.25))
+    touched_at = stopped_at = None
+    at_rest = False
+    while context.get_time() < horizon - 1e-9:
+        simulator.AdvanceTo(min(horizon, context.get_time() + 0.25))
         log = sink.FindLog(context)
         zeta, zeta_dot = log.data()[0], log.data()[1]
         hit = np.flatnonzero(zeta <= TOUCH)
-        if hit.size:
-            touched_at = hit[0]
+        stop = _first_stop(zeta_dot)
+        if hit.size and (stop is None or hit[0] <= stop):
+            touched_at = int(hit[0])
+            break
+        if stop is not None:
+            stopped_at = stop  # the approach ended short of the surface
             break
         if context.get_time() > 1.0 and np.all(
                 np.abs(zeta_dot[-200:]) < 1e-4):
+            at_rest = True
             break  # at rest short of the surface
     logs = teaching.logs(context)
     zeta, zeta_dot = logs["zeta"][1], logs["zeta_dot"][1]
     t_tau, tau = logs["torque"]
-    from kinteach_drake.models import GetFr3Limits
     limits = GetFr3Limits()
     effort = limits.effort
     touchdown = (float(abs(zeta_dot[touched_at])) if touched_at is not None
                  else None)
-    end = len(zeta) if touched_at is None else touched_at + 1
+    end = (touched_at if touched_at is not None else stopped_at
+           if stopped_at is not None else len(zeta) - 1) + 1
     q_log = logs["state"][1][:end, :7]
     margin = float(np.min(np.minimum(q_log - limits.position_lower,
                                      limits.position_upper - q_log)))
+    tau = tau[:end]
     return {
         "reachable": True,
         "approach_speed": speed,
         "touchdown_speed": touchdown,
-        "zeta_min": float(np.min(zeta)),
+        "zeta_min": float(np.min(zeta[:end])),
+        "stopped_short": stopped_at is not None or at_rest,
         "peak_torque_ratio": float(np.max(np.abs(tau) / effort)),
         "peak_torque_rate": float(np.max(np.abs(np.diff(tau, axis=0)))
                                   / float(np.min(np.diff(t_tau)))),
-        "saturated": bool(np.any(logs["saturated"][1] > 0)),
+        "saturated": bool(np.any(logs["saturated"][1][:end] > 0)),
         "joint_limit_margin": margin,
         "joint_limited": margin < JOINT_LIMIT_MARGIN,
         "safe": touchdown is None or touchdown <= SAFE_FACTOR * abs(V_THS),
-        "touchdown_speed_1d": (predicted_touchdown_speed(
-            trial, speed, float(logs["rho"][1][0]))
-            if law in OURS else None),
+        "horizon": horizon,
+        "timed_out": (touched_at is None and stopped_at is None
+                      and not at_rest),
+        "duration": float(logs["zeta"][0][end - 1]),
+        # The prediction with the inertia the law saw at the entry.
+        "touchdown_speed_1d": (predict_touchdown(
+            trial, speed, float(logs["rho"][1][0]))[0] if law in OURS
+            else None),
+        "arrival_time_1d": arrival_1d,
     }
 
 
-def predicted_touchdown_speed(trial: Trial, approach_speed: float,
-                              rho: float) -> float:
-    """The 1-D analysis' touch-down speed (m/s, at ζ = 1 mm) for the
-    trial's profile, p_ths and normal approach speed, with the inertia ρ
-    (kg) the law saw at the entry: ρ ζ̈ = −d*(ζ, ζ̇) ζ̇ integrated with
-    solve_ivp (d_max of the controller's defaults)."""
+STOP_SAMPLES = 20  # 20 ms of ζ̇ ≥ 0: the approach has ended
+
+
+def _first_stop(zeta_dot):
+    """Index of the first sample from which ζ̇ ≥ 0 for STOP_SAMPLES samples
+    (the TCP stopped approaching and turned away), or None."""
+    away = np.asarray(zeta_dot) >= 0.0
+    if away.size < STOP_SAMPLES:
+        return None
+    run = np.convolve(away, np.ones(STOP_SAMPLES, dtype=int), "valid")
+    full = np.flatnonzero(run == STOP_SAMPLES)
+    return int(full[0]) if full.size else None
+
+
+def predict_touchdown(trial: Trial, approach_speed: float, rho: float
+                      ) -> tuple[float, float]:
+    """The 1-D analysis' touch-down (speed m/s at ζ = 1 mm, time s from the
+    entry) for the trial's profile, p_ths and normal approach speed, with
+    the inertia ρ (kg): ρ ζ̈ = −d*(ζ, ζ̇) ζ̇ integrated with solve_ivp (d_max
+    of the controller's defaults). (0, inf) when it never gets there."""
     from scipy.integrate import solve_ivp
 
     from kinteach_drake import damping
@@ -248,8 +291,10 @@ def predicted_touchdown_speed(trial: Trial, approach_speed: float,
     solution = solve_ivp(rhs, [0.0, 100.0], [trial.p_ths, -speed_n],
                          events=touch, rtol=1e-8, atol=1e-11,
                          max_step=1e-3)
-    return float(abs(solution.y_events[0][0][1])) if solution.t_events[0] \
-        .size else 0.0
+    if not solution.t_events[0].size:
+        return 0.0, math.inf
+    return (float(abs(solution.y_events[0][0][1])),
+            float(solution.t_events[0][0]))
 
 
 def _run_job(job, meshcat=None):
@@ -320,9 +365,10 @@ def run_safety(out_dir, *, n: int = 1000, seed: int = 0, jobs: int = 1,
 
 def summarize(rows) -> dict:
     """Safe fractions per law (and per profile for the state-dependent
-    laws); trials that hit an effort or a joint limit before touch-down
-    ("limited": the braking they needed was beyond the FR3, or a joint
-    stop cut the motion) are counted separately; and the worst case."""
+    laws); trials that hit an effort, torque-rate or joint limit before the
+    touch-down or the stop ("limited": the braking they needed was beyond
+    the FR3, or a joint stop cut the motion) are counted separately; and
+    the worst case."""
     out = {}
     for law in LAWS:
         mine = [r for r in rows if r["method"] == law and r["reachable"]]
@@ -341,6 +387,8 @@ def summarize(rows) -> dict:
                 "within_limits": len(within),
                 "safe_fraction": _fraction(within),
                 "touched": len(touched),
+                "stopped_short": sum(r["stopped_short"] for r in group),
+                "timed_out": sum(r["timed_out"] for r in group),
                 "touchdown_speed_median": (float(np.median(touched))
                                            if touched else None),
                 "touchdown_speed_max": max(touched) if touched else None,
@@ -348,6 +396,7 @@ def summarize(rows) -> dict:
                                     else None),
                 "safe_fraction_all_trials": _fraction(group),
                 "torque_limited": sum(r["saturated"] for r in group),
+                "rate_limited": sum(_rate_limited(r) for r in group),
                 "joint_limited": sum(r["joint_limited"] for r in group),
                 "limited_safe_fraction": _fraction(limited),
             }
@@ -368,8 +417,15 @@ def summarize(rows) -> dict:
     return out
 
 
+def _rate_limited(row):
+    """Whether the FR3's torque-rate limit held the command back (a 1 ms
+    step of the logged torque at the limit) before the touch-down or the
+    stop."""
+    return row["peak_torque_rate"] >= (1.0 - 1e-6) * TORQUE_RATE_LIMIT
+
+
 def _limited(row):
-    return row["saturated"] or row["joint_limited"]
+    return row["saturated"] or row["joint_limited"] or _rate_limited(row)
 
 
 def _fraction(group):
@@ -385,9 +441,10 @@ def plot_touchdown(rows, path):
     fig, ax = plt.subplots(figsize=(7, 4.5))
     styles = {"free": ("tab:red", "free motion"),
               "constant": ("tab:orange", "constant d = 60"),
-              "state_dependent": ("tab:blue", "state-dependent (h2–h5)"),
-              "state_dependent_decoupled": (
-                  "tab:green", "state-dependent, normal decoupling")}
+              "state_dependent_paper": (
+                  "tab:blue", "state-dependent, the paper's law (h2–h5)"),
+              "state_dependent": (
+                  "tab:green", "state-dependent, default law (h2–h5)")}
     for method, (color, label) in styles.items():
         mine = [r for r in rows if r["method"] == method and r["reachable"]]
         touched = [r for r in mine if r["touchdown_speed"] is not None]
@@ -404,7 +461,8 @@ def plot_touchdown(rows, path):
     ax.set_yscale("log")
     ax.set_xlabel("approach speed at region entry (m/s)")
     ax.set_ylabel("touch-down speed |ζ̇| at ζ = 1 mm (m/s)")
-    ax.set_title("Safe-stop campaign (circled: effort- or joint-limited)")
+    ax.set_title("Safe-stop campaign (circled: effort-, rate- or "
+                 "joint-limited)")
     ax.legend(fontsize=8)
     fig.tight_layout()
     save_figure(fig, path)
@@ -417,8 +475,8 @@ def plot_push(rows, path):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for method, color in (("state_dependent", "tab:blue"),
-                          ("state_dependent_decoupled", "tab:green"),
+    for method, color in (("state_dependent_paper", "tab:blue"),
+                          ("state_dependent", "tab:green"),
                           ("constant", "tab:orange"), ("free", "tab:red")):
         touched = [r for r in rows if r["method"] == method
                    and r["reachable"] and r["touchdown_speed"] is not None]
@@ -472,8 +530,8 @@ def run(args) -> int:
         for profile, row in summary[law].items():
             print(f"{law} {profile}: safe {row['safe_fraction']} of "
                   f"{row['within_limits']} trials within the limits; "
-                  f"{row['torque_limited']} effort-, {row['joint_limited']} "
-                  "joint-limited")
+                  f"{row['torque_limited']} effort-, {row['rate_limited']} "
+                  f"rate-, {row['joint_limited']} joint-limited")
     for law in ("free", "constant"):
         print(f"{law}: safe {summary[law]['all']['safe_fraction']}")
     print(f"wrote {out}/summary.json, trials.json, touchdown.png")
