@@ -182,9 +182,9 @@ def main():
         "throws the TCP sideways, Λ couples the directions, and the glide "
         "can run into a joint stop, which can throw the tool onto the "
         "surface). *Stopped short*: ζ̇ ≥ 0 for 20 ms before ζ = 1 mm (the "
-        "glide carries the braked TCP away; it never rests). *Timed out*: still approaching at the "
-        "end of the horizon (1.25× the 1-D arrival time + 1 s, 8–20 s), "
-        "counted safe. The 1-D analysis column integrates ϱζ̈ = −d*(ζ, ζ̇)ζ̇ "
+        "glide carries the braked TCP away; it never rests). *Timed out*: "
+        "still approaching at the end of the horizon (1.25× the 1-D "
+        "arrival time + 1 s, 8–20 s), counted safe. The 1-D analysis column integrates ϱζ̈ = −d*(ζ, ζ̇)ζ̇ "
         "for the trial's normal speed and entry ϱ: where it already predicts "
         "more than 3·|v_ths| at ζ = 1 mm (short regions, h2/h3, fast), no "
         "controller that realises the law can be safe by this criterion.",

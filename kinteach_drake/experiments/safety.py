@@ -31,11 +31,11 @@ commanded torque hit an effort limit, or whose arm came within 1 mrad of a
 joint limit before the touch-down or the stop, or whose command the FR3's
 torque-rate limit (1000 N·m/s) held back, is *limited* (the braking it
 needed was beyond the FR3's torque limits, or a joint stop cut the motion)
-and is counted separately, never dropped. For the state-dependent laws each trial also carries the 1-D
-analysis' prediction of its touch-down speed (eq. 10 integrated from the
-entry): at ζ = 1 mm the law has not finished braking, and for h2 (and h3)
-with a short region and a fast approach the prediction itself exceeds
-3·|v_ths|.
+and is counted separately, never dropped. For the state-dependent laws
+each trial also carries the 1-D analysis' prediction of its touch-down
+speed (eq. 10 integrated from the entry): at ζ = 1 mm the law has not
+finished braking, and for h2 (and h3) with a short region and a fast
+approach the prediction itself exceeds 3·|v_ths|.
 """
 
 from __future__ import annotations
