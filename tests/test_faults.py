@@ -7,7 +7,9 @@ Stated bounds (checked here):
     σ = 1e-3 rad/s; our assumption of the real interface) and at 10× the
     noise, f_IMP never steps by more than 0.5 N × (noise / FR3 level)
     between two 1 ms samples with the paper's law, and by more than
-    1 N × (noise / FR3 level) with the default law: d* does toggle on and
+    1 N × (noise / FR3 level) with the default law (1 N per ms at the TCP
+    is, over the arm's lever of ≤ 1 m, a joint-torque step within the
+    FR3's 1000 N·m/s torque-rate limit): d* does toggle on and
     off near ζ̇ = v_ths, but its value goes to zero there continuously, so
     the toggling moves the force by amounts proportional to the velocity
     noise; the normal decoupling adds the noise of the modelled damping
