@@ -510,3 +510,30 @@ def test_baselines_apply_their_force_as_published(plant, q_start):
             assert diag["f_imp"] > 0
             torques.append(tau)
         np.testing.assert_array_equal(torques[0], torques[1])
+
+
+def test_hold_reaction_is_nothing_when_nothing_is_held(plant, q_start):
+    """With no held direction the constrained inertia is eq. 11 and the
+    rigid-hold reaction vanishes: the wrench is the paper's pure force."""
+    rng = np.random.default_rng(5)
+    q = q_start + 0.1 * rng.standard_normal(7)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    p = models.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
+    J = kinematics.tcp_jacobian(plant, context)
+    v = np.linalg.pinv(J[:3]) @ np.array([0.05, -0.1, -0.4])
+    plane = Hyperplane([0.0, 0.6, 0.8], p - 0.04 * np.array([0.0, 0.6, 0.8]))
+    results = []
+    for reaction in (False, True):
+        controller = ImpactAwareComplianceController(plant, ImpactAwareParams(
+            surfaces=(plane,), p_ths=0.1, rotational_stiffness=0.0,
+            inertia="constrained", normal_decoupling=False,
+            hold_reaction=reaction))
+        tau, diag, _ = evaluate(controller, np.concatenate([q, v]))
+        assert diag["d_star"] > 0
+        results.append((tau, diag["rho"]))
+    np.testing.assert_allclose(results[1][0], results[0][0], rtol=1e-9,
+                               atol=1e-9)
+    Lambda_inv = J @ np.linalg.solve(plant.CalcMassMatrix(context), J.T)
+    np.testing.assert_allclose(results[1][1], effective_inertia(
+        Lambda_inv, plane.normal), rtol=1e-9)
