@@ -207,12 +207,10 @@ class ImpactAwareParams:
             raise ValueError("normal_decoupling: must be True or False")
         if not isinstance(self.hold_reaction, bool):
             raise ValueError("hold_reaction: must be True or False")
-        holds = self.rotational_stiffness > 0 or any(
-            k > 0 for k in stiffness)
         if (self.normal_decoupling and not self.hold_reaction
                 and self.method == "state_dependent"
                 and (self.inertia == "constrained"
-                     or (self.inertia is None and holds))):
+                     or (self.inertia is None and _HeldDirections(self).any))):
             raise ValueError(
                 "hold_reaction: normal decoupling with the constrained "
                 "inertia needs hold_reaction=True (the decoupling would "
@@ -859,8 +857,10 @@ class ImpactAwareComplianceController(LeafSystem):
                         f -= blend * rho * zeta_ddot
             if f != 0.0:
                 if reaction is not None:  # f·(n₆ + r): force and reaction
-                    reaction = reaction * f
-                    F = reaction if F is None else F + reaction
+                    weights, rows = reaction
+                    wrench = np.dot(weights, rows)
+                    wrench *= f
+                    F = wrench if F is None else F + wrench
                 else:
                     nx, ny, nz = n.tolist()
                     if F is None:
@@ -891,8 +891,10 @@ class ImpactAwareComplianceController(LeafSystem):
         normal.
 
         ``wrench`` is None when the law applies the paper's pure force
-        f·(0, n). With ``hold_reaction`` (constrained ϱ_S) it is the task
-        wrench per newton of F_IMP, (0, n) + r (6 values): r is the reaction
+        f·(0, n). With ``hold_reaction`` (constrained ϱ_S) it is (weights,
+        rows), whose product is the task wrench per newton of F_IMP,
+        (0, n) + r (6 values; formed only when a force acts): r is the
+        reaction
         that rigid virtual constraints on the held directions S would add,
         Λ(n₆ − Q·Λ_QQ⁻¹Λ_Qn)/ϱ_S − n₆. The wrench has normal component 1, none
         along Q, and gives no acceleration along S, so its normal
@@ -927,7 +929,7 @@ class ImpactAwareComplianceController(LeafSystem):
         weights = [inverse]
         for ck in c:
             weights.append(-ck * inverse)
-        return rho, np.dot(weights, Y[m * m:].reshape(m, 6))
+        return rho, (weights, Y[m * m:].reshape(m, 6))
 
     def _clip(self, tau, tau_prev, diag):
         """Rate limit (if any), then the effort limits; flags saturation."""

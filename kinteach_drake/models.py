@@ -232,8 +232,16 @@ def MakeWeldMergedPlant(plant: MultibodyPlant, frame):
     from pydrake.multibody.tree import (RevoluteJoint, SpatialInertia,
                                         UnitInertia, WeldJoint)
 
+    from pydrake.multibody.tree import Frame
+
     if not isinstance(plant, MultibodyPlant) or not plant.is_finalized():
         raise ValueError("plant: must be a finalized MultibodyPlant")
+    if not isinstance(frame, Frame) or int(frame.index()) >= plant.num_frames() \
+            or plant.get_frame(frame.index()).name() != frame.name() \
+            or plant.get_frame(frame.index()).body().index() \
+            != frame.body().index():
+        raise ValueError("frame: must be a frame of plant (e.g. "
+                         "models.GetTcpFrame(plant))")
     context = plant.CreateDefaultContext()
     world = plant.world_body()
     joints = [plant.get_joint(i) for i in plant.GetJointIndices()]

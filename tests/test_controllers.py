@@ -487,17 +487,24 @@ def test_decoupled_law_follows_the_1d_analysis_with_sideways_motion():
     assert results[False] > results[True]
 
 
-def test_baselines_apply_their_force_as_published(plant, q_start):
-    """The hold's reaction and the decoupling belong to the state-dependent
-    law: constant damping and the potential field are the same with and
-    without them."""
-    rng = np.random.default_rng(11)
+def approaching_state(plant, q_start, seed, tcp_velocity):
+    """(q, v, p_WT, context at q): a posture near ``q_start`` (rad) whose
+    joint velocity gives the TCP ``tcp_velocity`` (m/s, by J⁺)."""
+    rng = np.random.default_rng(seed)
     q = q_start + 0.1 * rng.standard_normal(7)
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q)
     p = models.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
     J = kinematics.tcp_jacobian(plant, context)
-    v = np.linalg.pinv(J[:3]) @ np.array([0.1, 0.0, -0.5])
+    v = np.linalg.pinv(J[:3]) @ np.asarray(tcp_velocity)
+    return q, v, p, context
+
+
+def test_baselines_apply_their_force_as_published(plant, q_start):
+    """The hold's reaction and the decoupling belong to the state-dependent
+    law: constant damping and the potential field are the same with and
+    without them."""
+    q, v, p, _ = approaching_state(plant, q_start, 11, [0.1, 0.0, -0.5])
     plane = Hyperplane([0.0, 0.0, 1.0], p - [0.0, 0.0, 0.05])
     for method in ("constant", "potential_field"):
         torques = []
@@ -515,13 +522,8 @@ def test_baselines_apply_their_force_as_published(plant, q_start):
 def test_hold_reaction_is_nothing_when_nothing_is_held(plant, q_start):
     """With no held direction the constrained inertia is eq. 11 and the
     rigid-hold reaction vanishes: the wrench is the paper's pure force."""
-    rng = np.random.default_rng(5)
-    q = q_start + 0.1 * rng.standard_normal(7)
-    context = plant.CreateDefaultContext()
-    plant.SetPositions(context, q)
-    p = models.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
-    J = kinematics.tcp_jacobian(plant, context)
-    v = np.linalg.pinv(J[:3]) @ np.array([0.05, -0.1, -0.4])
+    q, v, p, context = approaching_state(plant, q_start, 5,
+                                         [0.05, -0.1, -0.4])
     plane = Hyperplane([0.0, 0.6, 0.8], p - 0.04 * np.array([0.0, 0.6, 0.8]))
     results = []
     for reaction in (False, True):
@@ -534,6 +536,7 @@ def test_hold_reaction_is_nothing_when_nothing_is_held(plant, q_start):
         results.append((tau, diag["rho"]))
     np.testing.assert_allclose(results[1][0], results[0][0], rtol=1e-9,
                                atol=1e-9)
+    J = kinematics.tcp_jacobian(plant, context)
     Lambda_inv = J @ np.linalg.solve(plant.CalcMassMatrix(context), J.T)
     np.testing.assert_allclose(results[1][1], effective_inertia(
         Lambda_inv, plane.normal), rtol=1e-9)

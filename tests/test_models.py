@@ -267,3 +267,12 @@ def test_weld_merged_plant_refuses_an_unfinalized_plant():
     plant = MultibodyPlant(0.0)
     with pytest.raises(ValueError, match="plant: must be a finalized"):
         models.MakeWeldMergedPlant(plant, plant.world_frame())
+
+
+def test_weld_merged_plant_refuses_a_frame_of_another_plant():
+    plant = models.MakeFr3Plant()
+    with pytest.raises(ValueError, match="frame: must be a frame of plant"):
+        models.MakeWeldMergedPlant(plant, "tcp")
+    with pytest.raises(ValueError, match="frame: must be a frame of plant"):
+        models.MakeWeldMergedPlant(models.MakeFr3Plant(with_tool=False),
+                                   models.GetTcpFrame(plant))
