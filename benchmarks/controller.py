@@ -26,28 +26,26 @@ import dataclasses
 import time
 
 import numpy as np
-
-from results import machine, update_section  # noqa: I100 (local module)
-
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import Simulator
+from results import machine, update_section  # noqa: I100 (local module)
 
-from kinteach_drake import kinematics, models, scenarios
-from kinteach_drake.controllers import (ImpactAwareComplianceController,
-                                        ImpactAwareParams)
-from kinteach_drake.experiments.free_motion import Setup, _params, Method
-from kinteach_drake.surfaces import Hyperplane
+from kinteach_drake import robot, teach
+from kinteach_drake.teach import diagram  # its controller class is swapped
+from kinteach_drake.experiments.free_motion import Method, Setup, method_params
+from kinteach_drake.teach import (Hyperplane, ImpactAwareComplianceController,
+                                  ImpactAwareParams)
 
 
 def varied_states(plant, n, rng):
     """States around TCP positions 0–0.2 m above z = 0.1, moving down."""
     states = []
-    q_seed = kinematics.solve_tcp_pose(plant, [0.45, 0.0, 0.25])
+    q_seed = robot.solve_tcp_pose(plant, [0.45, 0.0, 0.25])
     context = plant.CreateDefaultContext()
     while len(states) < n:
         q = q_seed + 0.08 * rng.standard_normal(7)
         plant.SetPositions(context, q)
-        J = kinematics.tcp_jacobian(plant, context)
+        J = robot.tcp_jacobian(plant, context)
         v = np.linalg.pinv(J) @ np.concatenate(
             [[0.05 * rng.standard_normal(), 0.05 * rng.standard_normal(),
               -rng.uniform(0.01, 1.0)], 0.1 * rng.standard_normal(3)])
@@ -76,7 +74,7 @@ def median_drake_calls_us(plant, states, bias_points=2):
     the controller's own (weld-merged) model: M, J, pose, g and the bias
     term and bias acceleration at ``bias_points`` velocities (2 for the
     paper's law, 3 while the normal decoupling acts)."""
-    plant, tcp = models.MakeWeldMergedPlant(plant, models.GetTcpFrame(plant))
+    plant, tcp = robot.MakeWeldMergedPlant(plant, robot.GetTcpFrame(plant))
     context = plant.CreateDefaultContext()
     W, z3 = plant.world_frame(), np.zeros(3)
     times = np.empty(len(states))
@@ -113,19 +111,19 @@ def simulation(v0=0.5, duration=6.0, default_law=False):
             times.append(time.perf_counter() - start)
 
     setup = Setup()
-    original = scenarios.ImpactAwareComplianceController
-    scenarios.ImpactAwareComplianceController = Timed
+    original = diagram.ImpactAwareComplianceController
+    diagram.ImpactAwareComplianceController = Timed
     try:
-        params = _params(setup, Method("state_dependent", profile="h5",
+        params = method_params(setup, Method("state_dependent", profile="h5",
                                        inertia="constrained"))
         if default_law:
             params = dataclasses.replace(params, normal_decoupling=True,
                                          hold_reaction=True)
-        teaching = scenarios.MakeTeachingDiagram(params=params)
+        teaching = teach.MakeTeachingDiagram(params=params)
     finally:
-        scenarios.ImpactAwareComplianceController = original
-    q0 = kinematics.solve_tcp_pose(teaching.plant, setup.start)
-    v = kinematics.joint_velocity_for_tcp_velocity(teaching.plant, q0,
+        diagram.ImpactAwareComplianceController = original
+    q0 = robot.solve_tcp_pose(teaching.plant, setup.start)
+    v = robot.joint_velocity_for_tcp_velocity(teaching.plant, q0,
                                                    [0.0, 0.0, -v0])
     simulator = Simulator(teaching.diagram)
     context = simulator.get_mutable_context()
@@ -143,7 +141,7 @@ def main():
     parser.add_argument("--updates", type=int, default=12000)
     args = parser.parse_args()
     rng = np.random.default_rng(0)
-    plant = models.MakeFr3Plant()
+    plant = robot.MakeFr3Plant()
     states = varied_states(plant, args.updates, rng)
     plane = Hyperplane([0.0, 0.0, 1.0], [0.0, 0.0, 0.1])
     paper_law = dict(normal_decoupling=False, hold_reaction=False)
@@ -215,7 +213,7 @@ def main():
         "compete for the caches with our code. They run on the "
         "controller's own copy of the plant with the three welded bodies "
         "(base, flange, tool) merged into their neighbours "
-        "(`models.MakeWeldMergedPlant`: the same dynamics, fewer bodies for "
+        "(`robot.MakeWeldMergedPlant`: the same dynamics, fewer bodies for "
         "the recursive algorithms). The rest is pybind glue (input and "
         "discrete-state reads and writes) and numpy on 6×7 matrices "
         "(≈ 0.5–1.5 µs per call), kept low with LAPACK `dposv` solves "

@@ -14,7 +14,7 @@ import sys
 RESULTS = pathlib.Path(__file__).resolve().parent / "RESULTS.md"
 sys.path.insert(0, str(RESULTS.parents[1]))
 
-from kinteach_drake.fileio import atomic_output  # noqa: E402
+from kinteach_drake.fileio import atomic_output
 
 HEADER = "# Benchmark results\n\nWritten by the scripts in `benchmarks/`; each section says when and where it was measured.\n"
 

@@ -33,23 +33,22 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from pydrake.multibody.optimization import (  # noqa: E402
-    Toppra, ToppraDiscretization)
+from pydrake.multibody.optimization import (Toppra,  # noqa: E402
+                                            ToppraDiscretization)
 from pydrake.multibody.tree import MultibodyForces  # noqa: E402
 from pydrake.trajectories import PiecewisePolynomial  # noqa: E402
-
-from kinteach_drake import models, topp  # noqa: E402
-from kinteach_drake.experiments.wiping import WipingSetup  # noqa: E402
-from kinteach_drake.path import Path, PathContact  # noqa: E402
-from kinteach_drake.trajectory import reconstruct_time  # noqa: E402
 from results import machine, update_section  # noqa: E402
+
+from kinteach_drake import plan, robot
+from kinteach_drake.experiments.wiping import WipingSetup  # noqa: E402
+from kinteach_drake.plan import JointPath, PathContact, reconstruct_time
 
 SIZES = (100, 350, 1000, 3000, 10000)
 CONTACT_SPEED = 0.03  # m/s, case (d)
 CONTACT_NEIGHBORS = 2
 TAUGHT_PATH = ROOT / "tests" / "data" / "wiping_path.npz"
 INSIDE = 4  # check points inside each interval
-LIMITS = models.GetFr3Limits()
+LIMITS = robot.GetFr3Limits()
 CASES = {
     "a": "velocity + acceleration",
     "b": "velocity + torque",
@@ -58,11 +57,11 @@ CASES = {
 }
 
 
-def seeded_path() -> Path:
+def seeded_path() -> JointPath:
     """The FR3 path of the tests: three sinusoids per joint around the ready
     pose (seed 1), 60 knots, contacts at knots 20 and 40."""
     rng = np.random.default_rng(1)
-    ready = models.FR3_READY_Q
+    ready = robot.FR3_READY_Q
     margin = np.minimum(ready - LIMITS.position_lower,
                         LIMITS.position_upper - ready)
     u = np.linspace(0.0, 1.0, 60)[:, None]
@@ -73,16 +72,16 @@ def seeded_path() -> Path:
         q = q + amplitude * (np.sin(2 * np.pi * f * u + phase)
                              - np.sin(phase))
     up = np.array([0.0, 0.0, 1.0])
-    return Path.from_knots(q, contacts=[
+    return JointPath.from_knots(q, contacts=[
         PathContact(index=20, s=0.0, kind="touchdown", normal=up),
         PathContact(index=40, s=0.0, kind="liftoff", normal=-up)])
 
 
-def taught_path() -> Path:
+def taught_path() -> JointPath:
     """The path of Experiment C's simulated wiping demonstration (350
     knots, 6 contact transitions), as the tests use it."""
     data = np.load(TAUGHT_PATH)
-    return Path.from_knots(data["q"], contacts=[
+    return JointPath.from_knots(data["q"], contacts=[
         PathContact(index=int(i), s=0.0, kind=str(kind), normal=normal,
                     time=float(time))
         for i, kind, normal, time in zip(
@@ -90,14 +89,14 @@ def taught_path() -> Path:
             data["contact_normal"], data["contact_time"])])
 
 
-def case_limits(case) -> topp.TOPPLimits:
+def case_limits(case) -> plan.TOPPLimits:
     if case == "a":
-        return topp.TOPPLimits(torque=None, acceleration=LIMITS.acceleration)
+        return plan.TOPPLimits(torque=None, acceleration=LIMITS.acceleration)
     if case == "b":
-        return topp.TOPPLimits()
+        return plan.TOPPLimits()
     if case == "c":
-        return topp.TOPPLimits(velocity=4 * LIMITS.velocity)
-    return topp.TOPPLimits(contact_speed=CONTACT_SPEED,
+        return plan.TOPPLimits(velocity=4 * LIMITS.velocity)
+    return plan.TOPPLimits(contact_speed=CONTACT_SPEED,
                            contact_neighbors=CONTACT_NEIGHBORS)
 
 
@@ -106,12 +105,12 @@ def case_limits(case) -> topp.TOPPLimits:
 
 
 def run_ours(path, grid, limits, objective, plant, context,
-             refinement=topp.Refinement()):
+             refinement=plan.Refinement()):
     """The TOPPResult's b is on its grid (``r.s``: ``grid`` and what the
     refinement inserted)."""
     path_ = path if limits.contact_speed is not None else \
         path.without_contacts()
-    r = topp.solve_topp(path_, limits=limits, grid=grid, objective=objective,
+    r = plan.solve_topp(path_, limits=limits, grid=grid, objective=objective,
                         plant=plant, context=context, refinement=refinement)
     return r.b, r.dynamics_time, r.build_time, r.solve_time, r
 
@@ -220,7 +219,7 @@ class Checker:
         self.ddq_in = ddq[K + 1:].reshape(K, INSIDE, 7)
         self.terms = None
         if limits.torque is not None:
-            m, c, g = topp.path_torque_coefficients(
+            m, c, g = plan.path_torque_coefficients(
                 plant, path.position(s_all), dq, ddq, context)
             self.terms = (m[:K + 1], c[:K + 1], g[:K + 1],
                           m[K + 1:].reshape(K, INSIDE, 7),
@@ -240,12 +239,12 @@ class Checker:
                     if i < K and grid[i + 1] <= hi:
                         inner.setdefault(int(i), contact.normal)
             idx = np.array(sorted(rows), dtype=int)
-            zeta = topp.contact_speed_coefficients(
+            zeta = plan.contact_speed_coefficients(
                 plant, path.position(grid[idx]), self.dq[idx],
                 [rows[i] for i in idx], context)
             inner_idx = np.array(sorted(inner), dtype=int)
             s_in = self.inner[inner_idx].ravel()
-            zeta_in = topp.contact_speed_coefficients(
+            zeta_in = plan.contact_speed_coefficients(
                 plant, path.position(s_in), path.velocity(s_in),
                 [inner[i] for i in inner_idx for _ in frac], context)
             self.contact = (idx, zeta, inner_idx,
@@ -294,7 +293,7 @@ class Checker:
 
 def _check_time(out):
     extra = out[4]
-    return extra.check_time if isinstance(extra, topp.TOPPResult) else \
+    return extra.check_time if isinstance(extra, plan.TOPPResult) else \
         float("nan")
 
 
@@ -333,7 +332,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
     logging.getLogger("toppra").setLevel(logging.ERROR)
     path = seeded_path()
-    plant = models.MakeFr3Plant(with_tool=True)
+    plant = robot.MakeFr3Plant(with_tool=True)
     context = plant.CreateDefaultContext()
     rows, bars_data = [], {}
     for case in CASES:
@@ -361,7 +360,7 @@ def main(argv=None):
                     bars_data[(case, K, name)] = row
     taught = taught_path()
     limits = WipingSetup().limits()  # Experiment C (the paper's limits)
-    grid = topp.make_grid(taught, "knots")
+    grid = plan.make_grid(taught, "knots")
     checker = Checker(taught, grid, limits, plant, context)
     methods = {
         "ours LP, grid only": lambda: run_ours(
@@ -372,7 +371,7 @@ def main(argv=None):
                                       context),
         "ours LP, exact check": lambda: run_ours(
             taught, grid, limits, "lp", plant, context,
-            refinement=topp.Refinement(screen=False)),
+            refinement=plan.Refinement(screen=False)),
     }
     for name, fn in methods.items():
         row = measure("e", grid.size, name, fn, args.repeats, grid, checker,
@@ -396,7 +395,7 @@ def measure(case, K, name, fn, repeats, grid, checker, path, limits, plant,
     b, dyn, build, solve, extra = outcome
     refinement = None
     s = grid
-    if isinstance(extra, topp.TOPPResult):
+    if isinstance(extra, plan.TOPPResult):
         refinement = extra.refinement
         if extra.s.size != grid.size:  # points were inserted
             s = extra.s

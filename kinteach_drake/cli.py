@@ -23,7 +23,7 @@ COMMANDS = {
              "the whole framework end to end in simulation"),
     "model": ("kinteach_drake.commands.model",
               "print a summary of the FR3 model and its limits"),
-    "inspect": ("kinteach_drake.commands.inspect",
+    "inspect": ("kinteach_drake.commands.inspection",
                 "summary and contact transitions of a recording"),
     "teach": ("kinteach_drake.commands.teach",
               "teach in simulation from the browser (Meshcat)"),

@@ -6,17 +6,9 @@ subclass of :class:`KinteachError`. The ``kinteach`` command turns both into
 exit code 2 and a one-line message.
 """
 
-import numbers
-
 
 class KinteachError(RuntimeError):
     """Base class of the package's own non-argument errors."""
-
-
-def is_real(value) -> bool:
-    """True for a real number (Python or numpy), False for a bool or
-    anything else: the type test of every numeric argument check."""
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 def as_option_error(error: ValueError, option_of: dict) -> ValueError:

@@ -4,7 +4,7 @@ starts at a point with a given velocity and the law takes over."""
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from kinteach_drake import kinematics, scenarios
+from kinteach_drake import robot, teach
 
 
 def simulate_approach(params, start, velocity, *, duration,
@@ -13,9 +13,9 @@ def simulate_approach(params, start, velocity, *, duration,
     TCP at ``start`` (m, world) moving at ``velocity`` (m/s, world); with
     ``stop_at_touch`` it ends, in 0.5 s steps, once ζ ≤ ``touch`` (m).
     ``diagram``: more arguments of MakeTeachingDiagram."""
-    teaching = scenarios.MakeTeachingDiagram(params=params, **diagram)
-    q0 = kinematics.solve_tcp_pose(teaching.plant, start)
-    v = kinematics.joint_velocity_for_tcp_velocity(teaching.plant, q0,
+    teaching = teach.MakeTeachingDiagram(params=params, **diagram)
+    q0 = robot.solve_tcp_pose(teaching.plant, start)
+    v = robot.joint_velocity_for_tcp_velocity(teaching.plant, q0,
                                                    velocity)
     simulator = Simulator(teaching.diagram)
     context = simulator.get_mutable_context()

@@ -32,17 +32,16 @@ from typing import Callable
 import numpy as np
 import pytest
 
-from kinteach_drake import (contacts, damping, fileio, models, operator,
-                            surfaces, topp, trajectory)
-from kinteach_drake.contacts import ContactDetectionOptions
-from kinteach_drake.controllers import (ImpactAwareComplianceController,
-                                        ImpactAwareParams)
-from kinteach_drake.path import Path, PathContact, extract_path
-from kinteach_drake.recording import Demonstration, load_demonstration
-from kinteach_drake.topp import TOPPError, TOPPLimits
+from kinteach_drake import fileio, plan, record, robot, teach
+from kinteach_drake.plan import (JointPath, PathContact, TOPPError, TOPPLimits,
+                                 extract_path)
+from kinteach_drake.record import (ContactDetectionOptions, Demonstration,
+                                   load_demonstration)
+from kinteach_drake.teach import (ImpactAwareComplianceController,
+                                  ImpactAwareParams, damping)
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-Q0 = models.FR3_READY_Q
+Q0 = robot.FR3_READY_Q
 NAN = float("nan")
 INF = float("inf")
 
@@ -84,19 +83,19 @@ def _demo(n=2000, rate=1000.0, wrench=False):
 
 
 @functools.lru_cache(maxsize=None)
-def _path(with_contact=False) -> Path:
+def _path(with_contact=False) -> JointPath:
     """60 knots of that motion; optionally a touch-down (normal +z) at the
     middle knot."""
     q = _demo().q[::33][:60]
     found = [PathContact(index=30, s=0.0, kind="touchdown",
                          normal=np.array([0.0, 0.0, 1.0]))] \
         if with_contact else []
-    return Path.from_knots(q, contacts=found)
+    return JointPath.from_knots(q, contacts=found)
 
 
 @functools.lru_cache(maxsize=None)
 def _plant():
-    return models.MakeFr3Plant(with_tool=True)
+    return robot.MakeFr3Plant(with_tool=True)
 
 
 def _arrays(n=10):
@@ -143,7 +142,7 @@ def _load(content, name="rec.csv", **kwargs):
     return call
 
 
-TRAJ_HEADER = trajectory.CSV_COLUMNS
+TRAJ_HEADER = plan.CSV_COLUMNS
 
 
 def _traj_text(header=TRAJ_HEADER, times=(0.0, 0.001, 0.002, 0.003)):
@@ -158,7 +157,7 @@ def _load_traj(content):
     def call(inputs, out):
         path = inputs / "traj.csv"
         path.write_text(content)
-        return trajectory.load_trajectory_csv(path)
+        return plan.load_trajectory_csv(path)
     return call
 
 
@@ -179,9 +178,9 @@ def _h_factory(h):
 def _operator(**kwargs):
     def call(inputs, out):
         args = dict(kwargs)
-        script = args.pop("script", [operator.Phase("press")])
-        participant = args.pop("participant", operator.Participant())
-        return operator.SimulatedOperator(_plant(), script, participant,
+        script = args.pop("script", [teach.Phase("press")])
+        participant = args.pop("participant", teach.Participant())
+        return teach.SimulatedOperator(_plant(), script, participant,
                                           **args)
     return call
 
@@ -201,7 +200,7 @@ def _solve(path_with_contact=False, **kwargs):
     limits = kwargs.pop("limits", None)
 
     def call(inputs, out):
-        return topp.solve_topp(_path(path_with_contact),
+        return plan.solve_topp(_path(path_with_contact),
                                limits=None if limits is None
                                else limits(), **kwargs)
     return call
@@ -348,17 +347,17 @@ API_CASES = [
             r"folder .*missing does not exist"),
     # contacts
     ApiCase("add-contact-outside-recording", "contacts",
-            lambda i, o: contacts.add_contact(_demo(20), 5.0, "touchdown"),
+            lambda i, o: record.add_contact(_demo(20), 5.0, "touchdown"),
             r"^time: 5\.0 s is outside the recording"),
     ApiCase("add-contact-unknown-kind", "contacts",
-            lambda i, o: contacts.add_contact(_demo(20), 0.002, "impact"),
+            lambda i, o: record.add_contact(_demo(20), 0.002, "impact"),
             r"^kind: must be 'touchdown' or 'liftoff'"),
     ApiCase("add-contact-zero-normal", "contacts",
-            lambda i, o: contacts.add_contact(_demo(20), 0.002, "touchdown",
+            lambda i, o: record.add_contact(_demo(20), 0.002, "touchdown",
                                               normal=(0, 0, 0)),
             r"^normal: expected a finite, non-zero 3-vector"),
     ApiCase("remove-contact-none-annotated", "contacts",
-            lambda i, o: contacts.remove_contact(_demo(20), 0),
+            lambda i, o: record.remove_contact(_demo(20), 0),
             r"^demo: has no annotated contacts"),
     ApiCase("detection-negative-threshold", "contacts",
             lambda i, o: ContactDetectionOptions(rate_threshold=-1.0),
@@ -367,15 +366,15 @@ API_CASES = [
             lambda i, o: ContactDetectionOptions(cutoff_hz=NAN),
             r"^cutoff_hz: expected a positive number"),
     ApiCase("detection-unknown-option", "contacts",
-            lambda i, o: contacts.detect_contacts(_demo(wrench=True),
+            lambda i, o: record.detect_contacts(_demo(wrench=True),
                                                   treshold=1.0),
             r"^unknown detection option 'treshold'"),
     ApiCase("detection-cutoff-above-nyquist", "contacts",
-            lambda i, o: contacts.detect_contacts(_demo(wrench=True),
+            lambda i, o: record.detect_contacts(_demo(wrench=True),
                                                   cutoff_hz=600.0),
-            r"^cutoff_hz: 600\.0 Hz must be below half the sampling rate"),
+            r"^cutoff_hz: 600 Hz must be below the Nyquist frequency"),
     ApiCase("detection-without-signals", "contacts",
-            lambda i, o: contacts.detect_contacts(_demo()),
+            lambda i, o: record.detect_contacts(_demo()),
             r"^demo: has neither a wrench nor joint torques"),
     # damping profiles
     ApiCase("profile-non-monotone", "profile",
@@ -442,30 +441,30 @@ API_CASES = [
             r"^p_ths: must be finite and > 0"),
     # surfaces
     ApiCase("plane-zero-normal", "surface",
-            lambda i, o: surfaces.Hyperplane((0, 0, 0), (0, 0, 0)),
+            lambda i, o: teach.Hyperplane((0, 0, 0), (0, 0, 0)),
             r"^normal: must be non-zero"),
     ApiCase("plane-non-unit-normal", "surface",
-            lambda i, o: surfaces.Hyperplane((0, 0, 2), (0, 0, 0)),
+            lambda i, o: teach.Hyperplane((0, 0, 2), (0, 0, 0)),
             r"^normal: must be unit length, got \|n\| = 2"),
     ApiCase("plane-nan-normal", "surface",
-            lambda i, o: surfaces.Hyperplane((0, NAN, 1), (0, 0, 0)),
+            lambda i, o: teach.Hyperplane((0, NAN, 1), (0, 0, 0)),
             r"^normal: must be finite"),
     ApiCase("plane-two-numbers", "surface",
-            lambda i, o: surfaces.Hyperplane((0, 1), (0, 0, 0)),
+            lambda i, o: teach.Hyperplane((0, 1), (0, 0, 0)),
             r"^normal: expected 3 numbers"),
     ApiCase("plane-nan-point", "surface",
-            lambda i, o: surfaces.Hyperplane((0, 0, 1), (0, 0, NAN)),
+            lambda i, o: teach.Hyperplane((0, 0, 1), (0, 0, NAN)),
             r"^point: must be finite"),
     ApiCase("pipe-zero-radius", "surface",
-            lambda i, o: surfaces.TangentPlaneAboveCylinder((0.5, 0, 0.2),
+            lambda i, o: teach.tangent_plane_above_cylinder((0.5, 0, 0.2),
                                                             0.0),
             r"^radius: must be a positive length"),
     ApiCase("pipe-radius-not-a-number", "surface",
-            lambda i, o: surfaces.TangentPlaneAboveCylinder((0.5, 0, 0.2),
+            lambda i, o: teach.tangent_plane_above_cylinder((0.5, 0, 0.2),
                                                             "5 cm"),
             r"^radius: must be a positive length"),
     ApiCase("pipe-zero-up", "surface",
-            lambda i, o: surfaces.TangentPlaneAboveCylinder(
+            lambda i, o: teach.tangent_plane_above_cylinder(
                 (0.5, 0, 0.2), 0.05, up=(0, 0, 0)),
             r"^up: must be a non-zero 3-vector"),
     ApiCase("params-surface-not-a-surface", "surface",
@@ -501,7 +500,7 @@ API_CASES = [
             lambda i, o: TOPPLimits(acceleration=-np.ones(7)),
             r"^acceleration: limits must be finite and > 0 rad/s²"),
     ApiCase("refinement-zero-tolerance", "topp",
-            lambda i, o: topp.Refinement(tolerance=0.0),
+            lambda i, o: plan.Refinement(tolerance=0.0),
             r"^tolerance: must be > 0"),
     ApiCase("solve-unknown-objective", "topp",
             _solve(objective="fastest"), r"^objective: expected one of"),
@@ -515,7 +514,7 @@ API_CASES = [
     ApiCase("solve-plant-not-a-plant", "topp", _solve(plant="fr3"),
             r"^plant: expected a finalized FR3 MultibodyPlant"),
     ApiCase("solve-not-a-path", "topp",
-            lambda i, o: topp.solve_topp(np.zeros((10, 7))),
+            lambda i, o: plan.solve_topp(np.zeros((10, 7))),
             r"^path: expected a kinteach_drake\.path\.Path"),
     ApiCase("solve-contact-speed-zero", "topp",
             _solve(True, limits=lambda: TOPPLimits(contact_speed=0.0)),
@@ -529,16 +528,16 @@ API_CASES = [
             r"^sd_start: ṡ = 1000 1/s at grid index 0 exceeds", TOPPError),
     # path
     ApiCase("knots-three", "path",
-            lambda i, o: Path.from_knots(np.tile(Q0, (3, 1))),
+            lambda i, o: JointPath.from_knots(np.tile(Q0, (3, 1))),
             r"^q: a cubic path needs at least 4 knots, got 3"),
     ApiCase("knots-zero-length", "path",
-            lambda i, o: Path.from_knots(np.tile(Q0, (5, 1))),
+            lambda i, o: JointPath.from_knots(np.tile(Q0, (5, 1))),
             r"^q: consecutive knots must differ"),
     ApiCase("knots-nan", "path",
-            lambda i, o: Path.from_knots(_set(_demo(20).q, (4, 1), NAN)),
+            lambda i, o: JointPath.from_knots(_set(_demo(20).q, (4, 1), NAN)),
             r"^q: knots must be finite"),
     ApiCase("knots-contact-non-unit-normal", "path",
-            lambda i, o: Path.from_knots(_demo(20).q, contacts=[PathContact(
+            lambda i, o: JointPath.from_knots(_demo(20).q, contacts=[PathContact(
                 index=5, s=0.0, kind="touchdown", normal=(0, 0, 2))]),
             r"^contacts: normal must be a finite unit vector"),
     ApiCase("extract-stationary-recording", "path",
@@ -568,21 +567,21 @@ API_CASES = [
             _load_traj(_traj_text(times=(0.0,))),
             r"traj\.csv: need at least 2 samples, got 1"),
     ApiCase("traj-csv-missing-file", "trajectory",
-            lambda i, o: trajectory.load_trajectory_csv(i / "none.csv"),
+            lambda i, o: plan.load_trajectory_csv(i / "none.csv"),
             r"none\.csv: no such file"),
     ApiCase("time-negative-b", "trajectory",
-            lambda i, o: trajectory.reconstruct_time([0, 0.5, 1], [0, -1, 0]),
+            lambda i, o: plan.reconstruct_time([0, 0.5, 1], [0, -1, 0]),
             r"^b: ṡ² must be ≥ 0, got -1 at index 1"),
     ApiCase("time-stopped-interval", "trajectory",
-            lambda i, o: trajectory.reconstruct_time([0, 0.5, 1], [0, 0, 1]),
+            lambda i, o: plan.reconstruct_time([0, 0.5, 1], [0, 0, 1]),
             r"^b: ṡ = 0 at both ends of interval 0"),
     ApiCase("resample-zero-rate", "trajectory",
-            lambda i, o: trajectory.resample(
-                _path(), topp.solve_topp(_path(), refinement=None),
+            lambda i, o: plan.resample(
+                _path(), plan.solve_topp(_path(), refinement=None),
                 rate_hz=0.0),
             r"^rate_hz: must be a finite rate > 0 Hz"),
     ApiCase("traj-save-missing-folder", "trajectory",
-            lambda i, o: trajectory.Trajectory(
+            lambda i, o: plan.Trajectory(
                 t=np.arange(3.0), q=np.zeros((3, 7)), dq=np.zeros((3, 7)),
                 ddq=np.zeros((3, 7))).save_csv(o / "missing" / "traj.csv"),
             r"folder .*missing does not exist"),
@@ -600,39 +599,39 @@ API_CASES = [
             r"^out_dir: cannot create folder /proc/kinteach-bad-input"),
     # operator
     ApiCase("phase-unknown-kind", "operator",
-            lambda i, o: operator.Phase("jump"), r"^kind: must be one of"),
+            lambda i, o: teach.Phase("jump"), r"^kind: must be one of"),
     ApiCase("phase-approach-without-target", "operator",
-            lambda i, o: operator.Phase("approach"),
+            lambda i, o: teach.Phase("approach"),
             r"^to: a approach phase needs a target"),
     ApiCase("phase-target-two-numbers", "operator",
-            lambda i, o: operator.Phase("wipe", to=(0.5, 0.1)),
+            lambda i, o: teach.Phase("wipe", to=(0.5, 0.1)),
             r"^to: expected 3 finite numbers"),
     ApiCase("phase-target-not-numbers", "operator",
-            lambda i, o: operator.Phase("wipe", to=("x", "y", "z")),
+            lambda i, o: teach.Phase("wipe", to=("x", "y", "z")),
             r"^to: expected 3 finite numbers"),
     ApiCase("phase-negative-force", "operator",
-            lambda i, o: operator.Phase("press", force=-5.0),
+            lambda i, o: teach.Phase("press", force=-5.0),
             r"^force: must be ≥ 0 N"),
     ApiCase("phase-zero-height", "operator",
-            lambda i, o: operator.Phase("lift", height=0.0),
+            lambda i, o: teach.Phase("lift", height=0.0),
             r"^height: must be > 0"),
     ApiCase("phase-nan-speed", "operator",
-            lambda i, o: operator.Phase("return", speed=NAN),
+            lambda i, o: teach.Phase("return", speed=NAN),
             r"^speed: must be > 0"),
     ApiCase("phase-speed-not-a-number", "operator",
-            lambda i, o: operator.Phase("return", speed="fast"),
+            lambda i, o: teach.Phase("return", speed="fast"),
             r"^speed: must be > 0, got 'fast'"),
     ApiCase("participant-zero-stiffness", "operator",
-            lambda i, o: operator.Participant(stiffness=0.0),
+            lambda i, o: teach.Participant(stiffness=0.0),
             r"^stiffness: must be > 0"),
     ApiCase("participant-negative-delay", "operator",
-            lambda i, o: operator.Participant(reaction_delay=-0.1),
+            lambda i, o: teach.Participant(reaction_delay=-0.1),
             r"^reaction_delay: must be a finite value ≥ 0"),
     ApiCase("participant-nan-tremor", "operator",
-            lambda i, o: operator.Participant(tremor=NAN),
+            lambda i, o: teach.Participant(tremor=NAN),
             r"^tremor: must be a finite value ≥ 0"),
     ApiCase("study-zero-participants", "operator",
-            lambda i, o: operator.StudyParticipants(0),
+            lambda i, o: teach.study_participants(0),
             r"^n: must be a positive number of participants"),
     ApiCase("operator-empty-script", "operator", _operator(script=[]),
             r"^script: must be a non-empty list of Phase"),
@@ -741,7 +740,7 @@ def test_the_inputs_the_cases_spoil_are_valid(tmp_path):
     assert _operator()(tmp_path, tmp_path).cycles == 1
     assert _solve(True, limits=lambda: TOPPLimits(contact_speed=0.01))(
         tmp_path, tmp_path).status == "optimal"
-    assert surfaces.TangentPlaneAboveCylinder((0.5, 0, 0.2), 0.05) \
+    assert teach.tangent_plane_above_cylinder((0.5, 0, 0.2), 0.05) \
         .normal.tolist() == [0.0, 0.0, 1.0]
 
 
@@ -755,7 +754,7 @@ def test_api_table_ids_are_unique():
 @pytest.fixture(scope="module")
 def cli_files(tmp_path_factory):
     """The input files of the CLI cases."""
-    from kinteach_drake.contacts import add_contact
+    from kinteach_drake.record import add_contact
 
     folder = tmp_path_factory.mktemp("cli-inputs")
     demo = add_contact(_demo(), 1.0, "touchdown", normal=(0, 0, 1))

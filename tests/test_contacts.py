@@ -10,12 +10,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from kinteach_drake import models
-from kinteach_drake.contacts import (ContactDetectionOptions,
-                                     ContactTransition, add_contact,
-                                     detect_contacts, detection_signals,
-                                     remove_contact)
-from kinteach_drake.recording import Demonstration
+from kinteach_drake import robot
+from kinteach_drake.record import (ContactDetectionOptions, ContactTransition,
+                                   Demonstration, add_contact, detect_contacts,
+                                   detection_signals, remove_contact)
 
 RATE_HZ = 1000.0
 TOLERANCE = 0.010  # s, the issue's ±10 ms
@@ -37,7 +35,7 @@ def synthetic(seed, sigma, *, soft=True, duration=9.0):
     contact directions)."""
     rng = np.random.default_rng(seed)
     t = np.arange(0.0, duration, 1.0 / RATE_HZ)
-    q = models.FR3_READY_Q + 0.3 * np.sin(2 * np.pi * 0.1 * t)[:, None] * \
+    q = robot.FR3_READY_Q + 0.3 * np.sin(2 * np.pi * 0.1 * t)[:, None] * \
         np.array([1, 0.5, 1, 0.5, 1, 0.5, 1])
     force = np.zeros((t.size, 3))
     truth, directions = [], []
@@ -152,7 +150,7 @@ def test_an_undetectable_transition_is_reported_and_does_not_shift_pairing(
     force[:, 2] = profile
     force[:, :3] += np.random.default_rng(11).normal(0, 0.3, (t.size, 3))
     demo = Demonstration.from_arrays(
-        t, np.tile(models.FR3_READY_Q, (t.size, 1)), wrench=force)
+        t, np.tile(robot.FR3_READY_Q, (t.size, 1)), wrench=force)
     if slow == "touch-down":
         with pytest.warns(UserWarning, match="a touch-down .*was not detected"):
             found = detect_contacts(demo)
@@ -194,7 +192,7 @@ def test_recording_that_starts_in_contact():
     force[t < 1.0, 2] = 10.0
     force[:, :3] += np.random.default_rng(8).normal(0, 0.3, (t.size, 3))
     demo = Demonstration.from_arrays(
-        t, np.tile(models.FR3_READY_Q, (t.size, 1)), wrench=force)
+        t, np.tile(robot.FR3_READY_Q, (t.size, 1)), wrench=force)
     # Assuming free motion at the start (the default), any change of the
     # force level is a touch-down: offsets and sign conventions are unknown.
     (assumed,) = detect_contacts(demo)
@@ -212,11 +210,11 @@ def test_torque_source_with_a_known_external_torque():
     force step F on the TCP."""
     from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 
-    plant = models.MakeFr3Plant()
+    plant = robot.MakeFr3Plant()
     context = plant.CreateDefaultContext()
     forces = MultibodyForces(plant)
     t = np.arange(0, 3, 1 / RATE_HZ)
-    q = models.FR3_READY_Q + 0.2 * np.sin(2 * np.pi * 0.3 * t)[:, None]
+    q = robot.FR3_READY_Q + 0.2 * np.sin(2 * np.pi * 0.3 * t)[:, None]
     v = 0.2 * 2 * np.pi * 0.3 * np.cos(2 * np.pi * 0.3 * t)[:, None] * \
         np.ones(7)
     vdot = -0.2 * (2 * np.pi * 0.3) ** 2 * np.sin(
@@ -229,7 +227,7 @@ def test_torque_source_with_a_known_external_torque():
         forces.SetZero()
         plant.CalcForceElementsContribution(context, forces)
         J = plant.CalcJacobianTranslationalVelocity(
-            context, JacobianWrtVariable.kV, models.GetTcpFrame(plant),
+            context, JacobianWrtVariable.kV, robot.GetTcpFrame(plant),
             np.zeros(3), plant.world_frame(), plant.world_frame())
         tau[k] = plant.CalcInverseDynamics(context, vdot[k], forces) - \
             J.T @ f_W[k]
@@ -256,8 +254,8 @@ def simulate_touchdown():
     target that moves the TCP 3 cm down and back; the table is 1 cm below the
     tip. Logs state, net actuation torque and the contact wrench on the tool
     (base frame, force first, moment about the TCP) at 1 kHz for 1.8 s."""
-    from pydrake.geometry import (AddContactMaterial, Box,
-                                  ProximityProperties)
+    from pydrake.common.value import AbstractValue
+    from pydrake.geometry import AddContactMaterial, Box, ProximityProperties
     from pydrake.math import RigidTransform
     from pydrake.multibody.plant import (AddMultibodyPlant, ContactModel,
                                          ContactResults, CoulombFriction,
@@ -265,12 +263,11 @@ def simulate_touchdown():
     from pydrake.multibody.tree import (JacobianWrtVariable,
                                         JointActuatorIndex, PdControllerGains)
     from pydrake.systems.analysis import Simulator
-    from pydrake.common.value import AbstractValue
     from pydrake.systems.framework import DiagramBuilder, LeafSystem
     from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
     from pydrake.trajectories import PiecewisePolynomial
 
-    control_plant = models.MakeFr3Plant()
+    control_plant = robot.MakeFr3Plant()
 
     class GravityFeedForward(LeafSystem):
         def __init__(self):
@@ -292,7 +289,7 @@ def simulate_touchdown():
             super().__init__()
             self._tool = tool_body
             self._context = control_plant.CreateDefaultContext()
-            self._tcp = models.GetTcpFrame(control_plant)
+            self._tcp = robot.GetTcpFrame(control_plant)
             self.DeclareAbstractInputPort(
                 "contact_results", AbstractValue.Make(ContactResults()))
             self.DeclareVectorInputPort("fr3.state", 14)
@@ -321,7 +318,7 @@ def simulate_touchdown():
     # to the logged state (a sampled port holds zeros before the first step).
     plant, _ = AddMultibodyPlant(MultibodyPlantConfig(
         time_step=0.001, use_sampled_output_ports=False), builder)
-    fr3 = models.AddFr3(plant)
+    fr3 = robot.AddFr3(plant)
     plant.set_contact_model(ContactModel.kPoint)
     # Franka's joint-impedance example gains, N·m/rad and N·m·s/rad.
     kp = [600, 600, 600, 600, 250, 150, 50]
@@ -334,8 +331,8 @@ def simulate_touchdown():
                        friction=CoulombFriction(FRICTION, FRICTION),
                        properties=properties)
     context = control_plant.CreateDefaultContext()
-    control_plant.SetPositions(context, models.FR3_READY_Q)
-    tcp = models.GetTcpFrame(control_plant)
+    control_plant.SetPositions(context, robot.FR3_READY_Q)
+    tcp = robot.GetTcpFrame(control_plant)
     p_tcp = tcp.CalcPoseInWorld(context).translation()
     table_top = p_tcp[2] - 0.01 - TABLE_GAP  # tip sphere radius 1 cm
     plant.RegisterCollisionGeometry(
@@ -350,7 +347,7 @@ def simulate_touchdown():
     down = np.linalg.pinv(J) @ np.array([0, 0, 0, 0, 0, -0.03])
     times = [0.0, 0.2, 0.5, 1.0, 1.3, 1.6]
     amount = [0, 0, 1, 1, 0, 0]
-    knots = np.array([models.FR3_READY_Q + a * down for a in amount]).T
+    knots = np.array([robot.FR3_READY_Q + a * down for a in amount]).T
     target = builder.AddSystem(TrajectorySource(
         PiecewisePolynomial.CubicShapePreserving(
             times, knots, zero_end_point_derivatives=True),
@@ -373,7 +370,7 @@ def simulate_touchdown():
     simulator = Simulator(diagram)
     root = simulator.get_mutable_context()
     plant.SetPositions(plant.GetMyMutableContextFromRoot(root),
-                       models.FR3_READY_Q)
+                       robot.FR3_READY_Q)
     simulator.AdvanceTo(1.8)
     state_log, torque_log, wrench_log = (log.FindLog(root)
                                          for log in loggers)
@@ -400,7 +397,7 @@ def test_simulated_wrench_obeys_the_equations_of_motion(touchdown_logs):
     from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 
     state_log, torque_log, wrench_log, _ = touchdown_logs
-    plant = models.MakeFr3Plant()
+    plant = robot.MakeFr3Plant()
     context = plant.CreateDefaultContext()
     forces = MultibodyForces(plant)
     t = state_log.sample_times()
@@ -413,7 +410,7 @@ def test_simulated_wrench_obeys_the_equations_of_motion(touchdown_logs):
         plant.CalcForceElementsContribution(context, forces)
         vdot = (x[k + 1, 7:] - x[k, 7:]) / (t[k + 1] - t[k])
         J = plant.CalcJacobianSpatialVelocity(
-            context, JacobianWrtVariable.kV, models.GetTcpFrame(plant),
+            context, JacobianWrtVariable.kV, robot.GetTcpFrame(plant),
             np.zeros(3), plant.world_frame(), plant.world_frame())
         external = tau[k] - plant.CalcInverseDynamics(context, vdot, forces)
         np.testing.assert_allclose(
@@ -479,7 +476,7 @@ def test_unknown_override_and_cutoff_above_nyquist():
 
 def test_nothing_to_detect_from():
     t = np.arange(0, 1, 1e-3)
-    demo = Demonstration.from_arrays(t, np.tile(models.FR3_READY_Q,
+    demo = Demonstration.from_arrays(t, np.tile(robot.FR3_READY_Q,
                                                 (t.size, 1)))
     with pytest.raises(ValueError, match="add_contact"):
         detect_contacts(demo)
@@ -491,7 +488,7 @@ def test_nothing_to_detect_from():
 def annotated():
     t = np.arange(0, 1, 1e-3)
     demo = Demonstration.from_arrays(
-        t, models.FR3_READY_Q + 0.1 * t[:, None])
+        t, robot.FR3_READY_Q + 0.1 * t[:, None])
     demo = add_contact(demo, 0.2, "touchdown")
     return add_contact(demo, 0.6, "liftoff")
 
@@ -524,7 +521,7 @@ def test_remove_contact_by_position_time_and_value(annotated):
 
 
 def test_contact_transition_validation():
-    q = models.FR3_READY_Q
+    q = robot.FR3_READY_Q
     with pytest.raises(ValueError, match="kind"):
         ContactTransition(0, 0.0, "impact", q)
     with pytest.raises(ValueError, match="index"):

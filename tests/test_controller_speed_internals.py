@@ -12,21 +12,20 @@ import scipy.linalg
 from pydrake.math import RotationMatrix
 from pydrake.multibody.tree import MultibodyForces
 
-from kinteach_drake import controllers, kinematics, models
-from kinteach_drake.controllers import (DIAGNOSTICS, TCP_STATE_SIZE,
-                                        ImpactAwareComplianceController,
-                                        ImpactAwareParams, effective_inertia)
-from kinteach_drake.surfaces import Hyperplane
+from kinteach_drake import robot, teach
+from kinteach_drake.teach import (DIAGNOSTICS, TCP_STATE_SIZE, Hyperplane,
+                                  ImpactAwareComplianceController,
+                                  ImpactAwareParams, effective_inertia)
 
 
 @pytest.fixture(scope="module")
 def plant():
-    return models.MakeFr3Plant()
+    return robot.MakeFr3Plant()
 
 
 @pytest.fixture(scope="module")
 def q_start(plant):
-    return kinematics.solve_tcp_pose(plant, [0.45, 0.0, 0.3])
+    return robot.solve_tcp_pose(plant, [0.45, 0.0, 0.3])
 
 
 def random_spd(rng, m, condition):
@@ -45,7 +44,7 @@ def test_inverse_sqrt_times_equals_scipy_sqrtm(m, condition):
         A = 0.5 * (A + A.T)
         y = rng.standard_normal(m)
         expected = np.linalg.solve(scipy.linalg.sqrtm(A).real, y)
-        got = controllers._inverse_sqrt_times(A.tolist(), y.tolist())
+        got = teach._inverse_sqrt_times(A.tolist(), y.tolist())
         np.testing.assert_allclose(got, expected, rtol=0,
                                    atol=1e-9 * np.linalg.norm(expected))
 
@@ -58,7 +57,7 @@ def test_inverse_sqrt_times_with_repeated_eigenvalues():
         A = 0.5 * (A + A.T)
         y = rng.standard_normal(3)
         expected = Q @ ((Q.T @ y) / np.sqrt(eigenvalues))
-        got = controllers._inverse_sqrt_times(A.tolist(), y.tolist())
+        got = teach._inverse_sqrt_times(A.tolist(), y.tolist())
         np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12)
 
 
@@ -72,7 +71,7 @@ def test_rotation_error_equals_drake_axis_angle():
         angle_axis = R.multiply(R_d.inverse()).ToAngleAxis()
         expected = angle_axis.axis() * angle_axis.angle()
         X = np.hstack([R.matrix(), rng.standard_normal((3, 1))]).tolist()
-        got = controllers._rotation_error(X, R_d.matrix().ravel().tolist())
+        got = teach._rotation_error(X, R_d.matrix().ravel().tolist())
         np.testing.assert_allclose(got, expected, atol=1e-9)
 
 
@@ -87,14 +86,14 @@ def test_schur_inertia_equals_effective_inertia(held, normal, q):
     Lambda = np.linalg.inv(Lambda_inv)
     n = np.array(normal)
     S_axes = np.eye(6)[:, held]
-    Q = controllers._free_basis(S_axes, n)
+    Q = teach._free_basis(S_axes, n)
     assert Q.shape[1] == q
     P = np.column_stack([np.concatenate([n, np.zeros(3)]), Q])
     G = (P.T @ Lambda @ P).ravel(order="F").tolist()
     # Held directions with (n, 0) projected out, orthonormal (paper order).
     n6 = np.concatenate([n, np.zeros(3)])
     S = scipy.linalg.orth(S_axes - np.outer(n6, n6 @ S_axes))
-    np.testing.assert_allclose(controllers._schur_inertia(G),
+    np.testing.assert_allclose(teach._schur_inertia(G),
                                effective_inertia(Lambda_inv, n, S),
                                rtol=1e-10)
 
@@ -111,7 +110,7 @@ def test_tcp_state_is_drakes_pose_and_velocity(plant, q_start):
     assert tcp_state.shape == (TCP_STATE_SIZE,)
     plant_context = plant.CreateDefaultContext()
     plant.SetPositionsAndVelocities(plant_context, np.concatenate([q, v]))
-    tcp = models.GetTcpFrame(plant)
+    tcp = robot.GetTcpFrame(plant)
     X_WT = tcp.CalcPoseInWorld(plant_context)
     V_WT = tcp.CalcSpatialVelocityInWorld(plant_context)
     np.testing.assert_allclose(tcp_state[:3], X_WT.translation(), atol=1e-12)
@@ -166,12 +165,12 @@ def test_clip_and_rate_limit(plant, q_start):
     """A fast approach to a near plane saturates the joints: the command is
     the effort limit there, within it elsewhere; with a rate limit each
     joint moves at most rate·T from the previous command."""
-    effort = models.Fr3Limits.from_plant(plant).effort
+    effort = robot.Fr3Limits.from_plant(plant).effort
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q_start)
-    p = models.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
+    p = robot.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
     plane = Hyperplane([0.0, 0.0, 1.0], p - [0.0, 0.0, 0.01])
-    J = kinematics.tcp_jacobian(plant, context)
+    J = robot.tcp_jacobian(plant, context)
     v = np.linalg.pinv(J) @ np.array([0.0, 0.0, -1.5, 0.0, 0.0, 0.0])
     x = np.concatenate([q_start, v])
 
@@ -206,9 +205,9 @@ def test_schur_and_coefficients_equal_a_linear_solve(q_free):
     m = 1 + q_free
     A = rng.standard_normal((m, m))
     G = A @ A.T + m * np.eye(m)
-    rho, c = controllers._schur_and_coefficients(G.ravel("F").tolist())
+    rho, c = teach._schur_and_coefficients(G.ravel("F").tolist())
     c_ref = np.linalg.solve(G[1:, 1:], G[1:, 0]) if q_free else np.zeros(0)
     np.testing.assert_allclose(c, c_ref, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(rho, G[0, 0] - G[0, 1:] @ c_ref, rtol=1e-12)
     np.testing.assert_allclose(
-        rho, controllers._schur_inertia(G.ravel("F").tolist()), rtol=1e-12)
+        rho, teach._schur_inertia(G.ravel("F").tolist()), rtol=1e-12)

@@ -10,28 +10,29 @@ import math
 import numpy as np
 import pytest
 import scipy.linalg
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
-
-from kinteach_drake import damping, kinematics, models
-from kinteach_drake.controllers import (DIAGNOSTICS, ImpactAwareParams,
-                                        ImpactAwareComplianceController,
-                                        effective_inertia)
-from kinteach_drake.surfaces import Hyperplane
 from simulation import simulate_approach
+
+from kinteach_drake import robot
+from kinteach_drake.teach import (DIAGNOSTICS, Hyperplane,
+                                  ImpactAwareComplianceController,
+                                  ImpactAwareParams, damping,
+                                  effective_inertia)
 
 PLANE = Hyperplane([0.0, 0.0, 1.0], [0.0, 0.0, 0.1])
 
 
 @pytest.fixture(scope="module")
 def plant():
-    return models.MakeFr3Plant()
+    return robot.MakeFr3Plant()
 
 
 @pytest.fixture(scope="module")
 def q_start(plant):
-    return kinematics.solve_tcp_pose(plant, [0.45, 0.0, 0.3])
+    return robot.solve_tcp_pose(plant, [0.45, 0.0, 0.3])
 
 
 def evaluate(controller, x, X_hold=None, q_posture=None):
@@ -52,7 +53,7 @@ def evaluate(controller, x, X_hold=None, q_posture=None):
 def brute_force_terms(plant, q, v, h=1e-6):
     """M, J (v; ω), J̇·v-able J̇, C(q, v) and g(q) by finite differences."""
     context = plant.CreateDefaultContext()
-    tcp, W = models.GetTcpFrame(plant), plant.world_frame()
+    tcp, W = robot.GetTcpFrame(plant), plant.world_frame()
 
     def mass(qq):
         plant.SetPositions(context, qq)
@@ -190,7 +191,7 @@ def test_law_equals_brute_force_equation_3(plant, q_start, seed, stiffness,
     v = 0.4 * rng.standard_normal(7)
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q)
-    p = models.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
+    p = robot.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
     # A plane just below the TCP, so the damping term is active whenever
     # the TCP moves toward it.
     plane = Hyperplane([0.0, 0.6, 0.8], p - 0.05 * np.array([0.0, 0.6, 0.8]))
@@ -204,7 +205,7 @@ def test_law_equals_brute_force_equation_3(plant, q_start, seed, stiffness,
     q_posture = q_start
     if plane.evaluate(p, np.zeros(3))[0] > 0:
         # Make the approach real: move the TCP toward the plane.
-        J = kinematics.tcp_jacobian(plant, context)
+        J = robot.tcp_jacobian(plant, context)
         v = v - np.linalg.pinv(J[:3]) @ (
             (0.3 + plane.normal @ (J[:3] @ v)) * plane.normal)
     controller = ImpactAwareComplianceController(plant, params)
@@ -246,7 +247,7 @@ def constrained_inertia_by_kkt(plant, q, n, held_trans, hold_rotation):
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q)
     M = plant.CalcMassMatrix(context)
-    J = kinematics.tcp_jacobian(plant, context)
+    J = robot.tcp_jacobian(plant, context)
     rows = [J[i] for i in held_trans] + ([J[3 + i] for i in range(3)]
                                          if hold_rotation else [])
     A = np.array(rows).reshape(len(rows), 7)
@@ -290,7 +291,7 @@ def test_constrained_inertia_with_all_other_directions_held_is_lambda_nn(
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q_start)
     M = plant.CalcMassMatrix(context)
-    J = kinematics.tcp_jacobian(plant, context)
+    J = robot.tcp_jacobian(plant, context)
     Lambda_inv = J @ np.linalg.solve(M, J.T)
     n = np.array([0.0, 0.0, 1.0])
     S = np.eye(6)[:, [0, 1, 3, 4, 5]]
@@ -316,7 +317,7 @@ def test_damping_force_dissipates_and_vanishes_when_inactive(state):
     v = np.array(v)
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q)
-    p = models.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
+    p = robot.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
     plane = Hyperplane([0.0, 0.0, 1.0], p - [0.0, 0.0, offset])
     for decoupled in (False, True):
         controller = ImpactAwareComplianceController(plant, ImpactAwareParams(
@@ -337,8 +338,8 @@ def test_damping_force_dissipates_and_vanishes_when_inactive(state):
             assert diag["d_star"] == 0
 
 
-_PLANT = models.MakeFr3Plant()
-_Q_START = kinematics.solve_tcp_pose(_PLANT, [0.45, 0.0, 0.3])
+_PLANT = robot.MakeFr3Plant()
+_Q_START = robot.solve_tcp_pose(_PLANT, [0.45, 0.0, 0.3])
 
 
 def test_bad_parameters_are_refused(plant):
@@ -407,7 +408,7 @@ def test_unforced_acceleration_equals_forward_dynamics(plant, q_start):
     controller = ImpactAwareComplianceController(plant, params)
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q)
-    X_hold = models.GetTcpFrame(plant).CalcPoseInWorld(context)
+    X_hold = robot.GetTcpFrame(plant).CalcPoseInWorld(context)
     X_hold = RigidTransform(X_hold.rotation().multiply(
         RotationMatrix.MakeZRotation(0.05)), X_hold.translation() + 0.01)
     tau, _, _ = evaluate(controller, np.concatenate([q, v]), X_hold, q_start)
@@ -417,8 +418,8 @@ def test_unforced_acceleration_equals_forward_dynamics(plant, q_start):
     captured = {}
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q)
-    p = models.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
-    J = kinematics.tcp_jacobian(plant, context)
+    p = robot.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
+    J = robot.tcp_jacobian(plant, context)
     normal = -J[:3] @ v / np.linalg.norm(J[:3] @ v)  # moving toward it
     probe = ImpactAwareComplianceController(plant, dataclasses.replace(
         params, normal_decoupling=True,
@@ -437,10 +438,10 @@ def test_unforced_acceleration_equals_forward_dynamics(plant, q_start):
     plant.SetVelocities(context, v)
     plant.get_actuation_input_port().FixValue(context, tau)
     qdd = plant.EvalTimeDerivatives(context).get_vector().CopyToVector()[7:]
-    J = kinematics.tcp_jacobian(plant, context)
+    J = robot.tcp_jacobian(plant, context)
     W = plant.world_frame()
     bias = plant.CalcBiasSpatialAcceleration(
-        context, JacobianWrtVariable.kV, models.GetTcpFrame(plant),
+        context, JacobianWrtVariable.kV, robot.GetTcpFrame(plant),
         np.zeros(3), W, W).translational()
     np.testing.assert_allclose(captured["a"], J[:3] @ qdd + bias,
                                rtol=1e-8, atol=1e-9)
@@ -453,7 +454,7 @@ def test_decoupled_law_is_unilateral_and_inactive_away(plant, q_start):
         q = q_start + 0.1 * rng.standard_normal(7)
         v = 0.6 * rng.standard_normal(7)
         plant.SetPositions(context, q)
-        p = models.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
+        p = robot.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
         offset = rng.uniform(-0.02, 0.3)
         plane = Hyperplane([0.0, 0.0, 1.0], p - [0.0, 0.0, offset])
         controller = ImpactAwareComplianceController(plant, ImpactAwareParams(
@@ -494,8 +495,8 @@ def approaching_state(plant, q_start, seed, tcp_velocity):
     q = q_start + 0.1 * rng.standard_normal(7)
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q)
-    p = models.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
-    J = kinematics.tcp_jacobian(plant, context)
+    p = robot.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
+    J = robot.tcp_jacobian(plant, context)
     v = np.linalg.pinv(J[:3]) @ np.asarray(tcp_velocity)
     return q, v, p, context
 
@@ -536,7 +537,7 @@ def test_hold_reaction_is_nothing_when_nothing_is_held(plant, q_start):
         results.append((tau, diag["rho"]))
     np.testing.assert_allclose(results[1][0], results[0][0], rtol=1e-9,
                                atol=1e-9)
-    J = kinematics.tcp_jacobian(plant, context)
+    J = robot.tcp_jacobian(plant, context)
     Lambda_inv = J @ np.linalg.solve(plant.CalcMassMatrix(context), J.T)
     np.testing.assert_allclose(results[1][1], effective_inertia(
         Lambda_inv, plane.normal), rtol=1e-9)

@@ -11,11 +11,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import quad, solve_ivp
 
-from kinteach_drake import damping
-from kinteach_drake.damping import (PROFILES, ForceProfile,
-                                    arrival_time, arrival_time_bound,
-                                    closed_loop_damping, damping_coefficient,
-                                    trajectory)
+from kinteach_drake.teach.damping import (PROFILES, ForceProfile, arrival_time,
+                                          arrival_time_bound,
+                                          closed_loop_damping,
+                                          damping_coefficient, trajectory)
 
 # The profiles as the paper defines them, written independently of the
 # module (used by the reference integrations below).
@@ -514,10 +513,10 @@ def test_profile_constructor_checks():
 
 
 def test_no_drake_import():
-    import sys
     import subprocess
-    code = ("import sys, kinteach_drake.damping; "
+    import sys
+    code = ("import sys, kinteach_drake.teach.damping as damping; "
             "print(any(m.startswith('pydrake') for m in sys.modules))")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True,
                             text=True, check=True)
-    assert result.stdout.strip() == "False", damping.__file__
+    assert result.stdout.strip() == "False", result.stdout

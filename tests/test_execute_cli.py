@@ -7,8 +7,8 @@ import sys
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from kinteach_drake import models
-from kinteach_drake.trajectory import Trajectory
+from kinteach_drake import robot
+from kinteach_drake.plan import Trajectory
 
 
 def kinteach(*args):
@@ -18,7 +18,7 @@ def kinteach(*args):
 
 def test_executes_a_trajectory_and_writes_its_summary(tmp_path):
     t = np.arange(1001) / 1000.0
-    q = models.FR3_READY_Q + 0.2 * np.sin(np.pi * t)[:, None] ** 2
+    q = robot.FR3_READY_Q + 0.2 * np.sin(np.pi * t)[:, None] ** 2
     spline = CubicSpline(t, q, axis=0)
     Trajectory(t=t, q=q, dq=spline(t, 1), ddq=spline(t, 2)).save_csv(
         tmp_path / "traj.csv")

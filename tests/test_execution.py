@@ -6,13 +6,13 @@ import pytest
 from pydrake.multibody.tree import MultibodyForces
 from scipy.interpolate import CubicSpline
 
-from kinteach_drake import execution, models
-from kinteach_drake.trajectory import Trajectory
+from kinteach_drake import execute, robot
+from kinteach_drake.plan import Trajectory
 
 
 @pytest.fixture(scope="module")
 def plant():
-    return models.MakeFr3Plant()
+    return robot.MakeFr3Plant()
 
 
 def pd_plus_torque(controller, x, reference):
@@ -26,10 +26,10 @@ def pd_plus_torque(controller, x, reference):
 @pytest.mark.parametrize("seed", range(3))
 def test_on_the_reference_pd_plus_is_inverse_dynamics(plant, seed):
     rng = np.random.default_rng(seed)
-    q = models.FR3_READY_Q + 0.3 * rng.standard_normal(7)
+    q = robot.FR3_READY_Q + 0.3 * rng.standard_normal(7)
     v = 1.0 * rng.standard_normal(7)
     a = 2.0 * rng.standard_normal(7)
-    controller = execution.JointPdPlusController(plant)
+    controller = execute.JointPdPlusController(plant)
     tau = pd_plus_torque(controller, np.concatenate([q, v]),
                          np.concatenate([q, v, a]))
     context = plant.CreateDefaultContext()
@@ -43,9 +43,9 @@ def test_on_the_reference_pd_plus_is_inverse_dynamics(plant, seed):
 
 
 def test_feedback_terms(plant):
-    controller = execution.JointPdPlusController(plant, kp=np.full(7, 10.0),
+    controller = execute.JointPdPlusController(plant, kp=np.full(7, 10.0),
                                                  kd=np.full(7, 2.0))
-    q = models.FR3_READY_Q
+    q = robot.FR3_READY_Q
     base = pd_plus_torque(controller, np.concatenate([q, np.zeros(7)]),
                           np.concatenate([q, np.zeros(14)]))
     shifted = pd_plus_torque(
@@ -60,24 +60,24 @@ def test_tracks_a_smooth_reference_within_a_millirad(plant):
     amplitude = np.array([0.3, 0.2, 0.3, 0.3, 0.4, 0.3, 0.5])
     omega = 2 * np.pi * np.array([0.3, 0.4, 0.35, 0.5, 0.6, 0.45, 0.7])
     envelope = np.sin(np.pi * t / t[-1]) ** 2  # starts and ends at rest
-    q = models.FR3_READY_Q + amplitude * np.sin(omega * t[:, None]) \
+    q = robot.FR3_READY_Q + amplitude * np.sin(omega * t[:, None]) \
         * envelope[:, None]
     spline = CubicSpline(t, q, axis=0)
     reference = Trajectory(t=t, q=q, dq=spline(t, 1), ddq=spline(t, 2))
-    logs = execution.SimulateExecution(reference, environment=None,
+    logs = execute.SimulateExecution(reference, environment=None,
                                        settle=0.2)
-    error = execution.tracking_error(logs)
+    error = execute.tracking_error(logs)
     # The model's joint damping (0.1 / 0.03 N·m·s/rad) is not fed forward:
     # it leaves a lag of about D·q̇/Kp, largest on joint 7 (≈ 2 mrad).
     velocity = np.abs(reference.dq).max(axis=0)
     lag_bound = np.max(np.array([0.1] * 4 + [0.03] * 3) * velocity
-                       / np.array(execution.DEFAULT_KP))
+                       / np.array(execute.DEFAULT_KP))
     assert error["max_rad"] < 2 * lag_bound + 1e-3
     assert error["rms_rad"] < 1e-3
 
 
 def test_bad_gains_are_refused(plant):
     with pytest.raises(ValueError, match="kp"):
-        execution.JointPdPlusController(plant, kp=np.full(6, 1.0))
+        execute.JointPdPlusController(plant, kp=np.full(6, 1.0))
     with pytest.raises(ValueError, match="kd"):
-        execution.JointPdPlusController(plant, kd=np.full(7, -1.0))
+        execute.JointPdPlusController(plant, kd=np.full(7, -1.0))

@@ -11,7 +11,7 @@ import pytest
 
 from kinteach_drake import cli
 from kinteach_drake.experiments import comparison
-from kinteach_drake.operator import StudyParticipants
+from kinteach_drake.teach import study_participants
 
 REGISTRATION = {"comparison": ("kinteach_drake.experiments.comparison",
                                "method comparison (Table I)")}
@@ -45,7 +45,7 @@ def test_files_and_progress(study):
     assert stderr.count("] participant 0 ") == 4
     assert summary["setup"]["p_ths"] == 0.15
     assert summary["participants"] == [
-        dataclasses.asdict(StudyParticipants(1, seed=3)[0])]
+        dataclasses.asdict(study_participants(1, seed=3)[0])]
     assert summary["setup"]["torque_rate_limit"] == 1000.0
 
 

@@ -5,8 +5,8 @@ import json
 
 import pytest
 
-from kinteach_drake import damping
 from kinteach_drake.experiments import damping_law
+from kinteach_drake.teach import damping
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

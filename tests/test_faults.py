@@ -28,15 +28,15 @@ import math
 
 import numpy as np
 import pytest
-
-from kinteach_drake import models, scenarios
-from kinteach_drake.controllers import (DIAGNOSTICS, ImpactAwareParams,
-                                        ImpactAwareComplianceController)
-from kinteach_drake.surfaces import Hyperplane
 from simulation import simulate_approach
 
+from kinteach_drake import robot, teach
+from kinteach_drake.teach import (DIAGNOSTICS, Hyperplane,
+                                  ImpactAwareComplianceController,
+                                  ImpactAwareParams)
+
 PLANE = Hyperplane([0.0, 0.0, 1.0], [0.0, 0.0, 0.1])
-EFFORT = models.GetFr3Limits().effort
+EFFORT = robot.GetFr3Limits().effort
 FAULT = DIAGNOSTICS.index("fault")
 
 
@@ -56,7 +56,7 @@ def exp_a_params(**kwargs):
 @pytest.mark.parametrize("paper_law", [False, True])
 @pytest.mark.parametrize("noise_scale", [1.0, 10.0])
 def test_measurement_noise_and_quantization(noise_scale, paper_law):
-    sensor = scenarios.StateSensor(q_resolution=2e-5,
+    sensor = teach.StateSensor(q_resolution=2e-5,
                                    v_noise=1e-3 * noise_scale, seed=4)
     params = (exp_a_params(normal_decoupling=False, hold_reaction=False)
               if paper_law else exp_a_params())
@@ -79,7 +79,7 @@ def test_measurement_noise_and_quantization(noise_scale, paper_law):
 
 def test_nan_and_inf_state_give_a_safe_torque_and_recovery():
     faults = [(0.30, 0.35), (0.60, 0.601)]
-    sensor = scenarios.StateSensor(faults=faults)
+    sensor = teach.StateSensor(faults=faults)
     logs = approach(exp_a_params(), sensor=sensor, duration=1.0)
     t, tau = logs["torque"]
     _, fault = logs["fault"]
@@ -94,10 +94,10 @@ def test_nan_and_inf_state_give_a_safe_torque_and_recovery():
 
 
 def test_inf_input_directly():
-    plant = models.MakeFr3Plant()
+    plant = robot.MakeFr3Plant()
     controller = ImpactAwareComplianceController(plant, exp_a_params())
     context = controller.CreateDefaultContext()
-    x = np.concatenate([models.FR3_READY_Q, np.zeros(7)])
+    x = np.concatenate([robot.FR3_READY_Q, np.zeros(7)])
     x[3] = math.inf
     controller.get_input_port(0).FixValue(context, x)
     values = controller.EvalUniquePeriodicDiscreteUpdate(context)
@@ -110,7 +110,7 @@ def test_inf_input_directly():
     np.array([0.0, 0.0, 0.0, -0.1518, 0.0, 0.5445, 0.0]),  # at the limits
 ])
 def test_torque_stays_bounded_near_singularities(q):
-    plant = models.MakeFr3Plant()
+    plant = robot.MakeFr3Plant()
     controller = ImpactAwareComplianceController(plant, ImpactAwareParams(
         surfaces=(Hyperplane([0.0, 0.0, 1.0], [0.0, 0.0, 0.9]),), p_ths=0.2))
     context = controller.CreateDefaultContext()

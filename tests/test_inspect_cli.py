@@ -8,10 +8,10 @@ import sys
 
 import numpy as np
 import pytest
-
-from kinteach_drake.contacts import add_contact
-from kinteach_drake.recording import Demonstration
 from test_recording import BAD_FILES, make_demo, write_bad_file
+
+from kinteach_drake.record import Demonstration, add_contact
+
 
 @pytest.fixture
 def kinteach(run_kinteach_in_process):

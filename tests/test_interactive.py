@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from pydrake.geometry import Meshcat
 
-from kinteach_drake import interactive
-from kinteach_drake.contacts import detect_contacts
+from kinteach_drake import record, teach
+from kinteach_drake.record import detect_contacts
 
 
 def _msgpack_str(text):
@@ -36,14 +36,15 @@ def test_sliders_move_the_hand_into_contact_and_stop_saves(meshcat, tmp_path):
     def drive(time, mc):
         for until, target in script:
             if time < until:
-                for (name, _, _), value in zip(interactive.SLIDERS, target):
+                for (name, _, _), value in zip(teach.SLIDERS, target):
                     mc.SetSliderValue(name, float(value))
                 return
-        press_button(mc, interactive.STOP_BUTTON)
+        press_button(mc, teach.STOP_BUTTON)
 
-    demo = interactive.TeachInteractively(
+    session = teach.TeachInteractively(
         meshcat, start=start, realtime_rate=0.0, max_duration=10.0,
         on_chunk=drive, log=lambda *_: None)
+    demo = record.demonstration_from_teaching(*session)
     assert 3.4 <= demo.duration < 4.0  # stopped by the button, not timeout
     contacts = detect_contacts(demo)
     assert [c.kind for c in contacts][:1] == ["touchdown"]
@@ -51,4 +52,4 @@ def test_sliders_move_the_hand_into_contact_and_stop_saves(meshcat, tmp_path):
     demo.save(path)
     assert path.stat().st_size > 1000
     # The controls are removed again.
-    assert interactive.STOP_BUTTON not in meshcat.GetButtonNames()
+    assert teach.STOP_BUTTON not in meshcat.GetButtonNames()

@@ -1,18 +1,14 @@
-"""The long-run benchmark (benchmarks/long_run.py) on a short run: 32
+"""The long-run experiment (experiments/long_run.py) on a short run: 32
 simulated s (three wiping cycles), the same code and criteria as the
 10-minute run; the criteria themselves on synthetic runs, which must pass
 below their bounds and fail above them."""
 
 import copy
-import pathlib
-import sys
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]
-                       / "benchmarks"))
-import long_run  # noqa: E402
+from kinteach_drake.experiments import long_run
 
 DURATION, CHUNK, WARMUP = 32.0, 4.0, 3
 LOG_PERIOD = 0.001
@@ -71,9 +67,9 @@ def test_energy_against_an_independent_sum_over_bodies(run):
     CalcPotentialEnergy used by the benchmark."""
     from pydrake.multibody.tree import BodyIndex
 
-    from kinteach_drake import scenarios
+    from kinteach_drake import teach
 
-    plant = scenarios.MakeTeachingDiagram(environment="pipe").plant
+    plant = teach.MakeTeachingDiagram(environment="pipe").plant
     context = plant.CreateDefaultContext()
     g = plant.gravity_field().gravity_vector()
     bodies = [plant.get_body(BodyIndex(i)) for i in range(1,

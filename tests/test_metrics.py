@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from kinteach_drake import metrics
+from kinteach_drake import execute, record
 
 DT = 0.001  # s
 
@@ -29,21 +29,21 @@ def _bouncing_contact(t):
 def test_touchdowns_merge_bounces_and_split_after_a_gap():
     t = _t(5.0)
     f = _bouncing_contact(t)
-    onsets = metrics.detect_touchdowns(t, f, min_gap=0.5)
+    onsets = execute.detect_touchdowns(t, f, min_gap=0.5)
     np.testing.assert_allclose(t[onsets], [1.0, 4.0], atol=1e-9)
-    every = metrics.detect_touchdowns(t, f, min_gap=0.0)
+    every = execute.detect_touchdowns(t, f, min_gap=0.0)
     np.testing.assert_allclose(t[every], [1.0, 1.06, 1.1, 4.0], atol=1e-9)
     # Vectors give the same as their magnitudes; forces at or below the
     # threshold are no contact.
     direction = np.array([0.6, 0.0, 0.8])
     np.testing.assert_array_equal(
-        metrics.detect_touchdowns(t, f[:, None] * direction), onsets)
+        execute.detect_touchdowns(t, f[:, None] * direction), onsets)
     np.testing.assert_allclose(
-        t[metrics.detect_touchdowns(t, f, threshold=11.0, min_gap=0.0)],
+        t[execute.detect_touchdowns(t, f, threshold=11.0, min_gap=0.0)],
         [1.0, 1.06, 4.0], atol=1e-9)
     np.testing.assert_allclose(
-        t[metrics.detect_touchdowns(t, f, threshold=15.0)], [1.0], atol=1e-9)
-    assert metrics.detect_touchdowns(t, np.zeros_like(t)).size == 0
+        t[execute.detect_touchdowns(t, f, threshold=15.0)], [1.0], atol=1e-9)
+    assert execute.detect_touchdowns(t, np.zeros_like(t)).size == 0
 
 
 def test_peak_force_of_a_known_pulse():
@@ -53,27 +53,29 @@ def test_peak_force_of_a_known_pulse():
                      50.0 * np.sin(math.pi * (t - 1.0) / 0.02), 0.0)
     press = np.where(t >= 1.1, 10.0, 0.0)
     force = np.stack([np.zeros_like(t), 0.3 * press, pulse + press], axis=1)
-    peaks = metrics.peak_forces(t, force, [1.0], window=(0.0, 0.5))
+    peaks = execute.peak_forces(t, force, [1.0], window=(0.0, 0.5))
     np.testing.assert_allclose(peaks, [50.0], rtol=1e-9)
     # After the impact only the press is left: |(0, 3, 10)| N.
-    later = metrics.peak_forces(t, force, [1.0], window=(0.2, 0.5))
+    later = execute.peak_forces(t, force, [1.0], window=(0.2, 0.5))
     np.testing.assert_allclose(later, [math.hypot(3.0, 10.0)], rtol=1e-12)
-    assert np.isnan(metrics.peak_forces(t, force, [5.0])[0])
+    assert np.isnan(execute.peak_forces(t, force, [5.0])[0])
 
 
-def test_lowpass_has_unit_dc_gain_and_minus_3_db_at_the_cutoff():
+def test_causal_low_pass_has_unit_dc_gain_and_minus_3_db_at_the_cutoff():
     t = _t(4.0)
     cutoff = 20.0
-    step = metrics.lowpass(t, np.where(t >= 0.5, 7.0, 0.0), cutoff)
+    step = record.low_pass(np.where(t >= 0.5, 7.0, 0.0), 1 / DT, cutoff,
+                           causal=True)
     assert step[t > 1.0].min() == pytest.approx(7.0, abs=1e-6)
-    sine = metrics.lowpass(t, np.sin(2 * math.pi * cutoff * t), cutoff)
+    sine = record.low_pass(np.sin(2 * math.pi * cutoff * t), 1 / DT, cutoff,
+                           causal=True)
     steady = sine[t > 2.0]
     assert steady.max() == pytest.approx(1 / math.sqrt(2), rel=1e-3)
     # A short impact is smoothed: the 20 ms half-sine loses much of its
     # peak, and the filter is causal (nothing before the pulse).
     pulse = np.where((t >= 1.0) & (t <= 1.02),
                      100.0 * np.sin(math.pi * (t - 1.0) / 0.02), 0.0)
-    filtered = metrics.lowpass(t, pulse, cutoff)
+    filtered = record.low_pass(pulse, 1 / DT, cutoff, causal=True)
     assert np.all(filtered[t < 1.0] == 0.0)
     assert 20.0 < filtered.max() < 90.0
 
@@ -86,9 +88,9 @@ def test_energy_of_a_constant_braking_force():
     v = np.tile([0.0, 0.0, -0.5], (t.size, 1))
     force = np.where((t <= 1.0)[:, None], [0.0, 0.0, 20.0],
                      [0.0, 0.0, -20.0])
-    assert metrics.extracted_energy(t, v, force) == pytest.approx(
+    assert execute.extracted_energy(t, v, force) == pytest.approx(
         10.0, abs=0.01)
-    assert metrics.extracted_energy(t, v, -np.abs(force)) == 0.0
+    assert execute.extracted_energy(t, v, -np.abs(force)) == 0.0
 
 
 @pytest.mark.parametrize("phi", [0.3, math.pi / 2, 2.5])
@@ -104,39 +106,40 @@ def test_energy_of_a_sinusoidal_pair(phi):
     force[:, 1] = B * np.sin(omega * t + phi)
     expected = periods * A * B / (2 * omega) * (math.sin(phi)
                                                 - phi * math.cos(phi))
-    assert metrics.extracted_energy(t, v, force) == pytest.approx(
+    assert execute.extracted_energy(t, v, force) == pytest.approx(
         expected, rel=1e-4)
 
 
 def test_touchdown_speeds_and_cycle_times():
     v = np.array([[0.0, 0.1, -0.4], [0.3, 0.0, -0.2], [0.0, 0.0, 0.0]])
     n = np.array([0.0, 0.6, 0.8])
-    np.testing.assert_allclose(metrics.touchdown_speeds(v, n, [0, 1]),
+    np.testing.assert_allclose(execute.touchdown_speeds(v, n, [0, 1]),
                                [abs(0.06 - 0.32), 0.16])
-    np.testing.assert_allclose(metrics.cycle_times([0.0, 10.0, 21.0], 30.0),
+    np.testing.assert_allclose(execute.cycle_times([0.0, 10.0, 21.0], 30.0),
                                [10.0, 11.0, 9.0])
 
 
 @pytest.mark.parametrize("call, name", [
-    (lambda: metrics.detect_touchdowns([0.0, 0.0, 1.0], [0, 1, 2]), "t"),
-    (lambda: metrics.detect_touchdowns([0.0, 1.0], [0, 1, 2]), "force"),
-    (lambda: metrics.detect_touchdowns([0.0, 1.0], [0, np.nan]), "force"),
-    (lambda: metrics.detect_touchdowns([0.0, 1.0], [0, 1], threshold=-1),
+    (lambda: execute.detect_touchdowns([0.0, 0.0, 1.0], [0, 1, 2]), "t"),
+    (lambda: execute.detect_touchdowns([0.0, 1.0], [0, 1, 2]), "force"),
+    (lambda: execute.detect_touchdowns([0.0, 1.0], [0, np.nan]), "force"),
+    (lambda: execute.detect_touchdowns([0.0, 1.0], [0, 1], threshold=-1),
      "threshold"),
-    (lambda: metrics.detect_touchdowns([0.0, 1.0], [0, 1], min_gap=-1),
+    (lambda: execute.detect_touchdowns([0.0, 1.0], [0, 1], min_gap=-1),
      "min_gap"),
-    (lambda: metrics.peak_forces([0.0, 1.0], [0, 1], [0.0],
+    (lambda: execute.peak_forces([0.0, 1.0], [0, 1], [0.0],
                                  window=(0.5, 0.1)), "window"),
-    (lambda: metrics.lowpass(_t(1.0), np.zeros(1000), 600.0), "cutoff_hz"),
-    (lambda: metrics.lowpass([0.0, 0.1, 0.3], np.zeros(3), 1.0), "t"),
-    (lambda: metrics.extracted_energy([0.0, 1.0], np.zeros((2, 2)),
+    (lambda: record.low_pass(np.zeros(1000), 1 / DT, 600.0, causal=True),
+     "cutoff_hz"),
+    (lambda: record.low_pass(np.zeros(3), -1.0, 1.0, causal=True), "rate_hz"),
+    (lambda: execute.extracted_energy([0.0, 1.0], np.zeros((2, 2)),
                                       np.zeros((2, 3))), "v"),
-    (lambda: metrics.touchdown_speeds(np.zeros((2, 3)), [0, 0, 2], [0]),
+    (lambda: execute.touchdown_speeds(np.zeros((2, 3)), [0, 0, 2], [0]),
      "normal"),
-    (lambda: metrics.touchdown_speeds(np.zeros((2, 3)), [0, 0, 1], [2]),
+    (lambda: execute.touchdown_speeds(np.zeros((2, 3)), [0, 0, 1], [2]),
      "indices"),
-    (lambda: metrics.cycle_times([1.0, 0.5], 2.0), "starts"),
-    (lambda: metrics.cycle_times([0.0, 1.0], 1.0), "end"),
+    (lambda: execute.cycle_times([1.0, 0.5], 2.0), "starts"),
+    (lambda: execute.cycle_times([0.0, 1.0], 1.0), "end"),
 ])
 def test_bad_input_names_the_argument(call, name):
     with pytest.raises(ValueError, match=f"^{name}:"):

@@ -10,14 +10,14 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia
 
-from kinteach_drake import models
+from kinteach_drake import robot
 
-PARAMS = json.loads((models.MODELS_DIR / "fr3_parameters.json").read_text())
+PARAMS = json.loads((robot.MODELS_DIR / "fr3_parameters.json").read_text())
 
 
 @pytest.fixture(scope="module")
 def arm():
-    plant = models.MakeFr3Plant(with_tool=False)
+    plant = robot.MakeFr3Plant(with_tool=False)
     return plant, plant.CreateDefaultContext()
 
 
@@ -40,19 +40,19 @@ def dh_flange_pose(q):
 def test_flange_at_zero_configuration(arm):
     plant, context = arm
     plant.SetPositions(context, np.zeros(7))
-    p = models.GetFlangeFrame(plant).CalcPoseInWorld(context).translation()
+    p = robot.GetFlangeFrame(plant).CalcPoseInWorld(context).translation()
     np.testing.assert_allclose(p, [0.088, 0.0, 0.926], atol=1e-9)
 
 
 @pytest.mark.parametrize("q", [
-    models.FR3_READY_Q,
+    robot.FR3_READY_Q,
     np.array([0.3, 0.5, -0.7, -1.9, 1.1, 2.2, -0.4]),
     np.array([-1.2, -0.8, 2.0, -0.5, -2.1, 1.0, 2.5]),
 ])
 def test_flange_pose_equals_dh_product(arm, q):
     plant, context = arm
     plant.SetPositions(context, q)
-    X_WF = models.GetFlangeFrame(plant).CalcPoseInWorld(context)
+    X_WF = robot.GetFlangeFrame(plant).CalcPoseInWorld(context)
     X_dh = dh_flange_pose(q)
     np.testing.assert_allclose(X_WF.translation(), X_dh[:3, 3], atol=1e-9)
     np.testing.assert_allclose(X_WF.rotation().matrix(), X_dh[:3, :3],
@@ -60,11 +60,11 @@ def test_flange_pose_equals_dh_product(arm, q):
 
 
 def test_tcp_is_on_the_tool_axis_beyond_the_flange():
-    plant = models.MakeFr3Plant(with_tool=True)
+    plant = robot.MakeFr3Plant(with_tool=True)
     context = plant.CreateDefaultContext()
-    plant.SetPositions(context, models.FR3_READY_Q)
-    X_WF = models.GetFlangeFrame(plant).CalcPoseInWorld(context)
-    p_WT = models.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
+    plant.SetPositions(context, robot.FR3_READY_Q)
+    X_WF = robot.GetFlangeFrame(plant).CalcPoseInWorld(context)
+    p_WT = robot.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
     expected = X_WF.translation() + X_WF.rotation().matrix()[:, 2] * PARAMS[
         "franka_hand"]["tcp_in_link8_z"]
     np.testing.assert_allclose(p_WT, expected, atol=1e-12)
@@ -108,7 +108,7 @@ def test_inertias_equal_the_data_file_and_are_physical(arm):
 
 def test_gravity_torque_is_the_gradient_of_potential_energy(arm):
     plant, context = arm
-    q0 = models.FR3_READY_Q
+    q0 = robot.FR3_READY_Q
     h = 1e-6
     gradient = np.zeros(7)
     for i in range(7):
@@ -128,7 +128,7 @@ def test_gravity_torque_is_the_gradient_of_potential_energy(arm):
 
 def test_limits_read_from_the_plant_equal_the_data_file(arm):
     plant, _ = arm
-    limits = models.Fr3Limits.from_plant(plant)
+    limits = robot.Fr3Limits.from_plant(plant)
     joints = [j for j in PARAMS["joints"] if j["type"] == "revolute"]
     np.testing.assert_array_equal(limits.position_lower,
                                   [j["lower"] for j in joints])
@@ -145,7 +145,7 @@ def test_limits_read_from_the_plant_equal_the_data_file(arm):
 
 
 def test_models_use_no_url_outside_our_package():
-    for path in models.MODELS_DIR.iterdir():
+    for path in robot.MODELS_DIR.iterdir():
         if path.suffix not in (".urdf", ".sdf", ".xml"):
             continue
         text = path.read_text()
@@ -157,9 +157,9 @@ def test_models_use_no_url_outside_our_package():
 
 def test_the_arm_loads_with_no_network_and_no_foreign_package():
     plant = MultibodyPlant(0.0)
-    parser = models.ConfigureParser(Parser(plant))
+    parser = robot.ConfigureParser(Parser(plant))
     assert set(parser.package_map().GetPackageNames()) >= {"kinteach_drake"}
-    models.AddFr3(plant)
+    robot.AddFr3(plant)
     plant.Finalize()
     assert plant.num_positions() == 7 and plant.num_actuators() == 7
 
@@ -167,51 +167,51 @@ def test_the_arm_loads_with_no_network_and_no_foreign_package():
 def test_urdf_is_in_sync_with_its_generator(tmp_path, monkeypatch):
     import importlib.util
     spec = importlib.util.spec_from_file_location(
-        "make_fr3_urdf", models.MODELS_DIR.parent / "tools" / "make_fr3_urdf.py")
+        "make_fr3_urdf", robot.MODELS_DIR.parent / "tools" / "make_fr3_urdf.py")
     generator = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(generator)
     monkeypatch.setattr(generator, "OUT", tmp_path / "fr3.urdf")
     generator.main()
     assert (tmp_path / "fr3.urdf").read_text() == (
-        models.MODELS_DIR / "fr3.urdf").read_text()
+        robot.MODELS_DIR / "fr3.urdf").read_text()
 
 
 def test_add_fr3_rejects_unknown_option():
     with pytest.raises(ValueError, match="unknown option 'gripper'"):
-        models.AddFr3(MultibodyPlant(0.0), gripper=True)
+        robot.AddFr3(MultibodyPlant(0.0), gripper=True)
 
 
 def test_add_fr3_rejects_finalized_plant():
     plant = MultibodyPlant(0.0)
     plant.Finalize()
     with pytest.raises(ValueError, match="plant is already finalized"):
-        models.AddFr3(plant)
+        robot.AddFr3(plant)
 
 
 def test_add_fr3_rejects_second_arm_and_bad_base_pose():
     plant = MultibodyPlant(0.0)
-    models.AddFr3(plant)
+    robot.AddFr3(plant)
     with pytest.raises(ValueError, match="already holds"):
-        models.AddFr3(plant)
+        robot.AddFr3(plant)
     with pytest.raises(ValueError, match="base_pose"):
-        models.AddFr3(MultibodyPlant(0.0), base_pose=np.eye(4))
+        robot.AddFr3(MultibodyPlant(0.0), base_pose=np.eye(4))
 
 
 def test_base_pose_moves_the_arm():
     plant = MultibodyPlant(0.0)
-    models.AddFr3(plant, base_pose=RigidTransform([0.5, 0.0, 0.2]))
+    robot.AddFr3(plant, base_pose=RigidTransform([0.5, 0.0, 0.2]))
     plant.Finalize()
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, np.zeros(7))
-    p = models.GetFlangeFrame(plant).CalcPoseInWorld(context).translation()
+    p = robot.GetFlangeFrame(plant).CalcPoseInWorld(context).translation()
     np.testing.assert_allclose(p, [0.588, 0.0, 1.126], atol=1e-9)
 
 
 def test_limits_need_a_finalized_plant():
     plant = MultibodyPlant(0.0)
-    models.AddFr3(plant)
+    robot.AddFr3(plant)
     with pytest.raises(ValueError, match="finalized"):
-        models.Fr3Limits.from_plant(plant)
+        robot.Fr3Limits.from_plant(plant)
 
 
 @pytest.mark.parametrize("frame_name", ["tcp", "fr3_link8", "fr3_link4"])
@@ -221,10 +221,10 @@ def test_weld_merged_plant_has_the_same_dynamics(frame_name):
     acceleration at random states, and the body count it saves."""
     from pydrake.multibody.tree import JacobianWrtVariable
 
-    plant = models.MakeFr3Plant()
-    frame = (models.GetTcpFrame(plant) if frame_name == "tcp"
+    plant = robot.MakeFr3Plant()
+    frame = (robot.GetTcpFrame(plant) if frame_name == "tcp"
              else plant.GetFrameByName(frame_name))
-    merged, merged_frame = models.MakeWeldMergedPlant(plant, frame)
+    merged, merged_frame = robot.MakeWeldMergedPlant(plant, frame)
     assert merged.num_bodies() == plant.num_bodies() - 3  # link0, 8, tool
     assert merged.num_velocities() == 7
     c1, c2 = plant.CreateDefaultContext(), merged.CreateDefaultContext()
@@ -232,7 +232,7 @@ def test_weld_merged_plant_has_the_same_dynamics(frame_name):
     kv = JacobianWrtVariable.kV
     rng = np.random.default_rng(1)
     for _ in range(10):
-        q = models.FR3_READY_Q + 0.6 * rng.standard_normal(7)
+        q = robot.FR3_READY_Q + 0.6 * rng.standard_normal(7)
         v = rng.standard_normal(7)
         for p, c in ((plant, c1), (merged, c2)):
             p.SetPositions(c, q)
@@ -266,13 +266,13 @@ def test_weld_merged_plant_refuses_an_unfinalized_plant():
 
     plant = MultibodyPlant(0.0)
     with pytest.raises(ValueError, match="plant: must be a finalized"):
-        models.MakeWeldMergedPlant(plant, plant.world_frame())
+        robot.MakeWeldMergedPlant(plant, plant.world_frame())
 
 
 def test_weld_merged_plant_refuses_a_frame_of_another_plant():
-    plant = models.MakeFr3Plant()
+    plant = robot.MakeFr3Plant()
     with pytest.raises(ValueError, match="frame: must be a frame of plant"):
-        models.MakeWeldMergedPlant(plant, "tcp")
+        robot.MakeWeldMergedPlant(plant, "tcp")
     with pytest.raises(ValueError, match="frame: must be a frame of plant"):
-        models.MakeWeldMergedPlant(models.MakeFr3Plant(with_tool=False),
-                                   models.GetTcpFrame(plant))
+        robot.MakeWeldMergedPlant(robot.MakeFr3Plant(with_tool=False),
+                                   robot.GetTcpFrame(plant))

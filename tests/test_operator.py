@@ -8,11 +8,9 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from kinteach_drake import kinematics, metrics, scenarios
-from kinteach_drake.controllers import ImpactAwareParams
-from kinteach_drake.operator import (Participant, Phase, SimulatedOperator,
-                                     StudyParticipants)
-from kinteach_drake.surfaces import Hyperplane
+from kinteach_drake import execute, robot, teach
+from kinteach_drake.teach import (Hyperplane, ImpactAwareParams, Participant,
+                                  Phase, SimulatedOperator, study_participants)
 
 START = (0.45, 0.0, 0.40)  # m
 POINT = (0.45, 0.15, 0.33)  # m, a free-space "surface point"
@@ -22,7 +20,7 @@ HOLD = 2.0  # s
 
 @pytest.fixture(scope="module")
 def plant():
-    return scenarios.MakeTeachingDiagram().plant
+    return teach.MakeTeachingDiagram().plant
 
 
 # -- validation ---------------------------------------------------------------
@@ -55,7 +53,7 @@ def test_bad_participant(field, value):
 @pytest.mark.parametrize("n", [0, -3, 2.5, "4"])
 def test_bad_study_size(n):
     with pytest.raises(ValueError, match="^n:"):
-        StudyParticipants(n)
+        study_participants(n)
 
 
 def test_bad_operator_arguments(plant):
@@ -77,9 +75,9 @@ def test_bad_operator_arguments(plant):
 
 
 def test_study_participants_are_reproducible_and_in_range():
-    a, b = StudyParticipants(6, seed=3), StudyParticipants(6, seed=3)
+    a, b = study_participants(6, seed=3), study_participants(6, seed=3)
     assert a == b
-    assert StudyParticipants(6, seed=4) != a
+    assert study_participants(6, seed=4) != a
     assert len({p.seed for p in a}) == 6  # distinct tremor per person
     for p in a:
         assert 0.4 <= p.approach_speed <= 1.0
@@ -103,14 +101,14 @@ def _free_space_run(params, person, hold=HOLD):
               Phase("press", duration=HOLD),
               Phase("lift", height=LIFT, speed=0.2),
               Phase("return", speed=0.25)]
-    teaching = scenarios.MakeTeachingDiagram(
+    teaching = teach.MakeTeachingDiagram(
         params=params,
         operator=lambda plant: SimulatedOperator(plant, script, person,
                                                  start=START))
     simulator = Simulator(teaching.diagram)
     context = simulator.get_mutable_context()
     teaching.SetInitialState(context,
-                             kinematics.solve_tcp_pose(teaching.plant, START))
+                             robot.solve_tcp_pose(teaching.plant, START))
     simulator.Initialize()
     phase = teaching.operator.GetOutputPort("phase")
     tcp = teaching.controller.GetOutputPort("tcp_state")
@@ -162,15 +160,15 @@ def touchdown():
     with the phase polled every millisecond."""
     person = Participant(approach_speed=0.6, reaction_delay=0.2,
                          force_limit=40.0, seed=2)
-    touch = np.array([0.5, -0.1, scenarios.PIPE_AXIS_POINT[2]
-                      + scenarios.PIPE_RADIUS + scenarios.TOOL_TIP_RADIUS])
+    touch = np.array([0.5, -0.1, robot.PIPE_AXIS_POINT[2]
+                      + robot.PIPE_RADIUS + robot.TOOL_TIP_RADIUS])
     start = touch + [0.0, 0.0, 0.12]
     script = [Phase("approach", to=tuple(touch), speed=0.6),
               Phase("press", force=8.0, duration=0.5)]
     threshold = 2.0
-    teaching = scenarios.MakeTeachingDiagram(
+    teaching = teach.MakeTeachingDiagram(
         params=ImpactAwareParams(method="free",
-                                 surfaces=(scenarios.PipeSurface(),),
+                                 surfaces=(teach.pipe_surface(),),
                                  torque_rate_limit=1000.0),
         environment="pipe",
         operator=lambda plant: SimulatedOperator(
@@ -179,7 +177,7 @@ def touchdown():
     simulator = Simulator(teaching.diagram)
     context = simulator.get_mutable_context()
     teaching.SetInitialState(context,
-                             kinematics.solve_tcp_pose(teaching.plant, start))
+                             robot.solve_tcp_pose(teaching.plant, start))
     simulator.Initialize()
     phase = teaching.operator.GetOutputPort("phase")
     op_context = teaching.operator.GetMyContextFromRoot(context)
@@ -195,20 +193,20 @@ def touchdown():
 def test_touchdown_detected_at_the_first_contact_sample(touchdown):
     t, wrench = touchdown["logs"]["wrench"]
     _, tcp = touchdown["logs"]["tcp_state"]
-    (i,) = metrics.detect_touchdowns(t, wrench[:, :3], min_gap=0.5)
+    (i,) = execute.detect_touchdowns(t, wrench[:, :3], min_gap=0.5)
     # The contact force logged at sample i acted during the plant step from
     # sample i − 1, the first state in which the tip (a 1 cm sphere)
     # penetrates the pipe: its centre, the TCP, is then nearer than
     # radius + tip radius to the pipe's axis (along world y), and was not
     # at the sample before.
-    axis = scenarios.PIPE_AXIS_POINT
-    reach = scenarios.PIPE_RADIUS + scenarios.TOOL_TIP_RADIUS
+    axis = robot.PIPE_AXIS_POINT
+    reach = robot.PIPE_RADIUS + robot.TOOL_TIP_RADIUS
     distance = np.hypot(tcp[:, 0] - axis[0], tcp[:, 2] - axis[2])
     assert distance[i - 2] >= reach > distance[i - 1]
     # The approach speed before the contact acts: the TCP's descent over the
     # step to sample i − 1 (the plant integrates positions with the new
     # velocities).
-    speed = metrics.touchdown_speeds(tcp[:, 3:6], [0, 0, 1], [i - 1])[0]
+    speed = execute.touchdown_speeds(tcp[:, 3:6], [0, 0, 1], [i - 1])[0]
     z = tcp[:, 2]
     assert speed == pytest.approx((z[i - 2] - z[i - 1]) / 0.001, rel=0.01)
     assert speed > 0.2  # gravity compensation: the hand's fast approach
@@ -233,13 +231,13 @@ def test_a_script_may_start_with_a_press_or_lift():
     person = Participant(tremor=0.0, damping=60.0, seed=1)
     script = [Phase("press", duration=0.3), Phase("lift", height=0.05,
                                                   speed=0.2)]
-    teaching = scenarios.MakeTeachingDiagram(
+    teaching = teach.MakeTeachingDiagram(
         params=ImpactAwareParams(method="free"),
         operator=lambda plant: SimulatedOperator(plant, script, person))
     simulator = Simulator(teaching.diagram)
     context = simulator.get_mutable_context()
     teaching.SetInitialState(context,
-                             kinematics.solve_tcp_pose(teaching.plant, START))
+                             robot.solve_tcp_pose(teaching.plant, START))
     simulator.Initialize()
     simulator.AdvanceTo(0.3)
     tcp = teaching.controller.GetOutputPort("tcp_state")

@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from kinteach_drake import cli, models
-from kinteach_drake.contacts import add_contact
-from kinteach_drake.recording import Demonstration
-from kinteach_drake.trajectory import load_trajectory_csv
+from kinteach_drake import cli, robot
+from kinteach_drake.plan import load_trajectory_csv
+from kinteach_drake.record import Demonstration, add_contact
+
 
 @pytest.fixture
 def kinteach(run_kinteach_in_process):
@@ -23,7 +23,7 @@ def synthetic_demo():
     t = np.arange(0.0, 3.0, 1e-3)
     ramp = (1 - np.cos(np.pi * t / t[-1])) / 2
     wiggle = np.sin(2 * np.pi * t / t[-1])
-    q = models.FR3_READY_Q + ramp[:, None] * np.array(
+    q = robot.FR3_READY_Q + ramp[:, None] * np.array(
         [0.5, -0.3, 0.4, 0.4, -0.5, 0.3, 0.6]) + 0.1 * wiggle[:, None] * \
         np.array([0.3, 0.5, -0.4, 0.2, 0.6, -0.3, 0.2])
     wrench = np.zeros((t.size, 6))
@@ -65,7 +65,7 @@ def test_writes_reference_summary_and_plot(kinteach, recording, tmp_path):
     assert summary["max_joint_velocity_ratio"] <= 1.01
     assert summary["max_torque_ratio"] <= 1.01
     assert summary["status"] == "optimal" and summary["solver"] == "clarabel"
-    assert np.max(np.abs(traj.dq) / models.GetFr3Limits().velocity) <= 1.01
+    assert np.max(np.abs(traj.dq) / robot.GetFr3Limits().velocity) <= 1.01
     assert (out / "topp.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "speed-up" in stdout
 

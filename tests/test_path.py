@@ -1,13 +1,12 @@
-"""Path extraction from a demonstration (paper §V-B)."""
+"""JointPath extraction from a demonstration (paper §V-B)."""
 
 import numpy as np
 import pytest
 from scipy import signal
 
-from kinteach_drake import models
-from kinteach_drake.contacts import add_contact, detect_contacts
-from kinteach_drake.path import Path, extract_path
-from kinteach_drake.recording import Demonstration
+from kinteach_drake import robot
+from kinteach_drake.plan import JointPath, extract_path
+from kinteach_drake.record import Demonstration, add_contact, detect_contacts
 
 RATE_HZ = 1000.0
 MOTION = (1.0, 5.0)  # s: stationary before and after
@@ -21,7 +20,7 @@ def demo_with_stationary_ends(contacts=((2.0, "touchdown"),
     phase = np.clip((t - MOTION[0]) / (MOTION[1] - MOTION[0]), 0, 1)
     smooth = phase ** 3 * (10 - 15 * phase + 6 * phase ** 2)  # 0 → 1, C²
     direction = np.array([0.4, -0.3, 0.5, 0.6, -0.4, 0.5, 0.8])
-    q = models.FR3_READY_Q + np.outer(smooth, direction) + \
+    q = robot.FR3_READY_Q + np.outer(smooth, direction) + \
         0.05 * np.sin(2 * np.pi * smooth)[:, None] * np.roll(direction, 2)
     q += np.random.default_rng(0).normal(0, 1e-6, q.shape)
     demo = Demonstration.from_arrays(t, q)
@@ -42,7 +41,7 @@ def test_spline_passes_through_the_kept_samples(demo, cutoff):
         *signal.butter(2, cutoff / (0.5 * RATE_HZ)), demo.q, axis=0)
     np.testing.assert_allclose(path.q, q[path.sample_index], atol=1e-12)
     np.testing.assert_allclose(path.position(path.s), path.q, atol=1e-12)
-    assert isinstance(path, Path)
+    assert isinstance(path, JointPath)
 
 
 def test_contacts_are_kept(demo):
@@ -103,7 +102,7 @@ def test_derivatives_match_finite_differences_of_the_spline(demo):
 def test_slow_motion_survives_stationary_removal():
     """Each step (1e-5 rad) is below eps, the whole motion is not."""
     t = np.arange(0, 4, 1e-3)
-    q = models.FR3_READY_Q + np.outer(t, np.full(7, 1e-2 / 7 ** 0.5))
+    q = robot.FR3_READY_Q + np.outer(t, np.full(7, 1e-2 / 7 ** 0.5))
     eps = 1e-4
     path = extract_path(Demonstration.from_arrays(t, q), eps=eps,
                         filter_cutoff_hz=None, n_points=1000)
@@ -140,25 +139,25 @@ def test_simulated_touchdown_knot_is_on_the_table():
     state_log, _, wrench_log, table_top = simulate_touchdown()
     demo = Demonstration.from_vector_logs(state_log, wrench_log=wrench_log)
     demo = demo.with_contacts(detect_contacts(demo))
-    plant = models.MakeFr3Plant()
+    plant = robot.MakeFr3Plant()
     context = plant.CreateDefaultContext()
     for cutoff in (None, 10.0):
         path = extract_path(demo, filter_cutoff_hz=cutoff)
         touchdown = path.contacts[0]
         plant.SetPositions(context, path.q[touchdown.index])
-        z = models.GetTcpFrame(plant).CalcPoseInWorld(context) \
+        z = robot.GetTcpFrame(plant).CalcPoseInWorld(context) \
             .translation()[2]
         assert abs(z - (table_top + 0.01)) < 1e-3  # tip sphere radius 1 cm
 
 
 def test_errors(demo):
     t = np.arange(0, 1, 1e-3)
-    still = Demonstration.from_arrays(t, np.tile(models.FR3_READY_Q,
+    still = Demonstration.from_arrays(t, np.tile(robot.FR3_READY_Q,
                                                  (t.size, 1)))
     with pytest.raises(ValueError, match="barely moved"):
         extract_path(still)
     tiny = Demonstration.from_arrays(
-        t, models.FR3_READY_Q + np.outer(t, np.full(7, 1e-3)))
+        t, robot.FR3_READY_Q + np.outer(t, np.full(7, 1e-3)))
     with pytest.raises(ValueError, match="only 3 samples remain"):
         extract_path(tiny, eps=1e-3, filter_cutoff_hz=None, min_length=0)
     with pytest.raises(ValueError, match="n_points"):

@@ -10,9 +10,9 @@ import warnings
 import numpy as np
 import pytest
 
-from kinteach_drake import models
-from kinteach_drake.contacts import ContactTransition, add_contact
-from kinteach_drake.recording import Demonstration, load_demonstration
+from kinteach_drake import robot
+from kinteach_drake.record import (ContactTransition, Demonstration,
+                                   add_contact, load_demonstration)
 
 N = 50
 RATE_HZ = 1000.0
@@ -22,7 +22,7 @@ def make_demo(n=N, *, channels=("dq", "tau", "wrench"), seed=0,
               contacts=True):
     rng = np.random.default_rng(seed)
     t = 0.25 + np.arange(n) / RATE_HZ + rng.uniform(0, 1e-5, n)
-    q = models.FR3_READY_Q + rng.uniform(-0.3, 0.3, (n, 7))
+    q = robot.FR3_READY_Q + rng.uniform(-0.3, 0.3, (n, 7))
     kwargs = {name: rng.normal(0, 3, (n, size)) for name, size in
               (("dq", 7), ("tau", 7), ("wrench", 6)) if name in channels}
     demo = Demonstration.from_arrays(
@@ -61,7 +61,7 @@ def test_from_arrays_and_derived_quantities():
 
 def test_from_arrays_copies_its_inputs():
     t = np.arange(5) * 1e-3
-    q = np.tile(models.FR3_READY_Q, (5, 1))
+    q = np.tile(robot.FR3_READY_Q, (5, 1))
     demo = Demonstration.from_arrays(t, q)
     q[0, 0] = 1.0
     assert demo.q[0, 0] == 0.0
@@ -69,7 +69,7 @@ def test_from_arrays_copies_its_inputs():
 
 def _arrays(n=10):
     t = np.arange(n) * 1e-3
-    return t, np.tile(models.FR3_READY_Q, (n, 1))
+    return t, np.tile(robot.FR3_READY_Q, (n, 1))
 
 
 def _with(array, index, value):
@@ -110,7 +110,7 @@ def test_from_arrays_validation(case):
 
 
 def test_joint_limit_tolerance():
-    limits = models.GetFr3Limits()
+    limits = robot.GetFr3Limits()
     t, q = _arrays()
     q[:, 3] = limits.position_upper[3] + 0.005  # within 0.01 rad
     Demonstration.from_arrays(t, q)
@@ -303,7 +303,7 @@ HEADER = ["t"] + [f"q{i}" for i in range(1, 8)]
 
 
 def _rows(n=8):
-    return [[f"{k * 1e-3:.3f}"] + [repr(float(x)) for x in models.FR3_READY_Q]
+    return [[f"{k * 1e-3:.3f}"] + [repr(float(x)) for x in robot.FR3_READY_Q]
             for k in range(n)]
 
 

@@ -12,8 +12,8 @@ from matplotlib.image import imread
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
-from kinteach_drake import kinematics, replay, scenarios
-from kinteach_drake.controllers import ImpactAwareParams
+from kinteach_drake import robot, teach
+from kinteach_drake.teach import ImpactAwareParams
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
@@ -40,25 +40,25 @@ def render(html: pathlib.Path, png: pathlib.Path, profile: pathlib.Path):
 def replay_page(tmp_path_factory):
     out = tmp_path_factory.mktemp("replay")
     meshcat = Meshcat()
-    replay.SetDefaultCamera(meshcat)
-    params = ImpactAwareParams(surfaces=(scenarios.PipeSurface(),),
+    teach.SetDefaultCamera(meshcat)
+    params = ImpactAwareParams(surfaces=(teach.pipe_surface(),),
                                p_ths=0.15)
-    teaching = scenarios.MakeTeachingDiagram(
+    teaching = teach.MakeTeachingDiagram(
         params=params, environment="pipe", meshcat=meshcat,
         hand_force=lambda t: np.array([0.0, 0.0, -15.0]))
     simulator = Simulator(teaching.diagram)
     context = simulator.get_mutable_context()
-    teaching.SetInitialState(context, kinematics.solve_tcp_pose(
+    teaching.SetInitialState(context, robot.solve_tcp_pose(
         teaching.plant, [0.5, -0.1, 0.40]))
     teaching.visualizer.StartRecording()
     simulator.AdvanceTo(1.0)
     teaching.visualizer.PublishRecording()
-    return replay.WriteReplayHtml(meshcat, out / "replay.html"), out
+    return teach.WriteReplayHtml(meshcat, out / "replay.html"), out
 
 
 def test_replay_renders_in_headless_chromium(replay_page):
     html, out = replay_page
-    assert html.stat().st_size < replay.MAX_REPLAY_BYTES
+    assert html.stat().st_size < teach.MAX_REPLAY_BYTES
     code, console = render(html, out / "shot.png", out / "profile")
     assert code == 0
     errors = [line for line in console
@@ -78,5 +78,5 @@ def test_replay_renders_in_headless_chromium(replay_page):
 def test_too_large_a_replay_is_refused(tmp_path):
     meshcat = Meshcat()
     with pytest.raises(ValueError, match="replay: the page would be"):
-        replay.WriteReplayHtml(meshcat, tmp_path / "x.html", max_bytes=10)
+        teach.WriteReplayHtml(meshcat, tmp_path / "x.html", max_bytes=10)
     assert not (tmp_path / "x.html").exists()

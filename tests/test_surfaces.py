@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from kinteach_drake.surfaces import Hyperplane, TangentPlaneAboveCylinder
-from kinteach_drake import scenarios
+from kinteach_drake import robot, teach
+from kinteach_drake.teach import Hyperplane, tangent_plane_above_cylinder
 
 
 def test_hyperplane_distance_rate_and_normal():
@@ -35,14 +35,14 @@ def test_bad_point_is_refused():
 
 
 def test_tangent_plane_above_the_pipe_is_zero_at_touch_down():
-    plane = scenarios.PipeSurface()
-    top = scenarios.PIPE_AXIS_POINT + [0.0, 0.0, scenarios.PIPE_RADIUS]
-    tip_centre_at_contact = top + [0.0, 0.0, scenarios.TOOL_TIP_RADIUS]
+    plane = teach.pipe_surface()
+    top = robot.PIPE_AXIS_POINT + [0.0, 0.0, robot.PIPE_RADIUS]
+    tip_centre_at_contact = top + [0.0, 0.0, robot.TOOL_TIP_RADIUS]
     zeta, _, n = plane.evaluate(tip_centre_at_contact, np.zeros(3))
     assert zeta == pytest.approx(0.0, abs=1e-15)
     np.testing.assert_array_equal(n, [0.0, 0.0, 1.0])
     with pytest.raises(ValueError, match="radius"):
-        TangentPlaneAboveCylinder([0, 0, 0], -1.0)
+        tangent_plane_above_cylinder([0, 0, 0], -1.0)
 
 
 def test_moved_plane_keeps_its_normal():

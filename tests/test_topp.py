@@ -9,12 +9,12 @@ import pytest
 from pydrake.multibody.tree import MultibodyForces
 from scipy.integrate import quad
 
-from kinteach_drake import models, topp, topp_check, topp_program
-from kinteach_drake.path import Path, PathContact
-from kinteach_drake.topp import Refinement, TOPPError, TOPPLimits, solve_topp
-from kinteach_drake.trajectory import resample
+from kinteach_drake import plan, robot
+from kinteach_drake.plan import _check, _program
+from kinteach_drake.plan import (JointPath, PathContact, Refinement, TOPPError,
+                                 TOPPLimits, resample, solve_topp)
 
-LIMITS = models.GetFr3Limits()
+LIMITS = robot.GetFr3Limits()
 UP = np.array([0.0, 0.0, 1.0])
 COMBINATIONS = [("lp", "clarabel"), ("time", "clarabel"), ("lp", "osqp")]
 
@@ -25,7 +25,7 @@ def random_knots(seed=1, n=60):
     never nearly stops: in arc length, a near-stop becomes a sharp corner
     whose dynamics a few hundred grid points cannot resolve.)"""
     rng = np.random.default_rng(seed)
-    ready = models.FR3_READY_Q
+    ready = robot.FR3_READY_Q
     margin = np.minimum(ready - LIMITS.position_lower,
                         LIMITS.position_upper - ready)
     u = np.linspace(0.0, 1.0, n)[:, None]
@@ -44,14 +44,14 @@ def random_knots(seed=1, n=60):
 
 @pytest.fixture(scope="module")
 def path():
-    return Path.from_knots(random_knots(), contacts=[
+    return JointPath.from_knots(random_knots(), contacts=[
         PathContact(index=20, s=0.0, kind="touchdown", normal=UP),
         PathContact(index=40, s=0.0, kind="liftoff", normal=-UP)])
 
 
 @pytest.fixture(scope="module")
 def plant():
-    plant = models.MakeFr3Plant(with_tool=True)
+    plant = robot.MakeFr3Plant(with_tool=True)
     return plant, plant.CreateDefaultContext()
 
 
@@ -69,7 +69,7 @@ def rigid_body_torque(plant, context, q, dq, ddq):
 
 
 def tcp_positions(plant, context, q):
-    frame = models.GetTcpFrame(plant)
+    frame = robot.GetTcpFrame(plant)
     out = np.empty((q.shape[0], 3))
     for i, q_i in enumerate(q):
         plant.SetPositions(context, q_i)
@@ -173,8 +173,8 @@ def test_constant_speed_on_a_straight_line():
     """q′ constant, the end speeds at the limit: b is constant and the time
     is max_i |Δq_i| / q̇_max,i, the closed form of t = s/√b."""
     delta = np.array([0.4, -0.3, 0.2, 0.5, -0.6, 0.3, 0.8])
-    q = models.FR3_READY_Q + np.linspace(0, 1, 11)[:, None] * delta
-    path = Path.from_knots(q)
+    q = robot.FR3_READY_Q + np.linspace(0, 1, 11)[:, None] * delta
+    path = JointPath.from_knots(q)
     speed = np.min(LIMITS.velocity / np.abs(delta))
     limits = TOPPLimits(torque=None, sd_start=speed, sd_end=speed)
     result = solve_topp(path, limits=limits, grid=50)
@@ -215,7 +215,7 @@ def test_torque_coefficients_match_inverse_dynamics(path, plant):
     p, context = plant
     s = np.linspace(0, 1, 9)
     q, dq, ddq = path.position(s), path.velocity(s), path.acceleration(s)
-    m, c, g = topp.path_torque_coefficients(p, q, dq, ddq)
+    m, c, g = plan.path_torque_coefficients(p, q, dq, ddq)
     rng = np.random.default_rng(1)
     for k in range(s.size):
         b, a = rng.uniform(0.1, 2.0), rng.uniform(-3.0, 3.0)
@@ -231,7 +231,7 @@ def test_contact_coefficient_matches_finite_difference(path, plant):
     h = 1e-6
     q = path.position(s)
     n = np.array([0.6, 0.0, 0.8])
-    coeff = topp.contact_speed_coefficients(p, q, path.velocity(s),
+    coeff = plan.contact_speed_coefficients(p, q, path.velocity(s),
                                             [n, None, n])
     dp = (tcp_positions(p, context, path.position(s + h))
           - tcp_positions(p, context, path.position(s - h))) / (2 * h)
@@ -239,18 +239,12 @@ def test_contact_coefficient_matches_finite_difference(path, plant):
     assert coeff[1] == pytest.approx(np.linalg.norm(dp[1]), abs=1e-7)
 
 
-def test_presolve_and_pins_leave_the_answer_unchanged(path, monkeypatch):
+def test_presolve_and_pins_leave_the_answer_unchanged(path):
     limits = TOPPLimits(contact_speed=0.03, contact_neighbors=2)
     fast = solve_topp(path, limits=limits, grid=300)
     assert fast.pinned > 0 and fast.rows_kept < 0.2 * fast.rows_total
-
-    def keep_everything(rows_list, lo, hi, intervals=None):
-        return [(np.isfinite(r.upper), np.isfinite(r.lower))
-                for r in rows_list]
-    monkeypatch.setattr(topp_program, "_presolve", keep_everything)
-    monkeypatch.setattr(topp_program, "_pin_candidates",
-                        lambda problem: None)
-    plain = solve_topp(path, limits=limits, grid=300)
+    plain = solve_topp(path, limits=limits, grid=300, presolve=False,
+                       pins=False)
     assert plain.pinned == 0 and plain.rows_kept == plain.rows_total
     np.testing.assert_allclose(fast.b, plain.b, atol=1e-7 * plain.b.max())
     assert fast.traversal_time == pytest.approx(plain.traversal_time,
@@ -264,7 +258,9 @@ def test_wrong_pins_are_rejected(path, monkeypatch):
         pins = np.ones(problem.lo.shape, dtype=bool)
         pins[:2] = pins[-2:] = False
         return pins
-    monkeypatch.setattr(topp_program, "_pin_candidates", pin_everything)
+    # Fault injection into the program's internals (no option injects
+    # wrong pins).
+    monkeypatch.setattr(_program, "_pin_candidates", pin_everything)
     result = solve_topp(path, grid=200)
     assert result.solves == 2 and result.pinned == 0
     np.testing.assert_allclose(result.b, reference.b,
@@ -315,7 +311,7 @@ def taught_path():
                 for i, kind, normal, time in zip(
                     data["contact_index"], data["contact_kind"],
                     data["contact_normal"], data["contact_time"])]
-    return Path.from_knots(data["q"], contacts=contacts)
+    return JointPath.from_knots(data["q"], contacts=contacts)
 
 
 def reference_ratios(plant, path, result, limits):
@@ -460,8 +456,8 @@ def test_a_failed_estimate_falls_back_to_exact_dynamics(taught_path, plant,
                                                          monkeypatch):
     """With (almost) no error allowed for the models, their tests fail and
     every check point is evaluated exactly; the answer stays right."""
-    monkeypatch.setattr(topp_check, "ESTIMATE_FACTOR", 0.0)
-    monkeypatch.setattr(topp_check, "ESTIMATE_FLOOR", 1e-12)
+    monkeypatch.setattr(_check, "ESTIMATE_FACTOR", 0.0)
+    monkeypatch.setattr(_check, "ESTIMATE_FLOOR", 1e-12)
     result = solve_topp(taught_path, limits=TAUGHT_LIMITS)
     report = result.refinement
     assert not report.screened and report.converged
@@ -525,8 +521,8 @@ A_FIRST, A_SECOND = 2.0 / 0.8, 2.0 / 0.6
 
 
 def straight_line(contacts=()):
-    q = models.FR3_READY_Q + np.linspace(0, 1, 11)[:, None] * DELTA
-    return Path.from_knots(q, contacts=contacts)
+    q = robot.FR3_READY_Q + np.linspace(0, 1, 11)[:, None] * DELTA
+    return JointPath.from_knots(q, contacts=contacts)
 
 
 def test_contact_speed_the_path_cannot_slow_down_to():
@@ -534,8 +530,8 @@ def test_contact_speed_the_path_cannot_slow_down_to():
     s = 0.5 (knot 5) cannot be met when b0 > b_c + A, and it can once joint
     7's limit is gone (b0 < b_c + 0.8 A + 0.2 A_second)."""
     path = straight_line([PathContact(index=5, s=0.0, kind="touchdown")])
-    zeta = topp.contact_speed_coefficients(
-        models.MakeFr3Plant(), path.position([0.5]), path.velocity([0.5]),
+    zeta = plan.contact_speed_coefficients(
+        robot.MakeFr3Plant(), path.position([0.5]), path.velocity([0.5]),
         [None])[0]
     b_contact = (0.01 / zeta) ** 2
     b0 = b_contact + 0.5 * (A_FIRST + 0.8 * A_FIRST + 0.2 * A_SECOND)
@@ -608,7 +604,7 @@ def test_solve_rejects_bad_arguments(path, kwargs, match):
 def test_solve_rejects_a_plant_without_the_tool_for_contacts(path):
     with pytest.raises(ValueError, match="wiping tool"):
         solve_topp(path, limits=TOPPLimits(contact_speed=0.05),
-                   plant=models.MakeFr3Plant(with_tool=False))
+                   plant=robot.MakeFr3Plant(with_tool=False))
 
 
 def test_solve_rejects_non_path():

@@ -7,20 +7,19 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from kinteach_drake import models
-from kinteach_drake.path import Path
-from kinteach_drake.trajectory import (CSV_COLUMNS, Trajectory,
-                                       load_trajectory_csv, reconstruct_time,
-                                       resample, sample_path_parameter)
+from kinteach_drake import robot
+from kinteach_drake.plan import (CSV_COLUMNS, JointPath, Trajectory,
+                                 load_trajectory_csv, reconstruct_time,
+                                 resample, sample_path_parameter)
 
 
 def smooth_path(seed=3, n=40):
     rng = np.random.default_rng(seed)
     u = np.linspace(0.0, 1.0, n)[:, None]
     f, phase = rng.uniform(0.3, 1.0, 7), rng.uniform(0, 2 * np.pi, 7)
-    q = models.FR3_READY_Q + 0.3 * (np.sin(2 * np.pi * f * u + phase)
+    q = robot.FR3_READY_Q + 0.3 * (np.sin(2 * np.pi * f * u + phase)
                                     - np.sin(phase))
-    return Path.from_knots(q)
+    return JointPath.from_knots(q)
 
 
 def bump_profile(s):

@@ -55,7 +55,7 @@ def table(summary) -> str:
 def run(args):
     from pydrake.geometry import Meshcat
 
-    from kinteach_drake import replay
+    from kinteach_drake import teach
     from kinteach_drake.experiments.wiping import run_wiping
     from kinteach_drake.fileio import ensure_output_dir, write_json
 
@@ -65,7 +65,7 @@ def run(args):
     out = ensure_output_dir(args.out, argument="--out")
     started = time.perf_counter()
     meshcat = Meshcat()
-    replay.SetDefaultCamera(meshcat)
+    teach.SetDefaultCamera(meshcat)
     if args.meshcat:
         print(f"Meshcat: {meshcat.web_url()}", flush=True)
 
@@ -78,7 +78,7 @@ def run(args):
                          progress=progress)
     summary.pop("_objects")
     progress("writing the Meshcat replay ...")
-    page = replay.WriteReplayHtml(meshcat, out / "replay.html")
+    page = teach.WriteReplayHtml(meshcat, out / "replay.html")
     summary["replay_html_bytes"] = page.stat().st_size
     summary["demo_wall_time_s"] = time.perf_counter() - started
     write_json(out / "summary.json", summary)

@@ -20,10 +20,10 @@ def configure_parser(parser):
 
 
 def run(args):
-    from kinteach_drake import execution
+    from kinteach_drake import execute
     from kinteach_drake.fileio import (check_output_dir, ensure_output_dir,
-                                        write_json)
-    from kinteach_drake.trajectory import load_trajectory_csv
+                                       write_json)
+    from kinteach_drake.plan import load_trajectory_csv
 
     path = pathlib.Path(args.trajectory)
     if not (math.isfinite(args.settle) and args.settle >= 0):
@@ -34,13 +34,13 @@ def run(args):
     trajectory = load_trajectory_csv(path)
     meshcat = None
     if args.meshcat:
-        from kinteach_drake.replay import StartMeshcatWithCamera
+        from kinteach_drake.teach import StartMeshcatWithCamera
         meshcat = StartMeshcatWithCamera()
     environment = None if args.environment == "none" else args.environment
-    logs = execution.SimulateExecution(trajectory, environment=environment,
+    logs = execute.SimulateExecution(trajectory, environment=environment,
                                        settle=args.settle, meshcat=meshcat)
-    tracking = execution.tracking_error(logs)
-    touchdowns = execution.touchdowns(logs, logs["plant"], (0.0, 0.0, 1.0))
+    tracking = execute.tracking_error(logs)
+    touchdowns = execute.touchdowns(logs, logs["plant"], (0.0, 0.0, 1.0))
     print(f"executed {trajectory.duration:.3f} s: tracking RMS "
           f"{tracking['rms_rad'] * 1000:.2f} mrad, max "
           f"{tracking['max_rad'] * 1000:.2f} mrad")

@@ -10,22 +10,22 @@ def configure_parser(parser):
 
 def summary(with_tool: bool = True) -> str:
     """A human-readable summary of the FR3 plant: bodies, mass, limits, TCP."""
-    from kinteach_drake import models
+    from kinteach_drake import robot
 
-    plant = models.MakeFr3Plant(with_tool=with_tool)
+    plant = robot.MakeFr3Plant(with_tool=with_tool)
     context = plant.CreateDefaultContext()
-    plant.SetPositions(context, models.FR3_READY_Q)
-    limits = models.Fr3Limits.from_plant(plant)
+    plant.SetPositions(context, robot.FR3_READY_Q)
+    limits = robot.Fr3Limits.from_plant(plant)
     mass = sum(plant.get_body(b).default_mass()
                for b in plant.GetBodyIndices(
-                   plant.GetModelInstanceByName(models.FR3_MODEL_NAME)))
-    frame = models.GetTcpFrame(plant) if with_tool else \
-        models.GetFlangeFrame(plant)
+                   plant.GetModelInstanceByName(robot.FR3_MODEL_NAME)))
+    frame = robot.GetTcpFrame(plant) if with_tool else \
+        robot.GetFlangeFrame(plant)
     p = frame.CalcPoseInWorld(context).translation()
     fmt = lambda a: "[" + ", ".join(f"{x:.4g}" for x in a) + "]"  # noqa: E731
     lines = [
-        f"FR3 model: {models.FR3_URL}" + ("" if not with_tool else
-                                          f" + {models.WIPING_TOOL_URL}"),
+        f"FR3 model: {robot.FR3_URL}" + ("" if not with_tool else
+                                          f" + {robot.WIPING_TOOL_URL}"),
         f"  positions {plant.num_positions()}, actuators "
         f"{plant.num_actuators()}, bodies {plant.num_bodies()}",
         f"  arm mass {mass:.3f} kg",

@@ -64,7 +64,7 @@ _OPTION_OF = {"velocity": "--velocity-limits", "torque": "--torque-limits",
 def _contacts(demo):
     """The recording's annotated contacts, else the detected ones (from the
     wrench, or the joint torques), else none; and where they came from."""
-    from kinteach_drake.contacts import detect_contacts
+    from kinteach_drake.record import detect_contacts
 
     if demo.contacts:
         return demo.contacts, "annotated"
@@ -76,17 +76,17 @@ def _contacts(demo):
 def _reference_checks(plant, traj, limits, path):
     """Largest |q̇|/q̇_max and |τ|/τ_max over the reference (rigid-body
     torque M q̈ + C q̇ − τ_g), and the normal TCP speed at each contact."""
-    from kinteach_drake import topp
+    from kinteach_drake import plan
 
     velocity_ratio = float(np.max(np.abs(traj.dq) / limits.velocity))
-    _, c, g = topp.path_torque_coefficients(plant, traj.q, traj.dq, traj.ddq)
+    _, c, g = plan.path_torque_coefficients(plant, traj.q, traj.dq, traj.ddq)
     torque = c + g  # ṡ = 1, s̈ = 0 with q′ = q̇ and q″ = q̈
     torque_ratio = float(np.max(np.abs(torque) / limits.torque)) \
         if limits.torque is not None else None
     approach = []
     for contact in path.contacts:
         k = int(np.argmin(np.abs(traj.s - contact.s)))
-        speed = topp.contact_speed_coefficients(
+        speed = plan.contact_speed_coefficients(
             plant, traj.q[k:k + 1], traj.dq[k:k + 1], [contact.normal])[0]
         approach.append(abs(float(speed)))
     return velocity_ratio, torque_ratio, approach
@@ -131,13 +131,12 @@ def _plot(result, traj, path, filename):
 
 
 def run(args):
-    from kinteach_drake import models, topp
+    from kinteach_drake import plan, robot
     from kinteach_drake.cli import reported_warnings
     from kinteach_drake.fileio import (check_output_dir, ensure_output_dir,
-                                        write_json)
-    from kinteach_drake.path import extract_path
-    from kinteach_drake.recording import load_demonstration
-    from kinteach_drake.trajectory import resample
+                                       write_json)
+    from kinteach_drake.plan import extract_path, resample
+    from kinteach_drake.record import load_demonstration
 
     if args.points < 4:
         raise ValueError(f"--points: need at least 4 knots, got "
@@ -145,9 +144,9 @@ def run(args):
     if args.contact_neighbors < 0:
         raise ValueError(f"--contact-neighbors: must be ≥ 0, got "
                          f"{args.contact_neighbors}")
-    fr3 = models.GetFr3Limits()
+    fr3 = robot.GetFr3Limits()
     try:
-        limits = topp.TOPPLimits(
+        limits = plan.TOPPLimits(
             velocity=fr3.velocity if args.velocity_limits is None
             else args.velocity_limits,
             torque=fr3.effort if args.torque_limits is None
@@ -165,8 +164,8 @@ def run(args):
         contacts, source = _contacts(demo)
         path = extract_path(demo.with_contacts(contacts),
                             n_points=args.points)
-    plant = models.SharedFr3Plant(with_tool=True)
-    result = topp.solve_topp(path, limits=limits, grid="knots",
+    plant = robot.SharedFr3Plant(with_tool=True)
+    result = plan.solve_topp(path, limits=limits, grid="knots",
                              objective=args.objective, solver=args.solver,
                              plant=plant)
     traj = resample(path, result, rate_hz=args.rate)

@@ -1,5 +1,5 @@
 """``kinteach teach --meshcat --out FILE``: teach in simulation from the
-browser (see kinteach_drake.interactive)."""
+browser (see kinteach_drake.teach.interactive)."""
 
 import pathlib
 
@@ -23,10 +23,9 @@ def configure_parser(parser):
 
 
 def run(args):
-    from kinteach_drake import interactive, models, scenarios
-    from kinteach_drake.contacts import detect_contacts
-    from kinteach_drake.controllers import ImpactAwareParams
-    from kinteach_drake.replay import StartMeshcatWithCamera
+    from kinteach_drake import record, robot, teach
+    from kinteach_drake.record import detect_contacts
+    from kinteach_drake.teach import ImpactAwareParams, StartMeshcatWithCamera
 
     out = pathlib.Path(args.out)
     if out.suffix not in (".npz", ".csv"):
@@ -36,16 +35,17 @@ def run(args):
         raise ValueError(f"--out: folder {out.parent} does not exist")
     if args.max_duration is not None and not args.max_duration > 0:
         raise ValueError("--max-duration: must be > 0 s")
-    surface = scenarios.PipeSurface() if args.environment == "pipe" else \
-        scenarios.TableSurface()
+    surface = teach.pipe_surface() if args.environment == "pipe" else \
+        teach.table_surface()
     params = ImpactAwareParams(
         surfaces=(surface,), p_ths=args.p_ths, v_ths=args.v_ths,
         profile=args.profile,
-        torque_rate_limit=models.FR3_TORQUE_RATE_LIMIT).validated()
+        torque_rate_limit=robot.FR3_TORQUE_RATE_LIMIT).validated()
     meshcat = StartMeshcatWithCamera()
-    demo = interactive.TeachInteractively(
+    session = teach.TeachInteractively(
         meshcat, params=params, environment=args.environment,
         max_duration=args.max_duration)
+    demo = record.demonstration_from_teaching(*session)
     demo = demo.with_contacts(detect_contacts(demo))
     demo.save(out)
     print(f"wrote {out}: {demo.duration:.1f} s, {len(demo.contacts)} "

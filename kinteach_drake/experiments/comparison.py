@@ -17,7 +17,7 @@ Set-up (``Setup``; world frame, SI units):
   (0.5, 0, 0.2) m, radius 0.05 m; the TCP (centre of the 1 cm tool tip)
   touches down at z = 0.26 m. Point contact, ≈ 9e4 N/m (tip and pipe in
   series);
-- the damping surface ``scenarios.PipeSurface()``: the plane tangent to
+- the damping surface ``teach.pipe_surface()``: the plane tangent to
   the top of the pipe, raised by the tip radius (ζ = 0 at touch-down);
 - start (0.5, −0.2, 0.42) m, touch-down point (0.5, −0.2, 0.26) m, wipe end
   (0.5, 0.2, 0.26) m, lift 0.15 m, press 0.4 s (a 0.4 m wipe along the top
@@ -117,22 +117,22 @@ class Setup:
 
     def params(self, method: str):
         """The controller parameters for ``method`` (a key of METHODS)."""
-        from kinteach_drake import scenarios
-        from kinteach_drake.controllers import ImpactAwareParams
+        from kinteach_drake import teach
+        from kinteach_drake.teach import ImpactAwareParams
 
         if method not in METHODS:
             raise ValueError(f"method: unknown method {method!r}; choose "
                              f"from {list(METHODS)}")
         return ImpactAwareParams(
             method=METHODS[method], profile=self.profile,
-            surfaces=(scenarios.PipeSurface(),), p_ths=self.p_ths,
+            surfaces=(teach.pipe_surface(),), p_ths=self.p_ths,
             v_ths=self.v_ths, constant_damping=self.constant_damping,
             torque_rate_limit=self.torque_rate_limit)
 
     def script(self, participant):
-        from kinteach_drake.operator import WipingScript
+        from kinteach_drake.teach import wiping_script
 
-        return WipingScript(participant, self.start, self.touch, self.end,
+        return wiping_script(participant, self.start, self.touch, self.end,
                             lift_height=self.lift_height,
                             press_time=self.press_time)
 
@@ -145,16 +145,16 @@ def simulate_trial(setup: Setup, participant, method: str,
     wall-clock and CPU time the simulation took (s)."""
     from pydrake.systems.analysis import Simulator
 
-    from kinteach_drake import kinematics, scenarios
-    from kinteach_drake.operator import SimulatedOperator
+    from kinteach_drake import robot, teach
+    from kinteach_drake.teach import SimulatedOperator
 
     script = setup.script(participant)
-    teaching = scenarios.MakeTeachingDiagram(
+    teaching = teach.MakeTeachingDiagram(
         params=setup.params(method), environment="pipe", meshcat=meshcat,
         operator=lambda plant: SimulatedOperator(
             plant, script, participant, normal=setup.normal, cycles=cycles,
             start=setup.start))
-    q0 = kinematics.solve_tcp_pose(teaching.plant, setup.start)
+    q0 = robot.solve_tcp_pose(teaching.plant, setup.start)
     simulator = Simulator(teaching.diagram)
     context = simulator.get_mutable_context()
     teaching.SetInitialState(context, q0)
@@ -183,7 +183,7 @@ def simulate_trial(setup: Setup, participant, method: str,
 def trial_metrics(setup: Setup, logs: dict, starts, end: float) -> list:
     """The per-cycle metrics (list of dicts, see the module docstring) of a
     trial from its logs and cycle start times (s)."""
-    from kinteach_drake import metrics
+    from kinteach_drake import execute, record
 
     t, wrench = logs["wrench"]
     force = wrench[:, :3]
@@ -193,11 +193,12 @@ def trial_metrics(setup: Setup, logs: dict, starts, end: float) -> list:
         raise ValueError("logs: the wrench and hand-force logs must share "
                          "their sample times")
     v = tcp[:, 3:6]
-    onsets = metrics.detect_touchdowns(t, force,
+    onsets = execute.detect_touchdowns(t, force,
                                        threshold=setup.contact_threshold,
                                        min_gap=setup.min_gap)
-    sensor = metrics.lowpass(t, force, setup.sensor_cutoff_hz)
-    durations = metrics.cycle_times(starts, end)
+    sensor = record.low_pass(force, 1.0 / np.diff(t).mean(),
+                             setup.sensor_cutoff_hz, causal=True)
+    durations = execute.cycle_times(starts, end)
     bounds = list(starts) + [end]
     cycles = []
     for k, duration in enumerate(durations):
@@ -213,14 +214,14 @@ def trial_metrics(setup: Setup, logs: dict, starts, end: float) -> list:
             # The force logged at a sample acted during the step that led
             # to it: the velocity of the sample before is the approach
             # speed the contact then brakes.
-            row["touchdown_speed_mps"] = float(metrics.touchdown_speeds(
+            row["touchdown_speed_mps"] = float(execute.touchdown_speeds(
                 v, setup.normal, [max(i - 1, 0)])[0])
-            row["force_N"] = float(metrics.peak_forces(
+            row["force_N"] = float(execute.peak_forces(
                 t, sensor, [t[i]], window=setup.force_window)[0])
-            row["force_raw_N"] = float(metrics.peak_forces(
+            row["force_raw_N"] = float(execute.peak_forces(
                 t, force, [t[i]], window=setup.force_window)[0])
         span = (t >= lo) & (t <= hi)
-        row["energy_J"] = metrics.extracted_energy(t[span], v[span],
+        row["energy_J"] = execute.extracted_energy(t[span], v[span],
                                                    hand[span])
         cycles.append(row)
     return cycles
@@ -273,7 +274,7 @@ def run_comparison(out_dir, *, participants: int = 11, cycles: int = 4,
 
     ``progress(done, total, row)`` is called after each trial; with
     ``meshcat`` (jobs = 1 only) the trials are shown live."""
-    from kinteach_drake.operator import StudyParticipants
+    from kinteach_drake.teach import study_participants
 
     for name, value, low in (("participants", participants, 1),
                              ("cycles", cycles, 1), ("seed", seed, 0),
@@ -288,7 +289,7 @@ def run_comparison(out_dir, *, participants: int = 11, cycles: int = 4,
         raise ValueError(f"methods: must be distinct names from "
                          f"{list(METHODS)}, got {list(methods)!r}")
     out_dir = ensure_output_dir(out_dir)
-    people = StudyParticipants(participants, seed)
+    people = study_participants(participants, seed)
     work = [(setup, i, p, m, cycles) for i, p in enumerate(people)
             for m in methods]
     # Longest first, so that the last trials of a parallel run are short.
@@ -490,7 +491,7 @@ def run(args) -> int:
 
     meshcat = None
     if getattr(args, "meshcat", False):
-        from kinteach_drake.replay import StartMeshcatWithCamera
+        from kinteach_drake.teach import StartMeshcatWithCamera
         meshcat = StartMeshcatWithCamera()
     summary = run_comparison(out, participants=args.participants,
                              cycles=args.cycles, seed=args.seed,

@@ -18,9 +18,9 @@ import numpy as np
 from matplotlib.figure import Figure
 from scipy.integrate import solve_ivp
 
-from kinteach_drake import damping
 from kinteach_drake.errors import KinteachError
 from kinteach_drake.fileio import ensure_output_dir, save_figure, write_json
+from kinteach_drake.teach import damping
 
 
 @dataclasses.dataclass(frozen=True)

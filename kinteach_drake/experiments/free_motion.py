@@ -79,9 +79,8 @@ METHODS = (
 )
 
 
-def _params(setup: Setup, method: Method):
-    from kinteach_drake.controllers import ImpactAwareParams
-    from kinteach_drake.surfaces import Hyperplane
+def method_params(setup: Setup, method: Method):
+    from kinteach_drake.teach import Hyperplane, ImpactAwareParams
 
     k = setup.lateral_stiffness
     return ImpactAwareParams(
@@ -104,13 +103,13 @@ def simulate_run(setup: Setup, method: Method, v0: float, *,
     metrics and the time series."""
     from pydrake.systems.analysis import Simulator
 
-    from kinteach_drake import kinematics, scenarios
+    from kinteach_drake import robot, teach
 
-    teaching = scenarios.MakeTeachingDiagram(params=_params(setup, method),
+    teaching = teach.MakeTeachingDiagram(params=method_params(setup, method),
                                              meshcat=meshcat)
     plant = teaching.plant
-    q0 = kinematics.solve_tcp_pose(plant, setup.start)
-    v_joint = kinematics.joint_velocity_for_tcp_velocity(plant, q0,
+    q0 = robot.solve_tcp_pose(plant, setup.start)
+    v_joint = robot.joint_velocity_for_tcp_velocity(plant, q0,
                                                          [0.0, 0.0, -v0])
     simulator = Simulator(teaching.diagram)
     context = simulator.get_mutable_context()
@@ -289,7 +288,7 @@ def run(args) -> int:
 
     meshcat = None
     if args.meshcat:
-        from kinteach_drake.replay import StartMeshcatWithCamera
+        from kinteach_drake.teach import StartMeshcatWithCamera
         meshcat = StartMeshcatWithCamera()
     summary = run_free_motion(out, v0s=args.v0,
                               jobs=1 if meshcat else args.jobs,

@@ -121,8 +121,7 @@ def draw_trial(rng: np.random.Generator, index: int, *, push_max: float = 0.0
 
 
 def _params(trial: Trial, law: str):
-    from kinteach_drake.controllers import ImpactAwareParams
-    from kinteach_drake.surfaces import Hyperplane
+    from kinteach_drake.teach import Hyperplane, ImpactAwareParams
 
     method, d, additions = LAWS[law]
     n = np.array(trial.normal)
@@ -144,8 +143,8 @@ def initial_state(plant, trial: Trial, *, seeds: int = 6):
     speed is scaled down when a joint would exceed its velocity limit."""
     from pydrake.math import RotationMatrix
 
-    from kinteach_drake import kinematics
-    from kinteach_drake.models import FR3_READY_Q, Fr3Limits
+    from kinteach_drake import robot
+    from kinteach_drake.robot import FR3_READY_Q, Fr3Limits
 
     R = RotationMatrix.MakeFromOneVector(-np.array(trial.normal), 2)
     rng = np.random.default_rng(trial.index)
@@ -154,11 +153,11 @@ def initial_state(plant, trial: Trial, *, seeds: int = 6):
     for k in range(seeds):
         guess = FR3_READY_Q + (0 if k == 0 else 0.4) * rng.standard_normal(7)
         try:
-            q = kinematics.solve_tcp_pose(plant, trial.start, R,
+            q = robot.solve_tcp_pose(plant, trial.start, R,
                                           q_guess=guess, max_iterations=100)
         except ValueError:
             continue
-        v = kinematics.joint_velocity_for_tcp_velocity(
+        v = robot.joint_velocity_for_tcp_velocity(
             plant, q, trial.speed * np.array(trial.direction))
         ratio = float(np.max(np.abs(v) / velocity_limit))
         if best is None or ratio < best[2]:
@@ -175,11 +174,11 @@ def run_trial(trial: Trial, law: str, *, meshcat=None) -> dict:
     metrics."""
     from pydrake.systems.analysis import Simulator
 
-    from kinteach_drake import scenarios
-    from kinteach_drake.models import GetFr3Limits
+    from kinteach_drake import teach
+    from kinteach_drake.robot import GetFr3Limits
 
     push = np.array(trial.normal) * -trial.push
-    teaching = scenarios.MakeTeachingDiagram(
+    teaching = teach.MakeTeachingDiagram(
         params=_params(trial, law), meshcat=meshcat,
         hand_force=(lambda t: push) if trial.push else None)
     start = initial_state(teaching.plant, trial)
@@ -273,8 +272,7 @@ def predict_touchdown(trial: Trial, approach_speed: float, rho: float
     of the controller's defaults). (0, inf) when it never gets there."""
     from scipy.integrate import solve_ivp
 
-    from kinteach_drake import damping
-    from kinteach_drake.controllers import ImpactAwareParams
+    from kinteach_drake.teach import ImpactAwareParams, damping
 
     profile = damping.PROFILES[trial.profile]
     d_max = ImpactAwareParams().d_max
@@ -322,10 +320,10 @@ def run_safety(out_dir, *, n: int = 1000, seed: int = 0, jobs: int = 1,
     ``touchdown.png`` (and, with ``push_max`` > 0, ``push.png``)."""
     check_arguments(n, jobs, push_max)
     out_dir = ensure_output_dir(out_dir)
-    from kinteach_drake import models
+    from kinteach_drake import robot
 
     rng = np.random.default_rng(seed)
-    plant = models.MakeFr3Plant()
+    plant = robot.MakeFr3Plant()
     trials = []
     draws = 0
     while len(trials) < n:  # keep only reachable starts
@@ -520,7 +518,7 @@ def run(args) -> int:
 
     meshcat = None
     if args.meshcat:
-        from kinteach_drake.replay import StartMeshcatWithCamera
+        from kinteach_drake.teach import StartMeshcatWithCamera
         meshcat = StartMeshcatWithCamera()
     summary = run_safety(out, n=args.n, seed=args.seed,
                          jobs=1 if meshcat else args.jobs,

@@ -59,9 +59,9 @@ class WipingSetup:
     def limits(self):
         """The TOPP limits of the experiment: the paper's q̇_max and τ_max
         and this setup's contact-approach limit (ζ̇_max, j)."""
-        from kinteach_drake import topp
+        from kinteach_drake import plan
 
-        return topp.TOPPLimits(velocity=np.array(PAPER_VELOCITY_LIMITS),
+        return plan.TOPPLimits(velocity=np.array(PAPER_VELOCITY_LIMITS),
                                torque=np.array(PAPER_TORQUE_LIMITS),
                                contact_speed=self.contact_speed,
                                contact_neighbors=self.contact_neighbors)
@@ -71,8 +71,8 @@ def check_setup(setup: WipingSetup) -> None:
     """Raises ValueError, naming the field, for a setup that would only fail
     after the teaching (which takes tens of seconds and writes
     recording.npz)."""
-    from kinteach_drake import topp
-    from kinteach_drake.controllers import ImpactAwareParams
+    from kinteach_drake import plan
+    from kinteach_drake.teach import ImpactAwareParams
 
     if not isinstance(setup, WipingSetup):
         raise ValueError(f"setup: expected a WipingSetup, got "
@@ -80,26 +80,26 @@ def check_setup(setup: WipingSetup) -> None:
     n = setup.n_points
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 4:
         raise ValueError(f"n_points: expected an integer ≥ 4, got {n!r}")
-    if setup.objective not in topp.OBJECTIVES:
-        raise ValueError(f"objective: expected one of {topp.OBJECTIVES}, got "
+    if setup.objective not in plan.OBJECTIVES:
+        raise ValueError(f"objective: expected one of {plan.OBJECTIVES}, got "
                          f"{setup.objective!r}")
     setup.limits()
     ImpactAwareParams(p_ths=setup.p_ths, v_ths=setup.v_ths,
                       profile=setup.profile).validated()
-    wiping_script(experiment_participant(), setup)  # lift_height, press_time
+    three_strokes_script(experiment_participant(), setup)  # lift, press time
 
 
 def experiment_participant():
-    from kinteach_drake.operator import Participant
+    from kinteach_drake.teach import Participant
 
     return Participant(approach_speed=0.5, wipe_speed=0.07, stiffness=400.0,
                        damping=30.0, reaction_delay=0.15, force_limit=40.0,
                        press_force=8.0, overshoot=0.03, tremor=0.0003, seed=7)
 
 
-def wiping_script(participant, setup: WipingSetup):
+def three_strokes_script(participant, setup: WipingSetup):
     """Three strokes along the top of the pipe, then back to the start."""
-    from kinteach_drake.operator import Phase
+    from kinteach_drake.teach import Phase
 
     phases = []
     for touch, end in STROKES:
@@ -115,30 +115,29 @@ def wiping_script(participant, setup: WipingSetup):
     return phases
 
 
-def teach(setup: WipingSetup, *, meshcat=None, meshcat_period=1 / 64,
-          max_time: float = 40.0):
+def teach_wiping(setup: WipingSetup, *, meshcat=None,
+                 meshcat_period=1 / 64, max_time: float = 40.0):
     """Simulates the teaching; returns (Demonstration, teaching logs,
     plant). With ``meshcat``, a Meshcat recording is started and left
     running (the execution continues it; publish it afterwards)."""
     from pydrake.systems.analysis import Simulator
 
-    from kinteach_drake import kinematics, scenarios
-    from kinteach_drake.controllers import ImpactAwareParams
-    from kinteach_drake.operator import SimulatedOperator
+    from kinteach_drake import record, robot, teach
+    from kinteach_drake.teach import ImpactAwareParams, SimulatedOperator
 
     participant = experiment_participant()
-    script = wiping_script(participant, setup)
+    script = three_strokes_script(participant, setup)
     params = ImpactAwareParams(
-        surfaces=(scenarios.PipeSurface(),), p_ths=setup.p_ths,
+        surfaces=(teach.pipe_surface(),), p_ths=setup.p_ths,
         v_ths=setup.v_ths, profile=setup.profile, torque_rate_limit=1000.0)
-    teaching = scenarios.MakeTeachingDiagram(
+    teaching = teach.MakeTeachingDiagram(
         params=params, environment="pipe", meshcat=meshcat,
         meshcat_period=meshcat_period,
         operator=lambda plant: SimulatedOperator(plant, script, participant,
                                                  normal=NORMAL, start=START))
     simulator = Simulator(teaching.diagram)
     context = simulator.get_mutable_context()
-    teaching.SetInitialState(context, kinematics.solve_tcp_pose(
+    teaching.SetInitialState(context, robot.solve_tcp_pose(
         teaching.plant, START))
     phase = teaching.operator.GetOutputPort("phase")
     operator_context = teaching.operator.GetMyContextFromRoot(context)
@@ -150,7 +149,7 @@ def teach(setup: WipingSetup, *, meshcat=None, meshcat_period=1 / 64,
         if phase.Eval(operator_context)[0] < 0:  # the script is done
             simulator.AdvanceTo(context.get_time() + 0.5)  # at rest
             break
-    demo = teaching.demonstration(context, meta={
+    demo = record.demonstration_from_teaching(teaching, context, meta={
         "source": "kinteach experiment wiping (simulated operator)",
         "p_ths": setup.p_ths, "v_ths": setup.v_ths,
         "profile": setup.profile})
@@ -187,19 +186,18 @@ def run_wiping(out_dir, *, setup: WipingSetup = WipingSetup(),
     keeps the intermediate objects under the key "_objects"). With
     ``meshcat``, the teaching and then the execution are recorded (times
     in sequence) and published as one animation."""
-    from kinteach_drake import execution, metrics, topp
-    from kinteach_drake.contacts import detect_contacts
-    from kinteach_drake.path import extract_path
-    from kinteach_drake.trajectory import resample
+    from kinteach_drake import execute, plan
+    from kinteach_drake.plan import extract_path, resample
+    from kinteach_drake.record import detect_contacts
 
     check_setup(setup)
     out_dir = ensure_output_dir(out_dir)
     started = time.perf_counter()
     progress("teaching the wiping task (simulated operator) ...")
-    demo, teaching_logs, plant = teach(setup, meshcat=meshcat,
-                                       meshcat_period=meshcat_period)
+    demo, teaching_logs, plant = teach_wiping(
+        setup, meshcat=meshcat, meshcat_period=meshcat_period)
     t_wrench, wrench = teaching_logs["wrench"]
-    true_touch = metrics.detect_touchdowns(t_wrench, wrench[:, :3],
+    true_touch = execute.detect_touchdowns(t_wrench, wrench[:, :3],
                                            threshold=0.5)
     progress(f"  recorded {demo.duration:.1f} s at {demo.rate_hz:.0f} Hz; "
              "detecting contacts ...")
@@ -212,20 +210,20 @@ def run_wiping(out_dir, *, setup: WipingSetup = WipingSetup(),
     limits = setup.limits()
     progress(f"  {len(found)} transitions; path of {path.num_knots} knots; "
              "time-optimal parameterization ...")
-    result = topp.solve_topp(path, limits=limits, objective=setup.objective)
+    result = plan.solve_topp(path, limits=limits, objective=setup.objective)
     trajectory = resample(path, result)
     trajectory.save_csv(out_dir / "trajectory.csv")
     progress(f"  {result.traversal_time:.2f} s (TOPP "
              f"{1000 * (result.build_time + result.solve_time):.1f} ms); "
              "executing with PD+ ...")
-    logs = execution.SimulateExecution(
+    logs = execute.SimulateExecution(
         trajectory, environment="pipe", meshcat=meshcat, record=False,
         meshcat_period=meshcat_period, start_time=demo.t[-1] + 0.5)
     if meshcat is not None:
         meshcat.PublishRecording()
-    executed = execution.touchdowns(logs, logs["plant"], NORMAL)
-    taught = execution.touchdowns(teaching_logs, plant, NORMAL)
-    tracking = execution.tracking_error(logs)
+    executed = execute.touchdowns(logs, logs["plant"], NORMAL)
+    taught = execute.touchdowns(teaching_logs, plant, NORMAL)
+    tracking = execute.tracking_error(logs)
     ratios = reference_ratios(logs["plant"], trajectory, limits)
 
     moving = path.sample_index
@@ -283,7 +281,7 @@ def plot_fig6(demo, trajectory, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from kinteach_drake.contacts import detection_signals
+    from kinteach_drake.record import detection_signals
 
     signals = detection_signals(demo)
     fig, (a, b, c) = plt.subplots(3, 1, figsize=(8, 8.5))
@@ -343,7 +341,7 @@ def run(args) -> int:
     out = ensure_output_dir(args.out, argument="--out")
     meshcat = None
     if args.meshcat:
-        from kinteach_drake.replay import StartMeshcatWithCamera
+        from kinteach_drake.teach import StartMeshcatWithCamera
         meshcat = StartMeshcatWithCamera()
     summary = run_wiping(out, setup=setup, meshcat=meshcat,
                          progress=lambda m: print(m, file=sys.stderr,

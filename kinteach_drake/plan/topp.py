@@ -113,30 +113,28 @@ import time
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
-from kinteach_drake import models
-from kinteach_drake.path import Path
+from kinteach_drake import robot
 # The constants, ConstraintSlack and TOPPError of the lower modules are
 # re-exported here (part of this module's API).
-from kinteach_drake.topp_check import (  # noqa: F401
-    ESTIMATE_FACTOR, ESTIMATE_FLOOR, VALIDATION_INTERVALS, _check_between,
-    _CheckState)
-from kinteach_drake.topp_program import (  # noqa: F401
-    BINDING_SLACK, CERTIFICATE_TOL, CLARABEL_OPTIONS, NUM_JOINTS,
-    OSQP_OPTIONS, PIN_MIN_FRACTION, PROPAGATION_ROUNDS, VERIFY_SLACK,
-    ConstraintSlack, TOPPError, _contact_terms, _contact_windows, _Evaluator,
-    _path_dynamics, _slack, _solve_grid)
-from kinteach_drake.trajectory import reconstruct_time
+from kinteach_drake.plan._check import CheckState, check_between
+from kinteach_drake.plan._program import (ConstraintSlack, Evaluator,
+                                          TOPPError, constraint_slack,
+                                          contact_terms, contact_windows,
+                                          path_dynamics, solve_grid)
+from kinteach_drake.plan.path import JointPath
+from kinteach_drake.plan.trajectory import reconstruct_time
+from kinteach_drake.robot import NUM_JOINTS
 
 OBJECTIVES = ("time", "lp")
 SOLVERS = ("clarabel", "osqp")
 
 
 def _fr3_velocity():
-    return models.GetFr3Limits().velocity.copy()
+    return robot.GetFr3Limits().velocity.copy()
 
 
 def _fr3_effort():
-    return models.GetFr3Limits().effort.copy()
+    return robot.GetFr3Limits().effort.copy()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -377,7 +375,7 @@ class TOPPResult:
 
 
 # ---------------------------------------------------------------------------
-# Path dynamics
+# JointPath dynamics
 
 
 def path_torque_coefficients(plant, q, dq, ddq, context=None):
@@ -390,7 +388,7 @@ def path_torque_coefficients(plant, q, dq, ddq, context=None):
     quadratic in the velocity, so C(q, ṡq′)ṡq′ = ṡ² C(q, q′)q′), and
     CalcGravityGeneralizedForces. Joint damping is not included.
     """
-    m, c, g, _, _ = _path_dynamics(plant, q, dq, ddq, context)
+    m, c, g, _, _ = path_dynamics(plant, q, dq, ddq, context)
     return m, c, g
 
 
@@ -406,14 +404,14 @@ def contact_speed_coefficients(plant, q, dq, normals, context=None):
     """
     if context is None:
         context = plant.CreateDefaultContext()
-    return _contact_terms(plant, q, dq, normals, context)[0]
+    return contact_terms(plant, q, dq, normals, context)[0]
 
 
 # ---------------------------------------------------------------------------
 # Problem data
 
 
-def make_grid(path: Path, grid="knots") -> np.ndarray:
+def make_grid(path: JointPath, grid="knots") -> np.ndarray:
     """The TOPP grid: the path's knots (``"knots"``), ``n`` uniform points
     (an int ≥ 3) or an explicit increasing array from 0 to 1."""
     if isinstance(grid, str):
@@ -443,10 +441,11 @@ def make_grid(path: Path, grid="knots") -> np.ndarray:
 # Entry point
 
 
-def solve_topp(path: Path, *, limits: TOPPLimits | None = None,
+def solve_topp(path: JointPath, *, limits: TOPPLimits | None = None,
                grid="knots", objective: str = "lp",
                solver: str = "clarabel", plant=None, context=None,
-               refinement: Refinement | None = Refinement()) -> TOPPResult:
+               refinement: Refinement | None = Refinement(),
+               presolve: bool = True, pins: bool = True) -> TOPPResult:
     """Time-optimal parameterization of ``path`` under ``limits`` (§V-C).
 
     Args:
@@ -459,20 +458,25 @@ def solve_topp(path: Path, *, limits: TOPPLimits | None = None,
             times faster) or "time" (the paper's traversal time, an SOCP).
         solver: "clarabel" or "osqp" (OSQP: "lp" only).
         plant: a finalized FR3 MultibodyPlant with the wiping tool (default:
-            the shared ``models.SharedFr3Plant(with_tool=True)``).
+            the shared ``robot.SharedFr3Plant(with_tool=True)``).
         context: a context of ``plant`` to reuse (optional).
         refinement: how the limits are enforced between grid points
             (default: to 0.5 % at 7 points inside every interval, inserting
             grid points where needed; see the module docstring), or None
             for the grid points only.
+        presolve: drop the torque and acceleration rows that provably
+            cannot bind (exact; False keeps every row).
+        pins: fix the grid points whose upper bound provably is the
+            optimum (certified after the solve, else solved again without;
+            False pins none).
 
     Returns a TOPPResult (on the refined grid: the initial grid and the
     inserted points). Raises ValueError for a bad argument and TOPPError
     (naming the grid index and constraint) when the limits cannot be met.
     """
-    if not isinstance(path, Path):
+    if not isinstance(path, JointPath):
         raise ValueError(
-            f"path: expected a kinteach_drake.path.Path, got "
+            f"path: expected a kinteach_drake.plan.JointPath, got "
             f"{type(path).__name__}")
     if limits is None:
         limits = TOPPLimits()
@@ -489,12 +493,16 @@ def solve_topp(path: Path, *, limits: TOPPLimits | None = None,
         raise ValueError(
             f"refinement: expected a Refinement or None, got "
             f"{type(refinement).__name__}")
+    for name, value in (("presolve", presolve), ("pins", pins)):
+        if not isinstance(value, bool):
+            raise ValueError(f"{name}: expected True or False, got "
+                             f"{value!r}")
     if solver == "osqp" and objective != "lp":
         raise ValueError(
             "solver: OSQP cannot solve the SOCP time objective; use "
             "objective='lp' (same optimum) or solver='clarabel'")
     if plant is None:
-        plant = models.SharedFr3Plant(with_tool=True)
+        plant = robot.SharedFr3Plant(with_tool=True)
         if context is None:
             context = plant.CreateDefaultContext()
     else:
@@ -503,34 +511,35 @@ def solve_topp(path: Path, *, limits: TOPPLimits | None = None,
                 or plant.num_velocities() != NUM_JOINTS:
             raise ValueError(
                 "plant: expected a finalized FR3 MultibodyPlant with 7 "
-                "positions (see models.MakeFr3Plant)")
+                "positions (see robot.MakeFr3Plant)")
         if limits.contact_speed is not None and path.contacts and \
-                not plant.HasModelInstanceNamed(models.TOOL_MODEL_NAME):
+                not plant.HasModelInstanceNamed(robot.TOOL_MODEL_NAME):
             raise ValueError(
                 "plant: the contact limit needs the wiping tool's TCP frame; "
-                "use models.MakeFr3Plant(with_tool=True)")
+                "use robot.MakeFr3Plant(with_tool=True)")
         if context is None:
             context = plant.CreateDefaultContext()
     s = make_grid(path, grid)
 
     start = time.perf_counter()
-    evaluator = _Evaluator(path, limits, plant, context,
-                           _contact_windows(path, s, limits))
+    evaluator = Evaluator(path, limits, plant, context,
+                           contact_windows(path, s, limits))
     terms = evaluator.grid(s)
     dynamics_time = time.perf_counter() - start
-    solution = _solve_grid(terms, limits, objective, solver)
+    solution = solve_grid(terms, limits, objective, solver,
+                          presolve=presolve, pins=pins)
     build_time, solve_time = solution.build_time, solution.solve_time
     solves = solution.solves
     check_time = 0.0
     report = None
     if refinement is not None:
-        state = _CheckState(screen=refinement.screen,
+        state = CheckState(screen=refinement.screen,
                             contact_screen=refinement.screen)
         inserted = []
         rounds = 0
         while True:
             tic = time.perf_counter()
-            check = _check_between(path, terms, solution.b, limits,
+            check = check_between(path, terms, solution.b, limits,
                                    refinement, evaluator, state)
             check_time += time.perf_counter() - tic
             if check.converged or rounds == refinement.max_rounds:
@@ -544,7 +553,8 @@ def solve_topp(path: Path, *, limits: TOPPLimits | None = None,
             dynamics_time += evaluator.seconds - seconds
             grid_time = time.perf_counter() - tic - (evaluator.seconds
                                                      - seconds)
-            solution = _solve_grid(terms, limits, objective, solver)
+            solution = solve_grid(terms, limits, objective, solver,
+                          presolve=presolve, pins=pins)
             build_time += solution.build_time + grid_time
             solve_time += solution.solve_time
             solves += solution.solves
@@ -561,7 +571,7 @@ def solve_topp(path: Path, *, limits: TOPPLimits | None = None,
     rows_total, rows_kept = solution.rows_total, solution.rows_kept
     pinned_count = solution.pinned
     t = reconstruct_time(s, b)
-    slack = _slack(problem, limits, b, a)
+    slack = constraint_slack(problem, limits, b, a)
     message = (f"{objective} objective, {solver}: {t[-1]:.6g} s over "
                f"{s.shape[0]} grid points, {rows_kept} of {rows_total} "
                f"torque/acceleration limit sides and "

@@ -29,12 +29,13 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
-from kinteach_drake import scenarios
-from kinteach_drake.controllers import TCP_STATE_SIZE
-from kinteach_drake.errors import is_real
+from kinteach_drake import robot
+from kinteach_drake.robot import is_real, unit_vector
+from kinteach_drake.teach.controller import TCP_STATE_SIZE
 
 PHASE_KINDS = ("approach", "press", "wipe", "lift", "return")
 
@@ -152,7 +153,7 @@ class Participant:
                    seed=seed)
 
 
-def StudyParticipants(n: int, seed: int = 0) -> list[Participant]:
+def study_participants(n: int, seed: int = 0) -> list[Participant]:
     """``n`` reproducible participants for a study with ``seed``."""
     if not isinstance(n, int) or n < 1:
         raise ValueError(f"n: must be a positive number of participants, "
@@ -161,7 +162,7 @@ def StudyParticipants(n: int, seed: int = 0) -> list[Participant]:
     return [Participant.sample(rng, seed=seed * 1000 + i) for i in range(n)]
 
 
-def WipingScript(participant: Participant, start, touch, end, *,
+def wiping_script(participant: Participant, start, touch, end, *,
                  lift_height: float = 0.15, press_time: float = 0.4
                  ) -> list[Phase]:
     """The wiping cycle of the study: a fast approach into contact at
@@ -177,6 +178,53 @@ def WipingScript(participant: Participant, start, touch, end, *,
               speed=0.5 * participant.approach_speed),
         Phase("return", speed=0.5 * participant.approach_speed),
     ]
+
+
+class TcpForceSource(LeafSystem):
+    """A scripted hand force on the TCP: ``force(t)`` (N, world frame, 3)
+    applied at the TCP of the wiping tool, as the plant's
+    ``ExternallyAppliedSpatialForce`` input wants it (port
+    ``spatial_forces``). The simulated operator is
+    :class:`SimulatedOperator`."""
+
+    def __init__(self, plant, force):
+        LeafSystem.__init__(self)
+        if not callable(force):
+            raise ValueError("force: must be a callable t -> (3,) N")
+        self._force = force
+        self._template = tcp_force_template(plant)
+        self.DeclareAbstractOutputPort(
+            "spatial_forces",
+            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            self._calc, prerequisites_of_calc={self.time_ticket()})
+
+    def _calc(self, context, output):
+        f = np.asarray(self._force(context.get_time()), dtype=float)
+        output.set_value([tcp_force(self._template, f)])
+
+
+_NO_MOMENT = np.zeros(3)  # N·m: the hand force acts at the TCP
+
+
+def tcp_force_template(plant):
+    """An ``ExternallyAppliedSpatialForce`` on the wiping tool at its TCP
+    (zero force), for ``tcp_force``."""
+    tool = plant.GetBodyByName(robot.TOOL_MODEL_NAME)
+    tcp = robot.GetTcpFrame(plant)
+    force = ExternallyAppliedSpatialForce()
+    force.body_index = tool.index()
+    force.p_BoBq_B = tcp.GetFixedPoseInBodyFrame().translation()
+    return force
+
+
+def tcp_force(template, f_W):
+    """``template`` (from ``tcp_force_template``) set to the force f_W (N,
+    world frame, no moment) and returned: it is updated in place, not
+    copied, so give it to an output at once (``set_value`` copies it)."""
+    template.F_Bq_W = SpatialForce(_NO_MOMENT, f_W)
+    return template
+
+
 
 
 def _minimum_jerk(tau):
@@ -244,11 +292,7 @@ class SimulatedOperator(LeafSystem):
             raise ValueError("script: must be a non-empty list of Phase")
         if not isinstance(participant, Participant):
             raise ValueError("participant: must be a Participant")
-        normal = np.asarray(normal, dtype=float)
-        # not (… <= tol): a NaN normal must fail the check too.
-        if normal.shape != (3,) or \
-                not abs(np.linalg.norm(normal) - 1) <= 1e-9:
-            raise ValueError(f"normal: must be a unit 3-vector, got {normal}")
+        normal = unit_vector(normal, "normal")
         if not isinstance(cycles, int) or cycles < 1:
             raise ValueError(f"cycles: must be a positive integer, got "
                              f"{cycles!r}")
@@ -282,7 +326,7 @@ class SimulatedOperator(LeafSystem):
         self._tremor_phase = rng.uniform(0, 2 * math.pi, (3, 3))
         self._tremor_amplitude = participant.tremor / math.sqrt(3.0)
 
-        self._template = scenarios._tcp_force_template(plant)
+        self._template = tcp_force_template(plant)
         self._tcp = self.DeclareVectorInputPort("tcp_state", TCP_STATE_SIZE)
         self._wrench = self.DeclareVectorInputPort("contact_wrench", 6)
         initial = np.zeros(_STATE_SIZE)
@@ -457,5 +501,5 @@ class SimulatedOperator(LeafSystem):
     # -- outputs ------------------------------------------------------------
 
     def _calc_spatial_forces(self, context, output):
-        output.set_value([scenarios._tcp_force(
+        output.set_value([tcp_force(
             self._template, context.get_discrete_state(self._force).value())])

@@ -8,8 +8,8 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from kinteach_drake.models import (FR3_READY_Q, NUM_JOINTS, Fr3Limits,
-                                   GetTcpFrame)
+from kinteach_drake.robot.model import (FR3_READY_Q, NUM_JOINTS, Fr3Limits,
+                                        GetTcpFrame)
 
 
 def _vector(value, name: str, size: int, unit: str) -> np.ndarray:

@@ -12,6 +12,8 @@ import math
 import numpy as np
 from scipy import signal
 
+from kinteach_drake.robot import unit_vector
+
 
 def _times(t) -> np.ndarray:
     t = np.asarray(t, dtype=float)
@@ -87,10 +89,7 @@ def touchdown_speeds(v, normal, indices) -> np.ndarray:
     if v.ndim != 2 or v.shape[1] != 3 or not np.all(np.isfinite(v)):
         raise ValueError(f"v: expected finite TCP velocities of shape (N, 3) "
                          f"m/s, got {v.shape}")
-    n = np.asarray(normal, dtype=float)
-    # not (… <= tol): a NaN normal must fail the check too.
-    if n.shape != (3,) or not abs(np.linalg.norm(n) - 1.0) <= 1e-9:
-        raise ValueError(f"normal: must be a unit 3-vector, got {normal!r}")
+    n = unit_vector(normal, "normal")
     indices = np.asarray(indices, dtype=int)
     if indices.size and (indices.min() < 0 or indices.max() >= len(v)):
         raise ValueError(f"indices: must lie in [0, {len(v)}), got "
@@ -125,25 +124,6 @@ def peak_forces(t, force, touchdown_times, *,
         hi = np.searchsorted(t, t_k + after, "right")
         peaks.append(magnitude[lo:hi].max() if hi > lo else math.nan)
     return np.asarray(peaks, dtype=float)
-
-
-def lowpass(t, x, cutoff_hz: float, *, order: int = 2) -> np.ndarray:
-    """``x`` through a causal Butterworth low-pass of ``order`` with cutoff
-    ``cutoff_hz`` (Hz), column by column, starting at rest — what a force
-    sensor with that bandwidth would report. Needs uniform sampling."""
-    t = _times(t)
-    x = _samples(x, t, "x")
-    dt = np.diff(t)
-    if np.ptp(dt) > 1e-6 * dt.mean():
-        raise ValueError("t: lowpass needs uniformly sampled signals")
-    fs = 1.0 / dt.mean()
-    if not (math.isfinite(cutoff_hz) and 0 < cutoff_hz < fs / 2):
-        raise ValueError(f"cutoff_hz: must lie in (0, {fs / 2:g}) Hz (the "
-                         f"Nyquist frequency), got {cutoff_hz!r}")
-    if not (isinstance(order, int) and order >= 1):
-        raise ValueError(f"order: must be a positive integer, got {order!r}")
-    sos = signal.butter(order, cutoff_hz, fs=fs, output="sos")
-    return signal.sosfilt(sos, x - x[0], axis=0) + x[0]
 
 
 def extracted_energy(t, v, force) -> float:

@@ -54,6 +54,7 @@ import csv
 import dataclasses
 import json
 import math
+import numbers
 import pathlib
 import re
 import warnings
@@ -61,9 +62,9 @@ import zipfile
 
 import numpy as np
 
-from kinteach_drake.contacts import ContactTransition
+from kinteach_drake.robot import NUM_JOINTS, unit_vector
 
-NUM_JOINTS = 7
+KINDS = ("touchdown", "liftoff")  # of a ContactTransition
 MIN_SAMPLES = 4
 # Measured or simulated positions may overshoot the model's limits slightly
 # (encoder noise, soft joint limits in simulation); beyond this it is a unit
@@ -152,7 +153,7 @@ def _check_arrays(t, q, dq=None, tau=None, wrench=None, *, row=_sample_label,
             f"({float(t[k])!r} s after {float(t[k - 1])!r} s at "
             f"{row(k - 1)}); time must "
             "increase strictly (drop exact duplicate samples)")
-    from kinteach_drake.models import GetFr3Limits
+    from kinteach_drake.robot import GetFr3Limits
 
     limits = GetFr3Limits()
     q = arrays["q"]
@@ -213,6 +214,73 @@ def _readonly(array):
     if array is not None:
         array.setflags(write=False)
     return array
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ContactTransition:
+    """A touch-down or lift-off at one sample of a demonstration.
+
+    Attributes:
+        index: sample index in the demonstration.
+        time: sample time, s.
+        kind: ``"touchdown"`` or ``"liftoff"``.
+        q: joint positions at the sample (7,), rad.
+        normal: unit surface normal in the base frame (3,), or None when
+            unknown. A non-unit (non-zero) vector is normalised.
+    """
+
+    index: int
+    time: float
+    kind: str
+    q: np.ndarray
+    normal: np.ndarray | None = None
+
+    def __post_init__(self):
+        if isinstance(self.index, bool) or not isinstance(
+                self.index, numbers.Integral) or self.index < 0:
+            raise ValueError(
+                f"index: expected a sample index (int ≥ 0), got "
+                f"{self.index!r}")
+        object.__setattr__(self, "index", int(self.index))
+        try:
+            time = float(self.time)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"time: expected seconds, got {self.time!r}") from None
+        if not math.isfinite(time):
+            raise ValueError(f"time: must be finite, got {time}")
+        object.__setattr__(self, "time", time)
+        if self.kind not in KINDS:
+            raise ValueError(
+                f"kind: must be 'touchdown' or 'liftoff', got {self.kind!r}")
+        q = np.array(self.q, dtype=float)
+        if q.shape != (7,) or not np.all(np.isfinite(q)):
+            raise ValueError(
+                f"q: expected 7 finite joint positions (rad), got shape "
+                f"{q.shape}")
+        q.setflags(write=False)
+        object.__setattr__(self, "q", q)
+        if self.normal is not None:
+            object.__setattr__(self, "normal", _readonly(unit_vector(
+                self.normal, "normal", normalize=True)))
+
+    def __eq__(self, other):
+        if not isinstance(other, ContactTransition):
+            return NotImplemented
+        same_normal = (self.normal is None and other.normal is None) or (
+            self.normal is not None and other.normal is not None
+            and np.array_equal(self.normal, other.normal))
+        return (self.index == other.index and self.time == other.time
+                and self.kind == other.kind
+                and np.array_equal(self.q, other.q) and same_normal)
+
+    __hash__ = None
+
+    def __repr__(self):
+        normal = "None" if self.normal is None else \
+            "[" + ", ".join(f"{x:.3g}" for x in self.normal) + "]"
+        return (f"ContactTransition({self.kind} at t = {self.time:.4f} s, "
+                f"index {self.index}, normal {normal})")
 
 
 @dataclasses.dataclass(frozen=True, eq=False, repr=False)
@@ -447,6 +515,24 @@ def _meta_to_json(meta: dict) -> str:
 
 
 # -- loading --------------------------------------------------------------
+
+
+def demonstration_from_teaching(teaching, root_context, meta=None
+                                ) -> Demonstration:
+    """The logged run of a teaching diagram (a ``teach.TeachingDiagram``,
+    after simulating it in ``root_context``) as a Demonstration: the FR3
+    state, the commanded joint torques and the tool's contact wrench, with
+    ``meta``."""
+    loggers = getattr(teaching, "loggers", None)
+    if not isinstance(loggers, dict) or not {"state", "torque",
+                                             "wrench"} <= set(loggers):
+        raise ValueError(
+            "teaching: expected a TeachingDiagram (with loggers 'state', "
+            f"'torque' and 'wrench'), got {type(teaching).__name__}")
+    return Demonstration.from_vector_logs(
+        loggers["state"].FindLog(root_context),
+        torque_log=loggers["torque"].FindLog(root_context),
+        wrench_log=loggers["wrench"].FindLog(root_context), meta=meta)
 
 
 def load_demonstration(path, *, time_unit: str = "s") -> Demonstration:

@@ -1,6 +1,6 @@
 """Geometric path q(s), s ∈ [0, 1], through joint-space knots (paper §V-B).
 
-:class:`Path` is the value the time-optimal parameterization consumes: a
+:class:`JointPath` is the value the time-optimal parameterization consumes: a
 ``scipy.interpolate.CubicSpline`` through the knots, the knots themselves,
 and the path coordinate of each contact transition. :func:`extract_path`
 makes one from a recorded demonstration.
@@ -13,9 +13,8 @@ import dataclasses
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from kinteach_drake.contacts import low_pass
-
-NUM_JOINTS = 7
+from kinteach_drake.record import low_pass
+from kinteach_drake.robot import NUM_JOINTS, unit_vector
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,7 +38,7 @@ class PathContact:
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class Path:
+class JointPath:
     """A C² joint-space path q(s) with s ∈ [0, 1].
 
     Attributes:
@@ -62,7 +61,7 @@ class Path:
     sample_index: np.ndarray | None = None
 
     @classmethod
-    def from_knots(cls, q, *, s=None, contacts=()) -> "Path":
+    def from_knots(cls, q, *, s=None, contacts=()) -> "JointPath":
         """A path through the knots ``q`` (K+1, 7) rad.
 
         ``s`` defaults to the normalised cumulative joint-space arc length
@@ -108,12 +107,7 @@ class Path:
                     f"{contact.kind!r}")
             normal = None
             if contact.normal is not None:
-                normal = np.asarray(contact.normal, dtype=float).reshape(3)
-                if not np.all(np.isfinite(normal)) or abs(
-                        np.linalg.norm(normal) - 1.0) > 1e-6:
-                    raise ValueError(
-                        "contacts: normal must be a finite unit vector, got "
-                        f"{normal}")
+                normal = unit_vector(contact.normal, "contacts: normal")
             placed.append(dataclasses.replace(
                 contact, s=float(s[contact.index]), normal=normal))
         placed.sort(key=lambda c: c.s)
@@ -136,14 +130,14 @@ class Path:
         """q″(s) = d²q/ds², rad; shape (..., 7)."""
         return self.spline(s, 2)
 
-    def without_contacts(self) -> "Path":
+    def without_contacts(self) -> "JointPath":
         """The same path with no contact transitions."""
         return dataclasses.replace(self, contacts=())
 
 
 def extract_path(demo, *, n_points: int = 350, eps: float = 1e-4,
                  filter_cutoff_hz: float | None = 10.0, filter_order: int = 2,
-                 min_length: float = 1e-3) -> Path:
+                 min_length: float = 1e-3) -> JointPath:
     """The geometric path of a demonstration (paper §V-B).
 
     1. Optional zero-phase low-pass of q (``scipy.signal.butter`` order
@@ -158,7 +152,7 @@ def extract_path(demo, *, n_points: int = 350, eps: float = 1e-4,
     3. Downsampling to about ``n_points`` knots evenly spaced in arc length,
        keeping every contact sample (a neighbour closer than half a spacing
        to a contact is dropped).
-    4. :meth:`Path.from_knots`: a cubic spline q(s), s the normalised
+    4. :meth:`JointPath.from_knots`: a cubic spline q(s), s the normalised
        cumulative joint-space arc length; each contact becomes a
        :class:`PathContact` (knot index, kind, normal, time).
 
@@ -212,7 +206,7 @@ def extract_path(demo, *, n_points: int = 350, eps: float = 1e-4,
     contacts = [PathContact(index=position[knot_of[c.index]], s=0.0,
                             kind=c.kind, normal=c.normal, time=c.time)
                 for c in demo.contacts]
-    path = Path.from_knots(q[kept], contacts=contacts)
+    path = JointPath.from_knots(q[kept], contacts=contacts)
     return dataclasses.replace(path, sample_index=np.array(kept))
 
 

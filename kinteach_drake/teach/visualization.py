@@ -10,8 +10,8 @@ from pydrake.geometry import Box, Cylinder, MeshcatCone, Rgba
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
-from kinteach_drake.controllers import DIAGNOSTICS, TCP_STATE_SIZE
-from kinteach_drake.surfaces import Hyperplane
+from kinteach_drake.teach.controller import DIAGNOSTICS, TCP_STATE_SIZE
+from kinteach_drake.teach.surfaces import Hyperplane
 
 REGION_COLOR = Rgba(0.2, 0.6, 1.0, 0.18)
 NORMAL_COLOR = Rgba(0.1, 0.3, 0.9, 1.0)

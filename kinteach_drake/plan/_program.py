@@ -13,7 +13,7 @@ a_k = (b_{k+1} − b_k)/(2Δs_k); the maximum velocity curve and the
 propagation of acceleration bounds; the presolve; the pins and their
 certificate; the MathematicalProgram (the LP objective, or the paper's
 traversal time with rotated Lorentz cones, Verscheure et al. 2009); the
-diagnosis of an infeasible problem; the slack; and ``_solve_grid``, which
+diagnosis of an infeasible problem; the slack; and ``solve_grid``, which
 builds and solves all of it on one grid.
 
 TOPPError and ConstraintSlack are defined here and re-exported by
@@ -33,11 +33,10 @@ from pydrake.solvers import (ClarabelSolver, MathematicalProgram, OsqpSolver,
                              RotatedLorentzConeConstraint, SolutionResult,
                              SolverOptions)
 
-from kinteach_drake import models
+from kinteach_drake import robot
 from kinteach_drake.errors import KinteachError
-from kinteach_drake.path import Path
-
-NUM_JOINTS = 7
+from kinteach_drake.plan.path import JointPath
+from kinteach_drake.robot import NUM_JOINTS
 
 # Clarabel: its default tolerances, stated; iterative refinement off (the LP
 # is well scaled, and refinement costs a third of the solve time).
@@ -116,7 +115,7 @@ class ConstraintSlack:
 # Path dynamics
 
 
-def _path_dynamics(plant, q, dq, ddq, context=None):
+def path_dynamics(plant, q, dq, ddq, context=None):
     """(m, c, g) of path_torque_coefficients, and the mass matrices M(q)
     (N, 7, 7) and the velocity products C(q, q′)q′ (N, 7) they come from."""
     if context is None:
@@ -140,11 +139,11 @@ def _path_dynamics(plant, q, dq, ddq, context=None):
     return m, c, -gravity, mass, bias
 
 
-def _contact_terms(plant, q, dq, normals, context):
+def contact_terms(plant, q, dq, normals, context):
     """(ζ′ (N,), the rows nᵀ J_tra (N, 7), NaN for an unknown normal)."""
-    tcp = models.GetTcpFrame(plant)
+    tcp = robot.GetTcpFrame(plant)
     base = plant.GetFrameByName(
-        "fr3_link0", plant.GetModelInstanceByName(models.FR3_MODEL_NAME))
+        "fr3_link0", plant.GetModelInstanceByName(robot.FR3_MODEL_NAME))
     n = q.shape[0]
     jacobians = np.empty((n, 3, NUM_JOINTS))
     set_positions = plant.SetPositions
@@ -170,7 +169,7 @@ def _contact_terms(plant, q, dq, normals, context):
 # Problem data
 
 
-def _contact_grid_indices(path: Path, s: np.ndarray):
+def _contact_grid_indices(path: JointPath, s: np.ndarray):
     """(grid index, contact) of each contact: the knot index when the grid is
     the knots, else the grid point nearest to the contact's s."""
     on_knots = s.shape == path.s.shape and np.array_equal(s, path.s)
@@ -412,7 +411,7 @@ class _Problem:
     g: np.ndarray | None
 
 
-def _contact_windows(path, s, limits):
+def contact_windows(path, s, limits):
     """[(s_lo, s_hi, normal)] per contact: the s range of its grid point and
     the j neighbours on each side on the grid ``s`` (the limit applies at
     every grid point in it, also at points inserted later)."""
@@ -424,7 +423,7 @@ def _contact_windows(path, s, limits):
             for index, contact in _contact_grid_indices(path, s)]
 
 
-def _contact_points(windows, s):
+def contact_points(windows, s):
     """Indices of the points of ``s`` inside a contact window and the normal
     at each (a known normal wins over an unknown one where windows
     overlap)."""
@@ -510,7 +509,7 @@ class _PointStore:
         return tuple(out)
 
 
-class _Evaluator:
+class Evaluator:
     """Dynamics and contact coefficients at points of the path, each point
     computed once: check points evaluated exactly and then inserted into the
     grid are not computed again."""
@@ -518,13 +517,13 @@ class _Evaluator:
     def __init__(self, path, limits, plant, context, windows):
         self.path, self.limits = path, limits
         self.windows = windows
-        self._dynamics = _PointStore(lambda x: _path_dynamics(
+        self._dynamics = _PointStore(lambda x: path_dynamics(
             plant, path.position(x), path.velocity(x), path.acceleration(x),
             context))
 
         def zeta(x):
-            _, normals = _contact_points(windows, x)
-            return _contact_terms(plant, path.position(x), path.velocity(x),
+            _, normals = contact_points(windows, x)
+            return contact_terms(plant, path.position(x), path.velocity(x),
                                   normals, context)
         self._contact = _PointStore(zeta)
 
@@ -550,7 +549,7 @@ class _Evaluator:
         m = c = g = mass = bias = None
         if limits.torque is not None:
             m, c, g, mass, bias = self.dynamics(s)
-        contact_idx, _ = _contact_points(self.windows, s)
+        contact_idx, _ = contact_points(self.windows, s)
         contact_coeff, contact_rows = self._contact.get(s[contact_idx]) \
             if contact_idx.size else (np.zeros(0), np.zeros((0, NUM_JOINTS)))
         return _Terms(s, dq, ddq, m, c, g, mass, bias, contact_idx,
@@ -567,7 +566,7 @@ def _build_problem(s, limits, dq, ddq, m, c, g, contact_idx, contact_coeff):
         raise ValueError(
             f"path: q′ = 0 at grid index {k} (s = {s[k]:.6g}), a stop on the "
             "path, where no velocity limit bounds ṡ; parameterize the path "
-            "by arc length (Path.from_knots does) or remove the stop")
+            "by arc length (JointPath.from_knots does) or remove the stop")
     b_contact = np.full(s.shape, np.inf)
     if contact_idx.size:
         with np.errstate(divide="ignore"):
@@ -988,7 +987,7 @@ def _diagnose(problem, limits):
 # Slack
 
 
-def _slack(problem, limits, b, a):
+def constraint_slack(problem, limits, b, a):
     K = problem.s.shape[0] - 1
     out = {}
     sd = np.sqrt(b)
@@ -1036,8 +1035,12 @@ class _GridSolution:
     solve_time: float
 
 
-def _solve_grid(terms, limits, objective, solver) -> _GridSolution:
-    """The program on the grid of ``terms``, built and solved."""
+def solve_grid(terms, limits, objective, solver, *, presolve: bool = True,
+               pins: bool = True) -> _GridSolution:
+    """The program on the grid of ``terms``, built and solved; without
+    ``presolve`` every finite torque/acceleration row is kept, without
+    ``pins`` no grid point is pinned to its upper bound (both are exact
+    speed-ups: the answer is the same)."""
     started = time.perf_counter()
     s = terms.s
     problem = _build_problem(s, limits, terms.dq, terms.ddq, terms.m,
@@ -1055,7 +1058,7 @@ def _solve_grid(terms, limits, objective, solver) -> _GridSolution:
         _diagnose(problem, limits)
     problem.u = np.maximum(u, problem.lo)
     rows_total = 2 * sum(rows.alpha.size for rows in problem.rows)
-    pinned = _pin_candidates(problem)
+    pinned = _pin_candidates(problem) if pins else None
     the_solver, options = _solver(solver)
     build_time = time.perf_counter() - started
     solve_time = 0.0
@@ -1068,6 +1071,9 @@ def _solve_grid(terms, limits, objective, solver) -> _GridSolution:
         tic = time.perf_counter()
         if not problem.rows:
             masks = []
+        elif not presolve:
+            masks = [(np.isfinite(rows.upper), np.isfinite(rows.lower))
+                     for rows in problem.rows]
         elif pins is None:
             masks = _presolve(problem.rows, problem.lo, problem.u)
         else:

@@ -6,7 +6,7 @@ describes the method, the screen and its error estimate ("the module
 docstring" below refers to it).
 
 On each interval of a solution b, s̈ = a_k is constant and b(s) = b_k +
-2 a_k (s − s_k) exactly, q′ and q″ come from the spline. ``_check_between``
+2 a_k (s − s_k) exactly, q′ and q″ come from the spline. ``check_between``
 bounds, over every interval, the joint velocity |q′ ṡ| ≤ q̇_max (eq. 14),
 the joint acceleration |q′ a + q″ b| ≤ q̈_max, the joint torque
 |m a + c b + g| ≤ τ_max (a model with an error estimate) and the contact
@@ -22,7 +22,7 @@ import dataclasses
 
 import numpy as np
 
-from kinteach_drake.topp_program import NUM_JOINTS, _contact_points
+from kinteach_drake.plan._program import NUM_JOINTS, contact_points
 
 # The screen between grid points (see the docstring of kinteach_drake.topp):
 # its error estimate is this factor times the predicted interpolation error,
@@ -35,7 +35,7 @@ VALIDATION_INTERVALS = 4
 
 
 @dataclasses.dataclass
-class _CheckState:
+class CheckState:
     """Carried across the rounds of one solve: whether the torque screen is
     trusted, and the check points evaluated with the exact dynamics."""
 
@@ -176,7 +176,7 @@ def _at_both_ends(left, right):
     return out
 
 
-def _check_between(path, terms, b, limits, options, evaluator, state):
+def check_between(path, terms, b, limits, options, evaluator, state):
     """Every limit between the grid points of the solution ``b`` on the grid
     of ``terms``, to ``options.tolerance``: on each interval b(s) = b_k +
     2 a_k (s − s_k) exactly (s̈ = a_k is constant), q′ and q″ come from the
@@ -259,7 +259,7 @@ def _check_between(path, terms, b, limits, options, evaluator, state):
                                                curvature, limits, evaluator,
                                                state):
             state.screen = False
-            return _check_between(path, terms, b, limits, options,
+            return check_between(path, terms, b, limits, options,
                                   evaluator, state)
     in_window = np.zeros(K, dtype=bool)
     for lo, hi, _ in evaluator.windows:
@@ -275,7 +275,7 @@ def _check_between(path, terms, b, limits, options, evaluator, state):
                     path, terms, wk[order], b, missed[order], limits,
                     evaluator):
                 state.contact_screen = False
-                return _check_between(path, terms, b, limits, options,
+                return check_between(path, terms, b, limits, options,
                                       evaluator, state)
     contact_cleared = contact <= limit
     ks = np.flatnonzero(~cleared | ~contact_cleared)
@@ -297,7 +297,7 @@ def _check_between(path, terms, b, limits, options, evaluator, state):
                                       limits, options, evaluator, state))
         if trusted and not state.screen:
             # the estimate failed its test: check again without it
-            return _check_between(path, terms, b, limits, options,
+            return check_between(path, terms, b, limits, options,
                                   evaluator, state)
     worst_at = np.full(sigma.shape, np.nan)
     out = {}
@@ -561,7 +561,7 @@ def _contact_at(sigma, b_in, limits, evaluator):
     (exact: the TCP Jacobian at each; the windows are few), NaN elsewhere."""
     flat = sigma.ravel()
     out = np.full(flat.shape, np.nan)
-    idx, _ = _contact_points(evaluator.windows, flat)
+    idx, _ = contact_points(evaluator.windows, flat)
     if idx.size:
         zeta = evaluator.contact(flat[idx])
         out[idx] = np.abs(zeta) * np.sqrt(b_in.ravel()[idx]) / \

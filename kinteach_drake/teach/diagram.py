@@ -1,7 +1,6 @@
-"""Diagram builders: the simulated world for teaching (and, later,
-execution) — MultibodyPlant with the FR3 and wiping tool, SceneGraph,
-an optional rigid environment, the controller, the operator's hand force,
-loggers and optional Meshcat.
+"""The teaching diagram (paper §IV, §VI): the shared world (FR3, wiping
+tool, optional rigid environment, SceneGraph), the impact-aware controller,
+the operator's hand, an optional state sensor, loggers and optional Meshcat.
 """
 
 from __future__ import annotations
@@ -9,201 +8,15 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.math import RigidTransform
-from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import (AddMultibodyPlantSceneGraph, ContactModel,
-                                     ContactResults,
-                                     ExternallyAppliedSpatialForce)
-from pydrake.multibody.math import SpatialForce
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
-from pydrake.common.value import AbstractValue
 
-from kinteach_drake import models
-from kinteach_drake.controllers import (DIAGNOSTICS,
-                                        ImpactAwareComplianceController,
-                                        ImpactAwareParams)
-from kinteach_drake.surfaces import Hyperplane, TangentPlaneAboveCylinder
-
-# The pipe of the wiping task (models/pipe.sdf): axis along world y through
-# PIPE_AXIS_POINT, radius PIPE_RADIUS. The tool tip radius is the tip sphere
-# of models/wiping_tool.sdf.
-PIPE_AXIS_POINT = np.array([0.5, 0.0, 0.20])  # m
-PIPE_RADIUS = 0.05  # m
-TOOL_TIP_RADIUS = 0.01  # m
-TABLE_TOP_HEIGHT = 0.10  # m, models/table.sdf placed with its top here
-TABLE_CENTER = np.array([0.5, 0.0, TABLE_TOP_HEIGHT])
-ENVIRONMENTS = (None, "table", "pipe")
-
-
-def PipeSurface() -> Hyperplane:
-    """The damping surface of the pipe task: the plane tangent to the top
-    of the pipe, raised by the tool-tip radius (ζ = 0 at touch-down)."""
-    return TangentPlaneAboveCylinder(PIPE_AXIS_POINT, PIPE_RADIUS,
-                                     tip_radius=TOOL_TIP_RADIUS)
-
-
-def TableSurface() -> Hyperplane:
-    """The damping surface of the table: its top raised by the tip radius."""
-    return Hyperplane([0.0, 0.0, 1.0],
-                      TABLE_CENTER + [0.0, 0.0, TOOL_TIP_RADIUS])
-
-
-def AddEnvironment(plant, environment: str | None):
-    """Welds the rigid ``environment`` (None, "table" or "pipe") from
-    models/ into the plant; returns its model instance (or None)."""
-    if environment not in ENVIRONMENTS:
-        raise ValueError(
-            f"environment: must be one of {ENVIRONMENTS}, got {environment!r}")
-    if environment is None:
-        return None
-    parser = models.ConfigureParser(Parser(plant))
-    (instance,) = parser.AddModels(
-        url=f"package://{models.PACKAGE_NAME}/{environment}.sdf")
-    X_WE = RigidTransform(PIPE_AXIS_POINT if environment == "pipe"
-                          else TABLE_CENTER)
-    plant.WeldFrames(plant.world_frame(),
-                     plant.GetFrameByName(environment, instance), X_WE)
-    return instance
-
-
-def _check_period(name: str, value: float) -> None:
-    """ValueError naming ``name`` unless ``value`` is a finite time > 0 s."""
-    if not (np.isfinite(value) and value > 0):
-        raise ValueError(f"{name}: must be > 0 s, got {value}")
-
-
-def _AddWorld(builder, environment: str | None, *, time_step: float,
-              log_period: float):
-    """The plant (discrete, ``time_step`` s, point contact) with the FR3,
-    the wiping tool and the rigid ``environment``, finalized, and its
-    SceneGraph: the world that teaching and execution share. Checks first
-    that ``time_step`` and the builder's ``log_period`` are times > 0 s."""
-    _check_period("time_step", time_step)
-    _check_period("log_period", log_period)
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
-    plant.set_contact_model(ContactModel.kPoint)
-    models.AddFr3(plant)
-    AddEnvironment(plant, environment)
-    plant.Finalize()
-    return plant, scene_graph
-
-
-def _AddToolContactWrench(builder, plant):
-    """Adds a ``ToolContactWrench`` named "tool_contact_wrench", wired to
-    the plant's contact results and body poses; returns it."""
-    wrench = builder.AddNamedSystem("tool_contact_wrench",
-                                    ToolContactWrench(plant))
-    builder.Connect(plant.get_contact_results_output_port(),
-                    wrench.GetInputPort("contact_results"))
-    builder.Connect(plant.get_body_poses_output_port(),
-                    wrench.GetInputPort("body_poses"))
-    return wrench
-
-
-def _read_logs(loggers, root_context) -> dict:
-    """{name: (t (N,), data (N, n))} of every ``VectorLogSink`` in
-    ``loggers`` (copies)."""
-    out = {}
-    for name, sink in loggers.items():
-        log = sink.FindLog(root_context)
-        out[name] = (log.sample_times().copy(), log.data().T.copy())
-    return out
-
-
-class TcpForceSource(LeafSystem):
-    """A scripted hand force on the TCP: ``force(t)`` (N, world frame, 3)
-    applied at the TCP of the wiping tool, as the plant's
-    ``ExternallyAppliedSpatialForce`` input wants it (port
-    ``spatial_forces``). The full simulated operator lives in
-    ``kinteach_drake.operator``."""
-
-    def __init__(self, plant, force):
-        LeafSystem.__init__(self)
-        if not callable(force):
-            raise ValueError("force: must be a callable t -> (3,) N")
-        self._force = force
-        self._template = _tcp_force_template(plant)
-        self.DeclareAbstractOutputPort(
-            "spatial_forces",
-            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
-            self._calc, prerequisites_of_calc={self.time_ticket()})
-
-    def _calc(self, context, output):
-        f = np.asarray(self._force(context.get_time()), dtype=float)
-        output.set_value([_tcp_force(self._template, f)])
-
-
-_NO_MOMENT = np.zeros(3)  # N·m: the hand force acts at the TCP
-
-
-def _tcp_force_template(plant):
-    """An ``ExternallyAppliedSpatialForce`` on the wiping tool at its TCP
-    (zero force), for ``_tcp_force``."""
-    tool = plant.GetBodyByName(models.TOOL_MODEL_NAME)
-    tcp = models.GetTcpFrame(plant)
-    force = ExternallyAppliedSpatialForce()
-    force.body_index = tool.index()
-    force.p_BoBq_B = tcp.GetFixedPoseInBodyFrame().translation()
-    return force
-
-
-def _tcp_force(template, f_W):
-    """``template`` (from ``_tcp_force_template``) set to the force f_W (N,
-    world frame, no moment) and returned: it is updated in place, not
-    copied, so give it to an output at once (``set_value`` copies it)."""
-    template.F_Bq_W = SpatialForce(_NO_MOMENT, f_W)
-    return template
-
-
-class ToolContactWrench(LeafSystem):
-    """The contact wrench the environment exerts on the wiping tool, world
-    frame, force first: (f (N), m about the TCP (N·m)), summed over the
-    tool body's point contacts (our plants use point contact only).
-
-    Sampled every ``period`` s into discrete state (like a 1 kHz F/T
-    reading), so that its consumers (loggers, the operator) share one
-    evaluation per sample.
-    """
-
-    def __init__(self, plant, period: float = 0.001):
-        LeafSystem.__init__(self)
-        _check_period("period", period)
-        self._tool = plant.GetBodyByName(models.TOOL_MODEL_NAME).index()
-        self._p_BT = models.GetTcpFrame(plant).GetFixedPoseInBodyFrame() \
-            .translation()
-        self._results = self.DeclareAbstractInputPort(
-            "contact_results", AbstractValue.Make(ContactResults()))
-        self._poses = self.DeclareAbstractInputPort(
-            "body_poses", AbstractValue.Make([RigidTransform()]))
-        self._wrench = self.DeclareDiscreteState(6)
-        self.DeclareStateOutputPort("wrench", self._wrench)
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-
-    def _update(self, context, discrete_state):
-        results = self._results.Eval(context)
-        fx = fy = fz = mx = my = mz = 0.0
-        count = results.num_point_pair_contacts()
-        if count:
-            X_WB = self._poses.Eval(context)[int(self._tool)]
-            tx, ty, tz = X_WB.multiply(self._p_BT)
-        for i in range(count):
-            info = results.point_pair_contact_info(i)
-            if info.bodyB_index() == self._tool:
-                sign = 1.0
-            elif info.bodyA_index() == self._tool:
-                sign = -1.0
-            else:
-                continue
-            f = info.contact_force()
-            px, py, pz = info.contact_point()
-            ax, ay, az = sign * f[0], sign * f[1], sign * f[2]
-            rx, ry, rz = px - tx, py - ty, pz - tz
-            fx, fy, fz = fx + ax, fy + ay, fz + az
-            mx += ry * az - rz * ay
-            my += rz * ax - rx * az
-            mz += rx * ay - ry * ax
-        discrete_state.set_value(self._wrench, [fx, fy, fz, mx, my, mz])
+from kinteach_drake.robot import NUM_JOINTS, world
+from kinteach_drake.teach.controller import (DIAGNOSTICS,
+                                             ImpactAwareComplianceController,
+                                             ImpactAwareParams)
+from kinteach_drake.teach.hand import TcpForceSource
+from kinteach_drake.teach.surfaces import Hyperplane
 
 
 def _AddTeachingVisuals(builder, scene_graph, controller, meshcat,
@@ -212,13 +25,14 @@ def _AddTeachingVisuals(builder, scene_graph, controller, meshcat,
     the damping-force arrow."""
     from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 
-    from kinteach_drake import visualization
+    from kinteach_drake.teach import visualization
 
     visualizer = MeshcatVisualizer.AddToBuilder(
         builder, scene_graph, meshcat,
         MeshcatVisualizerParams(publish_period=period))
     params = controller.params
-    center = PIPE_AXIS_POINT if environment == "pipe" else TABLE_CENTER
+    center = (world.PIPE_AXIS_POINT if environment == "pipe"
+              else world.TABLE_CENTER)
     for i, surface in enumerate(params.surfaces):
         if isinstance(surface, Hyperplane):
             visualization.DrawDampingRegion(
@@ -266,7 +80,7 @@ class StateSensor(LeafSystem):
                             ("v_noise", v_noise)):
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"{name}: must be ≥ 0, got {value!r}")
-        _check_period("period", period)
+        world.check_period("period", period)
         self._resolution, self._noise = q_resolution, v_noise
         self._faults = _fault_intervals(faults)
         self._seed, self._period = int(seed), period
@@ -336,31 +150,20 @@ class TeachingDiagram:
         """{name: (t (N,), data (N, n))} of every logger; the diagnostics
         are also split into one entry per name (``zeta``, ``d_star``, ...,
         each (t, (N,)))."""
-        out = _read_logs(self.loggers, root_context)
+        out = world.read_logs(self.loggers, root_context)
         t, values = out["diagnostics"]
         for i, name in enumerate(DIAGNOSTICS):
             out[name] = (t, values[:, i].copy())
         return out
 
-    def demonstration(self, root_context, meta=None):
-        """The logged run as a ``recording.Demonstration`` (state, torque
-        and the tool's contact wrench) with ``meta``."""
-        from kinteach_drake.recording import Demonstration
-
-        return Demonstration.from_vector_logs(
-            self.loggers["state"].FindLog(root_context),
-            torque_log=self.loggers["torque"].FindLog(root_context),
-            wrench_log=self.loggers["wrench"].FindLog(root_context),
-            meta=meta)
-
     def SetInitialState(self, root_context, q, v=None):
         """Sets the arm's initial joint positions q (rad) and velocities v
         (rad/s, default zero)."""
         q = np.asarray(q, dtype=float)
-        v = np.zeros(7) if v is None else np.asarray(v, dtype=float)
-        if q.shape != (7,) or v.shape != (7,) or not np.all(
+        v = np.zeros(NUM_JOINTS) if v is None else np.asarray(v, dtype=float)
+        if q.shape != (NUM_JOINTS,) or v.shape != (NUM_JOINTS,) or not np.all(
                 np.isfinite(q)) or not np.all(np.isfinite(v)):
-            raise ValueError("q, v: expected 7 finite values each")
+            raise ValueError("q, v: expected 7 finite values each (rad, rad/s)")
         plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
         self.plant.SetPositions(plant_context, q)
         self.plant.SetVelocities(plant_context, v)
@@ -400,7 +203,7 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
     if operator is not None and hand_force is not None:
         raise ValueError("operator, hand_force: give at most one of them")
     builder = DiagramBuilder()
-    plant, scene_graph = _AddWorld(builder, environment, time_step=time_step,
+    plant, scene_graph = world.AddWorld(builder, environment, time_step=time_step,
                                    log_period=log_period)
 
     controller = builder.AddNamedSystem(
@@ -435,7 +238,7 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
     loggers["diagnostics"] = LogVectorOutput(
         controller.GetOutputPort("diagnostics"), builder, log_period)
 
-    wrench = _AddToolContactWrench(builder, plant)
+    wrench = world.AddToolContactWrench(builder, plant)
     loggers["wrench"] = LogVectorOutput(wrench.GetOutputPort("wrench"),
                                         builder, log_period)
 

@@ -14,16 +14,16 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy.linalg import lapack
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
+from scipy.linalg import lapack
 
-from kinteach_drake import damping
-from kinteach_drake.errors import is_real
-from kinteach_drake.models import (Fr3Limits, GetTcpFrame, MakeWeldMergedPlant,
-                                   NUM_JOINTS)
-from kinteach_drake.surfaces import Surface
+from kinteach_drake.robot import (NUM_JOINTS, Fr3Limits, GetTcpFrame,
+                                  MakeWeldMergedPlant, is_real)
+from kinteach_drake.teach.damping import (PROFILES, ForceProfile,
+                                          closed_loop_damping)
+from kinteach_drake.teach.surfaces import Surface
 
 METHODS = ("free", "constant", "potential_field", "state_dependent")
 INERTIA_MODELS = ("paper", "constrained")
@@ -47,12 +47,12 @@ class ImpactAwareParams:
 
     Attributes:
         method: the damping term near the surface — ``"state_dependent"``
-            (ours, eq. 13: d* from ``damping.closed_loop_damping``),
+            (ours, eq. 13: d* from ``closed_loop_damping``),
             ``"constant"`` (d* = constant_damping, same activation),
             ``"potential_field"`` (Khatib-style repulsive force, no damping),
             ``"free"`` (gravity compensation only, no surface term).
-        profile: force profile h (a ``damping.ForceProfile`` or a key of
-            ``damping.PROFILES``); h5 is the paper's choice.
+        profile: force profile h (a ``ForceProfile`` or a key of
+            ``PROFILES``); h5 is the paper's choice.
         surfaces: the surfaces to protect (``surfaces.Surface``), world frame.
         p_ths: distance threshold, m (> 0); the law acts for ζ ≤ p_ths.
         v_ths: speed threshold, m/s (< 0); target approach speed at contact,
@@ -108,7 +108,7 @@ class ImpactAwareParams:
     """
 
     method: str = "state_dependent"
-    profile: damping.ForceProfile | str = "h5"
+    profile: ForceProfile | str = "h5"
     surfaces: tuple[Surface, ...] = ()
     p_ths: float = 0.15
     v_ths: float = -0.002
@@ -136,15 +136,15 @@ class ImpactAwareParams:
                 f"method: must be one of {METHODS}, got {self.method!r}")
         profile = self.profile
         if isinstance(profile, str):
-            if profile not in damping.PROFILES:
+            if profile not in PROFILES:
                 raise ValueError(
                     f"profile: unknown name {profile!r}; choose one of "
-                    f"{sorted(damping.PROFILES)}")
-            profile = damping.PROFILES[profile]
-        elif not isinstance(profile, damping.ForceProfile):
+                    f"{sorted(PROFILES)}")
+            profile = PROFILES[profile]
+        elif not isinstance(profile, ForceProfile):
             raise ValueError(
-                "profile: must be a damping.ForceProfile or a name in "
-                f"damping.PROFILES, got {type(profile).__name__}")
+                "profile: must be a ForceProfile or a name in "
+                f"PROFILES, got {type(profile).__name__}")
         surfaces = self.surfaces
         if isinstance(surfaces, Surface):
             surfaces = (surfaces,)
@@ -833,7 +833,7 @@ class ImpactAwareComplianceController(LeafSystem):
                 f = self._potential_field(zeta)
             elif method != "free":
                 if method == "state_dependent":
-                    d_star = damping.closed_loop_damping(
+                    d_star = closed_loop_damping(
                         zeta, zeta_dot, rho, params.p_ths, params.v_ths,
                         params.profile, eps=params.eps, d_max=params.d_max)
                 elif zeta <= params.p_ths and zeta_dot < params.v_ths:

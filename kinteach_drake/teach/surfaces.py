@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from kinteach_drake.errors import is_real
+from kinteach_drake.robot import is_real, unit_vector, world
 
 
 def _finite_vector3(value, name: str) -> np.ndarray:
@@ -47,14 +47,7 @@ class Hyperplane(Surface):
     """
 
     def __init__(self, normal, point):
-        normal = _finite_vector3(normal, "normal")
-        length = float(np.linalg.norm(normal))
-        if length == 0.0:
-            raise ValueError("normal: must be non-zero (a unit vector)")
-        if abs(length - 1.0) > 1e-9:
-            raise ValueError(
-                f"normal: must be unit length, got |n| = {length:.6g}; pass "
-                "normal / np.linalg.norm(normal)")
+        normal = unit_vector(normal, "normal")
         self.normal = normal
         self.point = _finite_vector3(point, "point")
         self._offset = float(normal @ self.point)
@@ -75,7 +68,7 @@ class Hyperplane(Surface):
                f"point={self.point.tolist()})"
 
 
-def TangentPlaneAboveCylinder(axis_point, radius: float, *,
+def tangent_plane_above_cylinder(axis_point, radius: float, *,
                               tip_radius: float = 0.0,
                               up=(0.0, 0.0, 1.0)) -> Hyperplane:
     """The hyperplane tangent to the top of a horizontal cylinder (a pipe).
@@ -99,3 +92,16 @@ def TangentPlaneAboveCylinder(axis_point, radius: float, *,
     up = up / np.linalg.norm(up)
     top = _finite_vector3(axis_point, "axis_point") + (radius + tip_radius) * up
     return Hyperplane(up, top)
+
+
+def pipe_surface() -> Hyperplane:
+    """The damping surface of the pipe task: the plane tangent to the top
+    of the pipe, raised by the tool-tip radius (ζ = 0 at touch-down)."""
+    return tangent_plane_above_cylinder(world.PIPE_AXIS_POINT, world.PIPE_RADIUS,
+                                        tip_radius=world.TOOL_TIP_RADIUS)
+
+
+def table_surface() -> Hyperplane:
+    """The damping surface of the table: its top raised by the tip radius."""
+    return Hyperplane([0.0, 0.0, 1.0],
+                      world.TABLE_CENTER + [0.0, 0.0, world.TOOL_TIP_RADIUS])

@@ -50,98 +50,16 @@ import warnings
 import numpy as np
 from scipy import signal
 
-from kinteach_drake.errors import is_real
+from kinteach_drake.record.demonstration import KINDS, ContactTransition
+from kinteach_drake.record.filters import low_pass
+from kinteach_drake.robot import unit_vector
 
-KINDS = ("touchdown", "liftoff")
 # A peak's transient spans the samples where the rate exceeds this fraction
 # of the peak's prominence (scipy.signal.peak_widths(rel_height=0.9)).
 _TRANSIENT_REL_HEIGHT = 0.9
 # The band of a force change (fraction of it) whose line is extrapolated to
 # time a transition.
 _FIT_BAND = (0.1, 0.5)
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class ContactTransition:
-    """A touch-down or lift-off at one sample of a demonstration.
-
-    Attributes:
-        index: sample index in the demonstration.
-        time: sample time, s.
-        kind: ``"touchdown"`` or ``"liftoff"``.
-        q: joint positions at the sample (7,), rad.
-        normal: unit surface normal in the base frame (3,), or None when
-            unknown. A non-unit (non-zero) vector is normalised.
-    """
-
-    index: int
-    time: float
-    kind: str
-    q: np.ndarray
-    normal: np.ndarray | None = None
-
-    def __post_init__(self):
-        if isinstance(self.index, bool) or not isinstance(
-                self.index, numbers.Integral) or self.index < 0:
-            raise ValueError(
-                f"index: expected a sample index (int ≥ 0), got "
-                f"{self.index!r}")
-        object.__setattr__(self, "index", int(self.index))
-        try:
-            time = float(self.time)
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"time: expected seconds, got {self.time!r}") from None
-        if not math.isfinite(time):
-            raise ValueError(f"time: must be finite, got {time}")
-        object.__setattr__(self, "time", time)
-        if self.kind not in KINDS:
-            raise ValueError(
-                f"kind: must be 'touchdown' or 'liftoff', got {self.kind!r}")
-        q = np.array(self.q, dtype=float)
-        if q.shape != (7,) or not np.all(np.isfinite(q)):
-            raise ValueError(
-                f"q: expected 7 finite joint positions (rad), got shape "
-                f"{q.shape}")
-        q.setflags(write=False)
-        object.__setattr__(self, "q", q)
-        if self.normal is not None:
-            object.__setattr__(self, "normal", _unit(self.normal, "normal"))
-
-    def __eq__(self, other):
-        if not isinstance(other, ContactTransition):
-            return NotImplemented
-        same_normal = (self.normal is None and other.normal is None) or (
-            self.normal is not None and other.normal is not None
-            and np.array_equal(self.normal, other.normal))
-        return (self.index == other.index and self.time == other.time
-                and self.kind == other.kind
-                and np.array_equal(self.q, other.q) and same_normal)
-
-    __hash__ = None
-
-    def __repr__(self):
-        normal = "None" if self.normal is None else \
-            "[" + ", ".join(f"{x:.3g}" for x in self.normal) + "]"
-        return (f"ContactTransition({self.kind} at t = {self.time:.4f} s, "
-                f"index {self.index}, normal {normal})")
-
-
-def _unit(vector, name: str) -> np.ndarray:
-    try:
-        v = np.array(vector, dtype=float).reshape(3)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"{name}: expected a 3-vector (base frame), got {vector!r}") \
-            from None
-    norm = np.linalg.norm(v)
-    if not np.all(np.isfinite(v)) or norm < 1e-12:
-        raise ValueError(
-            f"{name}: expected a finite, non-zero 3-vector, got {v}")
-    if abs(norm - 1.0) > 1e-12:  # keep a unit vector bit-for-bit
-        v = v / norm
-    v.setflags(write=False)
-    return v
 
 
 @dataclasses.dataclass(frozen=True)
@@ -293,7 +211,8 @@ def _model_torques(demo, model: str) -> np.ndarray:
     −τ_g(q) for "gravity". q̇ is ``demo.dq`` (or the derivative of q), q̈
     its derivative."""
     from pydrake.multibody.tree import MultibodyForces
-    from kinteach_drake.models import SharedFr3Plant
+
+    from kinteach_drake.robot import SharedFr3Plant
 
     plant = SharedFr3Plant(with_tool=True)
     context = plant.CreateDefaultContext()
@@ -384,34 +303,6 @@ def _transition_time(t, level, quiet, loud, peak, lo, hi, *, rising):
     return onset if rising else -onset
 
 
-def low_pass(raw, rate_hz, cutoff_hz, order, *, name="cutoff_hz"):
-    """Zero-phase Butterworth low-pass (``filtfilt``, order ``order``,
-    cutoff ``cutoff_hz`` Hz > 0) of the samples ``raw`` (N × …, along axis 0,
-    sampled at ``rate_hz`` Hz); the filter of the recorded signals for the
-    contact detection and the path. Raises ValueError naming ``name`` for a
-    cutoff at or above half the sampling rate (and for a bad rate, order or
-    sample array)."""
-    if not (is_real(rate_hz) and math.isfinite(rate_hz) and rate_hz > 0):
-        raise ValueError(f"rate_hz: must be a sampling rate > 0 Hz, got "
-                         f"{rate_hz!r}")
-    if not (is_real(cutoff_hz) and cutoff_hz > 0):
-        raise ValueError(f"{name}: must be a cutoff > 0 Hz, got "
-                         f"{cutoff_hz!r}")
-    if not (isinstance(order, numbers.Integral) and not isinstance(
-            order, bool) and 1 <= order <= 8):
-        raise ValueError(f"order: expected an integer 1..8, got {order!r}")
-    raw = np.asarray(raw, dtype=float)
-    if raw.ndim == 0 or raw.shape[0] < 2:
-        raise ValueError("raw: need at least 2 samples along axis 0")
-    if cutoff_hz >= 0.5 * rate_hz:
-        raise ValueError(
-            f"{name}: {cutoff_hz} Hz must be below half the sampling rate "
-            f"({rate_hz:.4g} Hz); lower it")
-    b, a = signal.butter(order, cutoff_hz / (0.5 * rate_hz))
-    padlen = min(3 * max(len(a), len(b)), len(raw) - 1)
-    return signal.filtfilt(b, a, raw, axis=0, padlen=padlen)
-
-
 def _events(rate: np.ndarray, threshold: float, separation: int):
     """[(start, peak, end)] sample indices of the transients of ``rate``."""
     peaks, _ = signal.find_peaks(rate, height=threshold,
@@ -446,7 +337,8 @@ def detect_contacts(demo, *, options: ContactDetectionOptions | None = None,
     annotated ``demo.contacts`` are neither used nor included.
     """
     options = _options(options, overrides)
-    imposed = None if normal is None else _unit(normal, "normal")
+    imposed = None if normal is None else unit_vector(normal, "normal",
+                                                    normalize=True)
     if signals is None:
         sig = detection_signals(demo, options)
     elif not isinstance(signals, DetectionSignals) or \
@@ -610,7 +502,7 @@ def _estimate_normals(demo, found):
         mean = (force[start:stop + 1] - base).mean(axis=0)
         if np.linalg.norm(mean) > 1e-9:
             for m in members:
-                normals[m] = _unit(mean, "normal")
+                normals[m] = unit_vector(mean, "normal", normalize=True)
         i = members[-1] + 1
     return normals
 

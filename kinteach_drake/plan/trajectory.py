@@ -18,13 +18,15 @@ import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
 
 from kinteach_drake.fileio import atomic_output
+from kinteach_drake.robot import NUM_JOINTS, is_real
 
-NUM_JOINTS = 7
 CSV_COLUMNS = (["t"] + [f"q{i}" for i in range(1, 8)]
                + [f"dq{i}" for i in range(1, 8)]
                + [f"ddq{i}" for i in range(1, 8)])
 # b this far below 0 is solver round-off; further is an error.
 _B_ROUNDOFF = 1e-9
+# s: a held reference sample takes effect this long before its time.
+_SAMPLE_LEAD = 1e-9
 
 
 def _grid_and_b(s, b):
@@ -128,6 +130,29 @@ class Trajectory:
     def to_piecewise_polynomial(self) -> PiecewisePolynomial:
         """A C¹ cubic Hermite PiecewisePolynomial through (t, q, q̇)."""
         return PiecewisePolynomial.CubicHermite(self.t, self.q.T, self.dq.T)
+
+    def to_zero_order_hold(self, start_time: float = 0.0
+                           ) -> PiecewisePolynomial:
+        """The reference (q, q̇, q̈: 21 values) as a real 1 kHz joint
+        controller receives it: each sample held until the next, from
+        ``start_time`` (s) on; after the last sample the end state is held
+        with q̈ = 0. For Drake's ``TrajectorySource``.
+
+        Each sample takes effect 1 ns before its time, so that a controller
+        update at the sample's time reads it despite round-off in the
+        simulation clock.
+        """
+        if not (is_real(start_time) and math.isfinite(start_time)):
+            raise ValueError(f"start_time: must be a finite time (s), got "
+                             f"{start_time!r}")
+        values = np.hstack([self.q, self.dq, self.ddq])
+        end = values[-1].copy()
+        end[2 * NUM_JOINTS:] = 0.0
+        breaks = np.concatenate([
+            self.t + (float(start_time) - _SAMPLE_LEAD),
+            self.t[-1] + float(start_time) + np.array([1.0, 2.0]) * _SAMPLE_LEAD])
+        samples = np.vstack([values, end, end])
+        return PiecewisePolynomial.ZeroOrderHold(breaks, samples.T)
 
     def save_csv(self, path) -> pathlib.Path:
         """Writes ``t, q1..q7, dq1..dq7, ddq1..ddq7`` (s, rad, rad/s, rad/s²)

@@ -10,6 +10,7 @@ button (or Ctrl-C in the terminal) ends the recording.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -19,13 +20,24 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import LeafSystem
 
-from kinteach_drake import scenarios
-from kinteach_drake.controllers import ImpactAwareParams, TCP_STATE_SIZE
+from kinteach_drake.teach.controller import TCP_STATE_SIZE, ImpactAwareParams
+from kinteach_drake.teach.diagram import MakeTeachingDiagram
+from kinteach_drake.teach.hand import tcp_force, tcp_force_template
+from kinteach_drake.teach.surfaces import pipe_surface, table_surface
 
 STOP_BUTTON = "Stop teaching"
 SLIDERS = (("hand x (m)", "KeyA", "KeyD"), ("hand y (m)", "KeyS", "KeyW"),
            ("hand z (m)", "KeyQ", "KeyE"))
 HAND_PATH = "/hand"
+
+
+class TeachingSession(NamedTuple):
+    """What an interactive teaching run leaves: the teaching diagram, the
+    simulator's root context after the run, and the recording's meta."""
+
+    teaching: object
+    root_context: object
+    meta: dict
 
 
 class MeshcatHand(LeafSystem):
@@ -79,7 +91,7 @@ class MeshcatHand(LeafSystem):
                               decrement_keycode=down, increment_keycode=up)
         meshcat.SetObject(HAND_PATH, Sphere(0.02), Rgba(0.9, 0.7, 0.2, 0.7))
         meshcat.SetTransform(HAND_PATH, RigidTransform(start))
-        self._template = scenarios._tcp_force_template(plant)
+        self._template = tcp_force_template(plant)
         self._tcp = self.DeclareVectorInputPort("tcp_state", TCP_STATE_SIZE)
         self._hand = self.DeclareDiscreteState(start)
         self._force = self.DeclareDiscreteState(3)
@@ -109,7 +121,7 @@ class MeshcatHand(LeafSystem):
         discrete_state.set_value(self._force, force)
 
     def _calc_spatial_forces(self, context, output):
-        output.set_value([scenarios._tcp_force(
+        output.set_value([tcp_force(
             self._template, context.get_discrete_state(self._force).value())])
 
 
@@ -119,23 +131,25 @@ def TeachInteractively(meshcat, *, params: ImpactAwareParams | None = None,
                        max_duration: float | None = None,
                        chunk: float = 0.05, on_chunk=None, log=print):
     """Runs the teaching simulation until the "Stop teaching" button is
-    pressed, Ctrl-C, or ``max_duration`` s; returns the Demonstration.
+    pressed, Ctrl-C, or ``max_duration`` s; returns the TeachingSession
+    (``record.demonstration_from_teaching(*session)`` makes it a
+    Demonstration).
 
     ``on_chunk(time, meshcat)`` is called between simulation chunks of
     ``chunk`` s (tests use it to move the sliders).
     """
-    from kinteach_drake import kinematics
+    from kinteach_drake import robot
 
     if params is None:
         params = ImpactAwareParams(
-            surfaces=(scenarios.PipeSurface() if environment == "pipe"
-                      else scenarios.TableSurface(),), p_ths=0.15,
+            surfaces=(pipe_surface() if environment == "pipe"
+                      else table_surface(),), p_ths=0.15,
             torque_rate_limit=1000.0)
     meshcat.AddButton(STOP_BUTTON)
-    teaching = scenarios.MakeTeachingDiagram(
+    teaching = MakeTeachingDiagram(
         params=params, environment=environment, meshcat=meshcat,
         operator=lambda plant: MeshcatHand(plant, meshcat, start))
-    q0 = kinematics.solve_tcp_pose(teaching.plant, start)
+    q0 = robot.solve_tcp_pose(teaching.plant, start)
     simulator = Simulator(teaching.diagram)
     simulator.set_target_realtime_rate(realtime_rate)
     context = simulator.get_mutable_context()
@@ -155,7 +169,7 @@ def TeachInteractively(meshcat, *, params: ImpactAwareParams | None = None,
         meshcat.DeleteButton(STOP_BUTTON)
         for name, _, _ in SLIDERS:
             meshcat.DeleteSlider(name)
-    return teaching.demonstration(context, meta={
+    return TeachingSession(teaching, context, {
         "source": "kinteach teach (interactive, Meshcat)",
         "environment": environment, "p_ths": params.p_ths,
         "v_ths": params.v_ths, "method": params.method})

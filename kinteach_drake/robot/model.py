@@ -17,7 +17,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JointActuatorIndex, ModelInstanceIndex
 
-MODELS_DIR = pathlib.Path(__file__).resolve().parents[1] / "models"
+MODELS_DIR = pathlib.Path(__file__).resolve().parents[2] / "models"
 PACKAGE_NAME = "kinteach_drake"
 FR3_URL = f"package://{PACKAGE_NAME}/fr3.urdf"
 WIPING_TOOL_URL = f"package://{PACKAGE_NAME}/wiping_tool.sdf"
@@ -229,10 +229,8 @@ def MakeWeldMergedPlant(plant: MultibodyPlant, frame):
     J, J̇·v and the pose); it has no geometry, actuators or limits, so it is
     for computation only (the 1 kHz controller). Only revolute joints and
     welds are supported."""
-    from pydrake.multibody.tree import (RevoluteJoint, SpatialInertia,
+    from pydrake.multibody.tree import (Frame, RevoluteJoint, SpatialInertia,
                                         UnitInertia, WeldJoint)
-
-    from pydrake.multibody.tree import Frame
 
     if not isinstance(plant, MultibodyPlant) or not plant.is_finalized():
         raise ValueError("plant: must be a finalized MultibodyPlant")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pathlib
 
-from kinteach_drake.contacts import ContactDetectionOptions
+from kinteach_drake.record import ContactDetectionOptions
 
 _DEFAULTS = ContactDetectionOptions()
 
@@ -131,8 +131,8 @@ def plot(demo, detected, signals, filename):
 
 def run(args):
     from kinteach_drake.cli import reported_warnings
-    from kinteach_drake.contacts import detect_contacts, detection_signals
-    from kinteach_drake.recording import load_demonstration
+    from kinteach_drake.record import (detect_contacts, detection_signals,
+                                       load_demonstration)
 
     if args.plot:  # before any output: the summary alone is not the result
         folder = pathlib.Path(args.plot).parent

@@ -1,0 +1,16 @@
+"""Execution (paper §V-D, §VI-C): PD+ tracking of a trajectory in
+simulation and what to report about a run.
+"""
+
+from kinteach_drake._exports import lazy_exports
+
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "metrics": (
+        "cycle_times", "detect_touchdowns", "extracted_energy", "peak_forces",
+        "touchdown_speeds"),
+    "pdplus": (
+        "DEFAULT_KP", "JointPdPlusController", "matched_damping"),
+    "diagram": (
+        "ExecutionDiagram", "MakeExecutionDiagram", "SimulateExecution",
+        "tcp_velocities", "touchdowns", "tracking_error"),
+})

@@ -1,0 +1,19 @@
+"""Planning (paper §V-B–§V-D): the joint path q(s), the time-optimal
+parameterization and the time-sampled trajectory.
+"""
+
+from kinteach_drake._exports import lazy_exports
+
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "path": (
+        "JointPath", "PathContact", "extract_path"),
+    "trajectory": (
+        "CSV_COLUMNS", "Trajectory", "load_trajectory_csv",
+        "reconstruct_time", "resample", "sample_path_parameter"),
+    "_program": (
+        "CLARABEL_OPTIONS", "OSQP_OPTIONS", "ConstraintSlack", "TOPPError"),
+    "topp": (
+        "OBJECTIVES", "SOLVERS", "Refinement", "RefinementReport",
+        "TOPPLimits", "TOPPResult", "contact_speed_coefficients", "make_grid",
+        "path_torque_coefficients", "solve_topp"),
+})

@@ -1,0 +1,25 @@
+"""The FR3 and its world: the Drake model with its limits, kinematics, the
+simulated world that teaching and execution share, and the argument checks
+every stage uses.
+"""
+
+from kinteach_drake._exports import lazy_exports
+
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "validation": (
+        "UNIT_NORM_TOLERANCE", "is_real", "unit_vector"),
+    "model": (
+        "FLANGE_FRAME", "FR3_ACCELERATION_LIMIT", "FR3_JERK_LIMIT",
+        "FR3_MODEL_NAME", "FR3_READY_Q", "FR3_TORQUE_RATE_LIMIT", "FR3_URL",
+        "MODELS_DIR", "NUM_JOINTS", "PACKAGE_NAME", "TCP_FRAME",
+        "TOOL_MODEL_NAME", "WIPING_TOOL_URL", "AddFr3", "ConfigureParser",
+        "Fr3Limits", "GetFlangeFrame", "GetFr3Limits", "GetTcpFrame",
+        "MakeFr3Plant", "MakeWeldMergedPlant", "SharedFr3Plant"),
+    "kinematics": (
+        "joint_velocity_for_tcp_velocity", "solve_tcp_pose", "tcp_jacobian"),
+    "world": (
+        "ENVIRONMENTS", "PIPE_AXIS_POINT", "PIPE_RADIUS", "TABLE_CENTER",
+        "TABLE_TOP_HEIGHT", "TOOL_TIP_RADIUS", "AddEnvironment",
+        "AddToolContactWrench", "AddWorld", "ToolContactWrench",
+        "check_period", "read_logs"),
+})
