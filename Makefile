@@ -17,7 +17,11 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/kinteach demo --out $(OUT)
 
+# tools/ensure_chromium.sh: the browser test's headless Chromium, installed
+# with apt-get when missing and we are root or have password-less sudo (a
+# no-op when chromium is on PATH; otherwise that test is skipped).
 test: $(STAMP)
+	sh tools/ensure_chromium.sh
 	$(PY) -m pytest
 
 test-slow: $(STAMP)

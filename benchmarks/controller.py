@@ -115,7 +115,7 @@ def simulation(v0=0.5, duration=6.0, default_law=False):
     diagram.ImpactAwareComplianceController = Timed
     try:
         params = method_params(setup, Method("state_dependent", profile="h5",
-                                       inertia="constrained"))
+                                             inertia="constrained"))
         if default_law:
             params = dataclasses.replace(params, normal_decoupling=True,
                                          hold_reaction=True)
@@ -124,7 +124,7 @@ def simulation(v0=0.5, duration=6.0, default_law=False):
         diagram.ImpactAwareComplianceController = original
     q0 = robot.solve_tcp_pose(teaching.plant, setup.start)
     v = robot.joint_velocity_for_tcp_velocity(teaching.plant, q0,
-                                                   [0.0, 0.0, -v0])
+                                              [0.0, 0.0, -v0])
     simulator = Simulator(teaching.diagram)
     context = simulator.get_mutable_context()
     teaching.SetInitialState(context, q0, v)

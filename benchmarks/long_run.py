@@ -46,8 +46,8 @@ def main(argv=None):
         "torque rate 1000 N·m/s). The diagram's loggers are drained after "
         "every chunk (per-cycle numbers kept, samples dropped). Criteria "
         "and their physical bounds: see the docstring of "
-        "`kinteach_drake/experiments/long_run.py`; statistics over the cycle starts from "
-        "cycle 1 on (cycle 0 starts at rest).", ""]
+        "`kinteach_drake/experiments/long_run.py`; statistics over the "
+        "cycle starts from cycle 1 on (cycle 0 starts at rest).", ""]
     runs = []
     defaults = long_run.Setup().params("state_dependent")
     for stiffness in [None] + args.null_space_stiffness:
@@ -59,15 +59,17 @@ def main(argv=None):
         print(f"long run: {args.duration:g} s, {label}", file=sys.stderr,
               flush=True)
         run = long_run.simulate_long_run(args.duration, chunk_s=args.chunk,
-                                null_space_stiffness=stiffness,
-                                progress=_progress)
+                                         null_space_stiffness=stiffness,
+                                         progress=_progress)
         checks = long_run.evaluate(run, warmup_chunks=args.warmup_chunks)
         runs.append({"label": label, "run": run, "checks": checks})
         for c in checks:
             print(f"  {'PASS' if c['passed'] else 'FAIL'} {c['name']}: "
                   f"{long_run.format_value(c['value'], c['unit'])} (bound "
-                  f"{long_run.format_value(c['bound'], c['unit'])}); {c['detail']}")
-        lines += long_run.run_markdown(run, checks, label[0].upper() + label[1:]) \
+                  f"{long_run.format_value(c['bound'], c['unit'])}); "
+                  f"{c['detail']}")
+        lines += long_run.run_markdown(run, checks,
+                                       label[0].upper() + label[1:]) \
             + [""]
     text = "\n".join(lines)
     print(text)

@@ -86,7 +86,7 @@ def atomic_output(path, suffix: str | None = None):
         raise
 
 
-def _to_json(value):
+def json_default(value):
     """The ``json.dumps`` ``default=`` of the package: numpy arrays and
     scalars, and paths. (write_json turns arrays into lists beforehand, but
     recording's meta is dumped as is, so that NaN in it is an error.)"""
@@ -102,7 +102,7 @@ def _to_json(value):
 def write_json(path, data) -> pathlib.Path:
     """Writes ``data`` as indented JSON, atomically (numpy values allowed;
     NaN/inf are written as null, since JSON has no such numbers)."""
-    text = json.dumps(_replace_nonfinite(data), indent=2, default=_to_json,
+    text = json.dumps(_replace_nonfinite(data), indent=2, default=json_default,
                       allow_nan=False)
     with atomic_output(path) as tmp:
         tmp.write_text(text + "\n")

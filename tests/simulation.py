@@ -16,7 +16,7 @@ def simulate_approach(params, start, velocity, *, duration,
     teaching = teach.MakeTeachingDiagram(params=params, **diagram)
     q0 = robot.solve_tcp_pose(teaching.plant, start)
     v = robot.joint_velocity_for_tcp_velocity(teaching.plant, q0,
-                                                   velocity)
+                                              velocity)
     simulator = Simulator(teaching.diagram)
     context = simulator.get_mutable_context()
     teaching.SetInitialState(context, q0, v)

@@ -8,11 +8,14 @@ Two tables, one parametrized test each:
   one-line message matches ``match`` (it names the argument, or the file's
   line and column), without a numpy RuntimeWarning on the way, and leave no
   file in the output folder it was given.
-* ``CLI_CASES`` — run as ``python -m kinteach_drake.cli ...`` subprocesses
-  (about 1.5 s of imports each, so only the cases that matter). Each must
-  exit with code 2 and exactly one stderr line, ``kinteach: error: ...`` or
-  argparse's ``kinteach COMMAND: error: ...``, matching ``match``; nothing
-  on stdout, no traceback, and no file left in the output folder.
+* ``CLI_CASES`` — run as ``kinteach ...`` in-process through ``cli.main``
+  (the ``run_kinteach_in_process`` fixture: exit code, and stdout/stderr
+  captured at the file-descriptor level), from an empty working directory.
+  Each must exit with code 2 and exactly one stderr line, ``kinteach:
+  error: ...`` or argparse's ``kinteach COMMAND: error: ...``, matching
+  ``match``; nothing on stdout, no traceback, and no file left in the output
+  folder or the working directory. (tests/test_inspect_cli.py runs a bad
+  input once through the installed command in a real process.)
 
 ``benchmarks/bad_input.py`` counts these tables for benchmarks/RESULTS.md.
 """
@@ -21,11 +24,8 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import os
 import pathlib
 import re
-import subprocess
-import sys
 import warnings
 from typing import Callable
 
@@ -40,7 +40,6 @@ from kinteach_drake.record import (ContactDetectionOptions, Demonstration,
 from kinteach_drake.teach import (ImpactAwareComplianceController,
                                   ImpactAwareParams, damping)
 
-REPO = pathlib.Path(__file__).resolve().parents[1]
 Q0 = robot.FR3_READY_Q
 NAN = float("nan")
 INF = float("inf")
@@ -355,7 +354,7 @@ API_CASES = [
     ApiCase("add-contact-zero-normal", "contacts",
             lambda i, o: record.add_contact(_demo(20), 0.002, "touchdown",
                                               normal=(0, 0, 0)),
-            r"^normal: expected a finite, non-zero 3-vector"),
+            r"^normal: must be non-zero"),
     ApiCase("remove-contact-none-annotated", "contacts",
             lambda i, o: record.remove_contact(_demo(20), 0),
             r"^demo: has no annotated contacts"),
@@ -515,7 +514,7 @@ API_CASES = [
             r"^plant: expected a finalized FR3 MultibodyPlant"),
     ApiCase("solve-not-a-path", "topp",
             lambda i, o: plan.solve_topp(np.zeros((10, 7))),
-            r"^path: expected a kinteach_drake\.path\.Path"),
+            r"^path: expected a kinteach_drake\.plan\.JointPath"),
     ApiCase("solve-contact-speed-zero", "topp",
             _solve(True, limits=lambda: TOPPLimits(contact_speed=0.0)),
             r"^contact_speed: a limit of 0 at grid index \d+", TOPPError),
@@ -539,7 +538,7 @@ API_CASES = [
     ApiCase("knots-contact-non-unit-normal", "path",
             lambda i, o: JointPath.from_knots(_demo(20).q, contacts=[PathContact(
                 index=5, s=0.0, kind="touchdown", normal=(0, 0, 2))]),
-            r"^contacts: normal must be a finite unit vector"),
+            r"^contacts: normal: must be unit length"),
     ApiCase("extract-stationary-recording", "path",
             lambda i, o: extract_path(Demonstration.from_arrays(
                 np.arange(200) * 1e-3, np.tile(Q0, (200, 1)))),
@@ -642,10 +641,10 @@ API_CASES = [
             _operator(participant={"stiffness": 400.0}),
             r"^participant: must be a Participant"),
     ApiCase("operator-non-unit-normal", "operator",
-            _operator(normal=(0, 0, 2)), r"^normal: must be a unit 3-vector"),
+            _operator(normal=(0, 0, 2)), r"^normal: must be unit length"),
     ApiCase("operator-nan-normal", "operator",
             _operator(normal=(NAN, 0, 0)),
-            r"^normal: must be a unit 3-vector"),
+            r"^normal: must be finite"),
     ApiCase("operator-start-two-numbers", "operator",
             _operator(start=(0.5, 0.0)), r"^start: expected 3 finite numbers"),
     ApiCase("operator-zero-cycles", "operator", _operator(cycles=0),
@@ -915,26 +914,21 @@ CLI_CASES = [
 ERROR_LINE = re.compile(r"^kinteach(?: [\w-]+)*: error: \S")
 
 
-def run_kinteach(argv, cwd) -> subprocess.CompletedProcess:
-    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO))
-    return subprocess.run(
-        [sys.executable, "-m", "kinteach_drake.cli", *map(str, argv)],
-        cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
-
-
 @pytest.mark.parametrize("case", CLI_CASES, ids=[c.id for c in CLI_CASES])
-def test_cli_bad_input(case, cli_files, tmp_path):
+def test_cli_bad_input(case, cli_files, tmp_path, monkeypatch,
+                       run_kinteach_in_process):
     out = tmp_path / "out"
     out.mkdir()
-    result = run_kinteach(case.argv(cli_files, out), cwd=tmp_path)
-    assert "Traceback" not in result.stderr + result.stdout, result.stderr
-    assert result.returncode == 2, (result.returncode, result.stderr)
-    lines = result.stderr.strip().splitlines()
+    monkeypatch.chdir(tmp_path)  # where a stray relative path would land
+    code, stdout, stderr = run_kinteach_in_process(*case.argv(cli_files, out))
+    assert "Traceback" not in stderr + stdout, stderr
+    assert code == 2, (code, stderr)
+    lines = stderr.strip().splitlines()
     assert len(lines) == 1, lines
     assert ERROR_LINE.match(lines[0]), lines[0]
     assert not NUMPY_REPR.search(lines[0]), lines[0]
     assert re.search(case.match, lines[0]), lines[0]
-    assert result.stdout == ""
+    assert stdout == ""
     # Nothing at all under --out: not even an empty output folder.
     assert sorted(p.name for p in out.rglob("*")) == []
     assert _files_under(tmp_path) == [], "a file outside --out was written"

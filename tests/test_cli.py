@@ -1,62 +1,66 @@
-"""The `kinteach` command: help, version, one-line errors."""
+"""The `kinteach` command: help, version, one-line errors (in-process
+through ``cli.main``; the installed entry point's start-up and ``--help`` as
+a real process)."""
 
 import subprocess
-import sys
 
 import pytest
 
 from kinteach_drake import __version__, cli
 
 
-def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "kinteach_drake.cli", *args],
-                          capture_output=True, text=True, timeout=120)
+@pytest.fixture
+def run_cli(run_kinteach_in_process):
+    return run_kinteach_in_process
 
 
-def test_version():
-    result = run_cli("--version")
-    assert result.returncode == 0
-    assert result.stdout.strip() == f"kinteach {__version__}"
+def test_version(run_cli):
+    code, out, _ = run_cli("--version")
+    assert code == 0
+    assert out.strip() == f"kinteach {__version__}"
 
 
-def test_help_lists_commands():
-    result = run_cli("--help")
-    assert result.returncode == 0
+def test_help_lists_commands(installed_kinteach):
+    # A real process: the console script starts, imports every command's
+    # module for its arguments, and prints the help.
+    result = subprocess.run([installed_kinteach, "--help"],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
     for name in cli.COMMANDS:
         assert name in result.stdout
 
 
 @pytest.mark.parametrize("name", sorted(cli.COMMANDS))
-def test_every_command_has_help(name):
-    result = run_cli(name, "--help")
-    assert result.returncode == 0, result.stderr
-    assert "usage:" in result.stdout
+def test_every_command_has_help(run_cli, name):
+    code, out, err = run_cli(name, "--help")
+    assert code == 0, err
+    assert "usage:" in out
 
 
-def test_unknown_command_is_one_line_exit_2():
-    result = run_cli("no-such-command")
-    assert result.returncode == 2
-    assert len(result.stderr.strip().splitlines()) == 1
-    assert "Traceback" not in result.stderr
+def test_unknown_command_is_one_line_exit_2(run_cli):
+    code, _, err = run_cli("no-such-command")
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1
+    assert "Traceback" not in err
 
 
-def test_model_summary():
-    result = run_cli("model")
-    assert result.returncode == 0, result.stderr
-    assert "actuators 7" in result.stdout
+def test_model_summary(run_cli):
+    code, out, err = run_cli("model")
+    assert code == 0, err
+    assert "actuators 7" in out
 
 
 @pytest.mark.parametrize("command", [
     ["demo"], ["execute"], ["teach"], ["experiment", "free-motion"],
     ["experiment", "comparison"], ["experiment", "wiping"],
     ["experiment", "safety"]])
-def test_live_meshcat_is_offered(command):
-    result = run_cli(*command, "--help")
-    assert result.returncode == 0 and "--meshcat" in result.stdout
+def test_live_meshcat_is_offered(run_cli, command):
+    code, out, _ = run_cli(*command, "--help")
+    assert code == 0 and "--meshcat" in out
 
 
 @pytest.mark.parametrize("name", sorted(cli.EXPERIMENTS))
-def test_every_experiment_has_help_with_defaults(name):
-    result = run_cli("experiment", name, "--help")
-    assert result.returncode == 0, result.stderr
-    assert "--out" in result.stdout and "default" in result.stdout
+def test_every_experiment_has_help_with_defaults(run_cli, name):
+    code, out, err = run_cli("experiment", name, "--help")
+    assert code == 0, err
+    assert "--out" in out and "default" in out

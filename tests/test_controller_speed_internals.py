@@ -12,7 +12,8 @@ import scipy.linalg
 from pydrake.math import RotationMatrix
 from pydrake.multibody.tree import MultibodyForces
 
-from kinteach_drake import robot, teach
+from kinteach_drake import robot
+from kinteach_drake.teach import controller  # its internals are tested here
 from kinteach_drake.teach import (DIAGNOSTICS, TCP_STATE_SIZE, Hyperplane,
                                   ImpactAwareComplianceController,
                                   ImpactAwareParams, effective_inertia)
@@ -44,7 +45,7 @@ def test_inverse_sqrt_times_equals_scipy_sqrtm(m, condition):
         A = 0.5 * (A + A.T)
         y = rng.standard_normal(m)
         expected = np.linalg.solve(scipy.linalg.sqrtm(A).real, y)
-        got = teach._inverse_sqrt_times(A.tolist(), y.tolist())
+        got = controller._inverse_sqrt_times(A.tolist(), y.tolist())
         np.testing.assert_allclose(got, expected, rtol=0,
                                    atol=1e-9 * np.linalg.norm(expected))
 
@@ -57,7 +58,7 @@ def test_inverse_sqrt_times_with_repeated_eigenvalues():
         A = 0.5 * (A + A.T)
         y = rng.standard_normal(3)
         expected = Q @ ((Q.T @ y) / np.sqrt(eigenvalues))
-        got = teach._inverse_sqrt_times(A.tolist(), y.tolist())
+        got = controller._inverse_sqrt_times(A.tolist(), y.tolist())
         np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12)
 
 
@@ -71,7 +72,7 @@ def test_rotation_error_equals_drake_axis_angle():
         angle_axis = R.multiply(R_d.inverse()).ToAngleAxis()
         expected = angle_axis.axis() * angle_axis.angle()
         X = np.hstack([R.matrix(), rng.standard_normal((3, 1))]).tolist()
-        got = teach._rotation_error(X, R_d.matrix().ravel().tolist())
+        got = controller._rotation_error(X, R_d.matrix().ravel().tolist())
         np.testing.assert_allclose(got, expected, atol=1e-9)
 
 
@@ -86,14 +87,14 @@ def test_schur_inertia_equals_effective_inertia(held, normal, q):
     Lambda = np.linalg.inv(Lambda_inv)
     n = np.array(normal)
     S_axes = np.eye(6)[:, held]
-    Q = teach._free_basis(S_axes, n)
+    Q = controller._free_basis(S_axes, n)
     assert Q.shape[1] == q
     P = np.column_stack([np.concatenate([n, np.zeros(3)]), Q])
     G = (P.T @ Lambda @ P).ravel(order="F").tolist()
     # Held directions with (n, 0) projected out, orthonormal (paper order).
     n6 = np.concatenate([n, np.zeros(3)])
     S = scipy.linalg.orth(S_axes - np.outer(n6, n6 @ S_axes))
-    np.testing.assert_allclose(teach._schur_inertia(G),
+    np.testing.assert_allclose(controller._schur_inertia(G),
                                effective_inertia(Lambda_inv, n, S),
                                rtol=1e-10)
 
@@ -205,9 +206,9 @@ def test_schur_and_coefficients_equal_a_linear_solve(q_free):
     m = 1 + q_free
     A = rng.standard_normal((m, m))
     G = A @ A.T + m * np.eye(m)
-    rho, c = teach._schur_and_coefficients(G.ravel("F").tolist())
+    rho, c = controller._schur_and_coefficients(G.ravel("F").tolist())
     c_ref = np.linalg.solve(G[1:, 1:], G[1:, 0]) if q_free else np.zeros(0)
     np.testing.assert_allclose(c, c_ref, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(rho, G[0, 0] - G[0, 1:] @ c_ref, rtol=1e-12)
     np.testing.assert_allclose(
-        rho, teach._schur_inertia(G.ravel("F").tolist()), rtol=1e-12)
+        rho, controller._schur_inertia(G.ravel("F").tolist()), rtol=1e-12)

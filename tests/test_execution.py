@@ -44,7 +44,7 @@ def test_on_the_reference_pd_plus_is_inverse_dynamics(plant, seed):
 
 def test_feedback_terms(plant):
     controller = execute.JointPdPlusController(plant, kp=np.full(7, 10.0),
-                                                 kd=np.full(7, 2.0))
+                                               kd=np.full(7, 2.0))
     q = robot.FR3_READY_Q
     base = pd_plus_torque(controller, np.concatenate([q, np.zeros(7)]),
                           np.concatenate([q, np.zeros(14)]))
@@ -65,7 +65,7 @@ def test_tracks_a_smooth_reference_within_a_millirad(plant):
     spline = CubicSpline(t, q, axis=0)
     reference = Trajectory(t=t, q=q, dq=spline(t, 1), ddq=spline(t, 2))
     logs = execute.SimulateExecution(reference, environment=None,
-                                       settle=0.2)
+                                     settle=0.2)
     error = execute.tracking_error(logs)
     # The model's joint damping (0.1 / 0.03 N·m·s/rad) is not fed forward:
     # it leaves a lag of about D·q̇/Kp, largest on joint 7 (≈ 2 mrad).

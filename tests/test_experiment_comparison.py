@@ -53,7 +53,7 @@ def test_every_trial_completes_with_one_touchdown_per_cycle(study):
     _, summary, _ = study
     trials = summary["trials"]
     assert sorted(row["method"] for row in trials) == sorted(
-        comparison.METHODS)
+        comparison.MODES)
     for row in trials:
         assert row["completed"]
         (cycle,) = row["cycles"]

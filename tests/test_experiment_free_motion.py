@@ -45,3 +45,38 @@ def test_bad_arguments(tmp_path):
         free_motion.run_free_motion(tmp_path, v0s=(-0.1,))
     with pytest.raises(ValueError, match="jobs"):
         free_motion.run_free_motion(tmp_path, v0s=(0.1,), jobs=0)
+
+
+@pytest.mark.slow
+def test_full_experiment_a_reproduces_the_readme_claims(tmp_path):
+    """The whole Experiment A (every law at every v0, as `kinteach
+    experiment free-motion` runs it; minutes): the state-dependent law with
+    the constrained inertia touches down at ≤ 1.1·|v_ths| or stops within
+    2.1 mm, for every profile and speed; the smooth profiles keep the
+    commanded torque rate below the FR3's 1000 N·m/s, constant damping does
+    not; no constant d both lands softly at the fastest speed and comes
+    within 5 cm at the slowest."""
+    result = free_motion.run_free_motion(tmp_path, jobs=2)
+    v_ths = abs(result["setup"]["v_ths"])
+    runs = result["runs"]
+    ours = [r for r in runs if r["method"] == "state_dependent"
+            and r["inertia"] == "constrained"]
+    assert len(ours) == 4 * len(result["setup"]["v0s"])
+    for run in ours:
+        if run["touchdown_speed"] is not None:
+            assert run["touchdown_speed"] <= 1.1 * v_ths, run
+        else:
+            assert run["stop_gap"] <= 2.1e-3, run
+    smooth = [r for r in runs if r["method"] == "state_dependent"]
+    assert max(r["tau_rate_max"] for r in smooth) < 1000
+    constant = [r for r in runs if r["method"] == "constant"]
+    assert max(r["tau_rate_max"] for r in constant) > 1000
+    fastest, slowest = max(result["setup"]["v0s"]), min(
+        result["setup"]["v0s"])
+    for d in {r["d"] for r in constant}:
+        fast = next(r for r in constant if r["d"] == d and r["v0"] == fastest)
+        slow = next(r for r in constant if r["d"] == d and r["v0"] == slowest)
+        soft = fast["touchdown_speed"] is not None and \
+            fast["touchdown_speed"] <= 3 * v_ths
+        near = slow["touchdown_speed"] is not None or slow["stop_gap"] < 0.05
+        assert not (soft and near), d

@@ -16,7 +16,7 @@ def test_trials_are_reproducible_and_inside_the_ranges():
         n, d = np.array(trial.normal), np.array(trial.direction)
         assert abs(np.linalg.norm(n) - 1) < 1e-12
         assert np.degrees(np.arccos(-n @ d)) <= 60 + 1e-9
-        assert 0.05 <= trial.speed <= 1.5 and trial.profile in safety.PROFILES
+        assert 0.05 <= trial.speed <= 1.5 and trial.profile in safety.TRIAL_PROFILES
         if trial.surface_kind == "tilted":
             assert 30 - 1e-9 <= np.degrees(np.arccos(n[2])) <= 60 + 1e-9
 
@@ -33,7 +33,7 @@ def test_a_small_campaign_writes_its_files(tmp_path):
                 3 * abs(safety.V_THS):
             assert row["safe"], row
     assert on_disk["n"] == 2 and "state_dependent_paper" in summary
-    assert all(r["horizon"] >= safety.MIN_TIME for r in rows
+    assert all(r["horizon"] >= safety.MIN_TRIAL_TIME for r in rows
                if r["reachable"])
 
 

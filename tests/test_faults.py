@@ -57,7 +57,7 @@ def exp_a_params(**kwargs):
 @pytest.mark.parametrize("noise_scale", [1.0, 10.0])
 def test_measurement_noise_and_quantization(noise_scale, paper_law):
     sensor = teach.StateSensor(q_resolution=2e-5,
-                                   v_noise=1e-3 * noise_scale, seed=4)
+                               v_noise=1e-3 * noise_scale, seed=4)
     params = (exp_a_params(normal_decoupling=False, hold_reaction=False)
               if paper_law else exp_a_params())
     logs = approach(params, sensor=sensor)

@@ -1,10 +1,9 @@
 """``kinteach inspect``: summary, plot, and every validation error as exit
 code 2 with one line (in-process through ``cli.main``, and once as the
-installed command)."""
+installed command in a real process)."""
 
 import re
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -125,11 +124,13 @@ def test_missing_file(kinteach, tmp_path):
     assert code == 2 and err.strip().endswith("none.csv: no such file")
 
 
-def test_installed_command(tmp_path):
+def test_installed_command(installed_kinteach, tmp_path):
+    # A real process: bad input exits 2 with the one line and no traceback
+    # (nothing but that line on stderr); good input exits 0.
     case = next(c for c in BAD_FILES if c[0] == "nan")
     path = write_bad_file(tmp_path, case)
     result = subprocess.run(
-        [sys.executable, "-m", "kinteach_drake.cli", "inspect", str(path)],
+        [installed_kinteach, "inspect", str(path)],
         capture_output=True, text=True, timeout=120)
     assert result.returncode == 2
     assert result.stderr.strip() == (
@@ -137,7 +138,7 @@ def test_installed_command(tmp_path):
         "are not allowed); remove or repair that sample")
     good = make_demo().save(tmp_path / "good.npz")
     result = subprocess.run(
-        [sys.executable, "-m", "kinteach_drake.cli", "inspect", str(good)],
+        [installed_kinteach, "inspect", str(good)],
         capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert "annotated contacts: 2" in result.stdout

@@ -53,3 +53,35 @@ def test_sliders_move_the_hand_into_contact_and_stop_saves(meshcat, tmp_path):
     assert path.stat().st_size > 1000
     # The controls are removed again.
     assert teach.STOP_BUTTON not in meshcat.GetButtonNames()
+
+
+def test_slider_hand_pulls_with_the_impedance_law(meshcat):
+    """MeshcatHand is the hand system driven by the sliders: once polled,
+    the slider position h gives F = sat(K·(h − x) − D·ẋ)."""
+    from pydrake.systems.analysis import Simulator
+
+    plant = teach.MakeTeachingDiagram().plant
+    start, h = np.array([0.5, -0.1, 0.42]), np.array([0.51, -0.08, 0.40])
+    x, x_dot = np.array([0.5, -0.1, 0.41]), np.array([0.05, 0.0, -0.1])
+    hand = teach.MeshcatHand(plant, meshcat, start, stiffness=300.0,
+                             damping=25.0, force_limit=40.0)
+    try:
+        assert isinstance(hand, teach.HandImpedance)
+        assert isinstance(hand.driver, teach.MeshcatSliders)
+        for (name, _, _), value in zip(teach.SLIDERS, h):
+            meshcat.SetSliderValue(name, float(value))
+        simulator = Simulator(hand)
+        context = simulator.get_mutable_context()
+        hand.GetInputPort("tcp_state").FixValue(context, np.concatenate(
+            [x, x_dot, np.zeros(3), np.eye(3).ravel()]))
+        simulator.AdvanceTo(0.0305)  # a poll at 0.02, updates after it
+        np.testing.assert_allclose(
+            hand.GetOutputPort("hand_position").Eval(context), h)
+        expected = 300.0 * (h - x) - 25.0 * x_dot
+        assert np.linalg.norm(expected) < 40.0
+        np.testing.assert_allclose(
+            hand.GetOutputPort("hand_force").Eval(context), expected,
+            rtol=1e-12)
+    finally:
+        for name, _, _ in teach.SLIDERS:
+            meshcat.DeleteSlider(name)

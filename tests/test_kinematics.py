@@ -26,13 +26,13 @@ def test_ik_then_velocity_gives_the_requested_tcp_velocity(plant):
     (lambda p: robot.solve_tcp_pose(p, [0.4, 0.0]), "p_WT"),
     (lambda p: robot.solve_tcp_pose(p, [0.4, 0.0, np.nan]), "p_WT"),
     (lambda p: robot.solve_tcp_pose(p, [0.4, 0.0, 0.3],
-                                         q_guess=np.zeros(6)), "q_guess"),
+                                    q_guess=np.zeros(6)), "q_guess"),
     (lambda p: robot.solve_tcp_pose(p, [0.4, 0.0, 0.3], R_WT="down"),
      "R_WT"),
     (lambda p: robot.solve_tcp_pose(p, [0.4, 0.0, 0.3], tol=0.0),
      "tol"),
     (lambda p: robot.solve_tcp_pose(p, [0.4, 0.0, 0.3],
-                                         max_iterations=0), "max_iterations"),
+                                    max_iterations=0), "max_iterations"),
     (lambda p: robot.joint_velocity_for_tcp_velocity(
         p, np.zeros(6), [0.0, 0.0, 1.0]), "q"),
     (lambda p: robot.joint_velocity_for_tcp_velocity(

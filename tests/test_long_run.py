@@ -73,7 +73,7 @@ def test_energy_against_an_independent_sum_over_bodies(run):
     context = plant.CreateDefaultContext()
     g = plant.gravity_field().gravity_vector()
     bodies = [plant.get_body(BodyIndex(i)) for i in range(1,
-                                                           plant.num_bodies())]
+                                                          plant.num_bodies())]
     for s in run["starts"]:
         plant.SetPositions(context, s["q"])
         plant.SetVelocities(context, s["v"])

@@ -275,4 +275,4 @@ def test_weld_merged_plant_refuses_a_frame_of_another_plant():
         robot.MakeWeldMergedPlant(plant, "tcp")
     with pytest.raises(ValueError, match="frame: must be a frame of plant"):
         robot.MakeWeldMergedPlant(robot.MakeFr3Plant(with_tool=False),
-                                   robot.GetTcpFrame(plant))
+                                  robot.GetTcpFrame(plant))

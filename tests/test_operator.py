@@ -246,3 +246,99 @@ def test_a_script_may_start_with_a_press_or_lift():
     simulator.AdvanceTo(3.0)
     np.testing.assert_allclose(tcp.Eval(ctrl_context)[:3],
                                np.add(START, [0.0, 0.0, 0.05]), atol=2e-3)
+
+
+# -- the one hand system -------------------------------------------------
+
+def test_scripted_force_is_evaluated_at_the_output_time(plant):
+    """TcpForceSource is the hand system with its force imposed: exactly
+    force(t) at the time the outputs are evaluated, not a sampled value."""
+    def force(t):
+        return np.array([t, -2.0 * t, 3.0 + t])
+
+    source = teach.TcpForceSource(plant, force)
+    assert isinstance(source, teach.HandImpedance)
+    assert not source.HasInputPort("tcp_state")
+    context = source.CreateDefaultContext()
+    spatial = source.GetOutputPort("spatial_forces")
+    for t in (0.0123456, 0.0123457, 0.5):
+        context.SetTime(t)
+        (applied,) = spatial.Eval(context)
+        assert applied.F_Bq_W.translational().tolist() == force(t).tolist()
+        assert applied.F_Bq_W.rotational().tolist() == [0.0, 0.0, 0.0]
+        assert source.GetOutputPort("hand_force").Eval(context).tolist() \
+            == force(t).tolist()
+    with pytest.raises(ValueError, match="^force:"):
+        teach.TcpForceSource(plant, [0.0, 0.0, -5.0])
+
+
+class _FixedHand(teach.HandDriver):
+    """A hand held at h (m) moving at ḣ (m/s), with offset w (m)."""
+
+    def __init__(self, h, h_dot, w):
+        self.h, self.h_dot, self.w = (np.array(v, dtype=float)
+                                      for v in (h, h_dot, w))
+
+    def target(self, system, context, discrete_state, tcp, contact):
+        return self.h, self.h_dot, self.w
+
+    def position(self, system, context):
+        return self.h
+
+
+def _tcp_state(x, x_dot):
+    return np.concatenate([x, x_dot, np.zeros(3), np.eye(3).ravel()])
+
+
+@pytest.mark.parametrize("h, force_limit", [
+    ((0.52, -0.03, 0.41), 1000.0),  # below the limit
+    ((0.9, 0.4, 0.1), 40.0),  # saturated
+])
+def test_the_impedance_law(plant, h, force_limit):
+    """F = sat_{F_max}(K·(h − x + w) + D·(ḣ − ẋ)), written once for every
+    driver."""
+    K, D = 350.0, 28.0
+    x, x_dot = np.array([0.5, 0.0, 0.4]), np.array([0.1, -0.2, 0.05])
+    driver = _FixedHand(h, (0.0, 0.3, 0.0), (0.001, 0.0, -0.002))
+    hand = teach.HandImpedance(plant, driver, stiffness=K, damping=D,
+                               force_limit=force_limit)
+    assert not hand.HasInputPort("contact_wrench")
+    assert not hand.HasOutputPort("phase")
+    context = hand.CreateDefaultContext()
+    hand.GetInputPort("tcp_state").FixValue(context, _tcp_state(x, x_dot))
+    update = hand.EvalUniquePeriodicDiscreteUpdate(context)
+    context.SetDiscreteState(update)
+    force = hand.GetOutputPort("hand_force").Eval(context)
+    expected = K * (driver.h - x + driver.w) + D * (driver.h_dot - x_dot)
+    if np.linalg.norm(expected) > force_limit:
+        expected *= force_limit / np.linalg.norm(expected)
+        assert np.linalg.norm(force) == pytest.approx(force_limit)
+    np.testing.assert_allclose(force, expected, rtol=1e-15)
+    (applied,) = hand.GetOutputPort("spatial_forces").Eval(context)
+    assert applied.F_Bq_W.translational().tolist() == force.tolist()
+    assert hand.GetOutputPort("hand_position").Eval(context).tolist() == \
+        driver.h.tolist()
+
+
+def test_operator_first_update_is_the_law_on_its_start(plant):
+    """The person's hand starts on the TCP at rest: the first update's
+    force is the damping on the TCP velocity alone, −D_h·ẋ (no tremor)."""
+    person = Participant(tremor=0.0, damping=60.0, seed=1)
+    operator = SimulatedOperator(plant, [Phase("press", duration=0.3)],
+                                 person)
+    assert isinstance(operator, teach.HandImpedance)
+    assert isinstance(operator.driver, teach.SimulatedPerson)
+    assert (operator.stiffness, operator.damping, operator.force_limit) == (
+        person.stiffness, person.damping, person.force_limit)
+    x, x_dot = np.array(START), np.array([0.02, 0.0, -0.01])
+    context = operator.CreateDefaultContext()
+    operator.GetInputPort("tcp_state").FixValue(context, _tcp_state(x, x_dot))
+    operator.GetInputPort("contact_wrench").FixValue(context, np.zeros(6))
+    context.SetDiscreteState(operator.EvalUniquePeriodicDiscreteUpdate(
+        context))
+    np.testing.assert_array_equal(
+        operator.GetOutputPort("hand_force").Eval(context),
+        person.damping * (np.zeros(3) - x_dot))
+    np.testing.assert_array_equal(
+        operator.GetOutputPort("hand_position").Eval(context), x)
+    assert operator.GetOutputPort("phase").Eval(context).tolist() == [0, 0]

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from kinteach_drake import cli, robot
+from kinteach_drake import robot
 from kinteach_drake.plan import load_trajectory_csv
 from kinteach_drake.record import Demonstration, add_contact
 
@@ -114,11 +114,10 @@ def test_missing_recording_exits_2(kinteach, tmp_path):
     assert code == 2 and "no such file" in err
 
 
-def test_help_shows_units_and_defaults(kinteach, capsys):
-    with pytest.raises(SystemExit) as exit_:
-        cli.main(["optimize", "--help"])
-    assert exit_.value.code == 0
-    text = " ".join(capsys.readouterr().out.split())
+def test_help_shows_units_and_defaults(kinteach):
+    code, out, _ = kinteach("--help")
+    assert code == 0
+    text = " ".join(out.split())
     for needle in ("rad/s", "N·m", "m/s", "(default: 350)",
                    "(default: lp)", "(default: clarabel)",
                    "(default: 1000.0)", "Hz"):

@@ -1,6 +1,12 @@
 """A Meshcat replay opens in a real browser (headless Chromium): the page
-renders the scene and logs no JavaScript error."""
+renders the scene and logs no JavaScript error.
 
+``make test`` installs Chromium when it is missing and it can (as root or
+with password-less sudo, tools/ensure_chromium.sh). Without it the browser
+test is skipped, saying how to install it; under ``CI=true`` it fails
+instead of skipping."""
+
+import os
 import pathlib
 import re
 import shutil
@@ -15,15 +21,41 @@ from pydrake.systems.analysis import Simulator
 from kinteach_drake import robot, teach
 from kinteach_drake.teach import ImpactAwareParams
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+INSTALL_CHROMIUM = (
+    "install Debian's headless Chromium: `sudo apt-get update && sudo "
+    "apt-get install -y chromium` (or run `make test` as root or with "
+    "password-less sudo, which installs it)")
 
 
-def render(html: pathlib.Path, png: pathlib.Path, profile: pathlib.Path):
+def on_ci() -> bool:
+    return os.environ.get("CI", "").strip().lower() in ("true", "1", "yes")
+
+
+def find_chromium():
+    """The Chromium executable on PATH, or None."""
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.fixture(scope="session")
+def chromium():
+    """The Chromium executable; skips the test without one (fails under
+    CI=true: there the browser test must run)."""
+    found = find_chromium()
+    if found:
+        return found
+    if on_ci():
+        pytest.fail("headless Chromium (`chromium`) is not on PATH, and under "
+                    "CI=true the browser test must run, not be skipped: "
+                    + INSTALL_CHROMIUM, pytrace=False)
+    pytest.skip("headless Chromium (`chromium`) is not on PATH; to run this "
+                "test, " + INSTALL_CHROMIUM)
+
+
+def render(chromium, html: pathlib.Path, png: pathlib.Path,
+           profile: pathlib.Path):
     """Screenshot of ``html`` and the console messages Chromium logged."""
-    assert CHROMIUM, ("headless Chromium is needed for this test: "
-                      "apt-get install chromium (.ci/run does it)")
     result = subprocess.run(
-        [CHROMIUM, "--headless=new", "--no-sandbox", "--disable-gpu",
+        [chromium, "--headless=new", "--no-sandbox", "--disable-gpu",
          "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
          "--disable-quic", "--no-first-run",
          "--disable-background-networking", "--disable-component-update",
@@ -56,10 +88,13 @@ def replay_page(tmp_path_factory):
     return teach.WriteReplayHtml(meshcat, out / "replay.html"), out
 
 
-def test_replay_renders_in_headless_chromium(replay_page):
+def test_replay_renders_in_headless_chromium(chromium, replay_page):
+    # (``chromium`` first, a session fixture: it skips before the module's
+    # replay is simulated.)
     html, out = replay_page
     assert html.stat().st_size < teach.MAX_REPLAY_BYTES
-    code, console = render(html, out / "shot.png", out / "profile")
+    code, console = render(chromium, html, out / "shot.png",
+                           out / "profile")
     assert code == 0
     errors = [line for line in console
               if re.search(r"error|uncaught|failed", line, re.I)]

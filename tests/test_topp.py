@@ -453,7 +453,7 @@ def test_screen_changes_the_cost_not_the_answer(taught_path):
 
 
 def test_a_failed_estimate_falls_back_to_exact_dynamics(taught_path, plant,
-                                                         monkeypatch):
+                                                        monkeypatch):
     """With (almost) no error allowed for the models, their tests fail and
     every check point is evaluated exactly; the answer stays right."""
     monkeypatch.setattr(_check, "ESTIMATE_FACTOR", 0.0)

@@ -18,7 +18,7 @@ def smooth_path(seed=3, n=40):
     u = np.linspace(0.0, 1.0, n)[:, None]
     f, phase = rng.uniform(0.3, 1.0, 7), rng.uniform(0, 2 * np.pi, 7)
     q = robot.FR3_READY_Q + 0.3 * (np.sin(2 * np.pi * f * u + phase)
-                                    - np.sin(phase))
+                                   - np.sin(phase))
     return JointPath.from_knots(q)
 
 

@@ -28,7 +28,7 @@ NOTEBOOKS = {
             "profiles, and checks eq. 9 against an ODE integration."),
         new_code_cell(SETUP),
         new_code_cell(
-            "from kinteach_drake import damping\n"
+            "from kinteach_drake.teach import damping  # no Drake needed\n"
             "for name, profile in damping.PROFILES.items():\n"
             "    delta = damping.damping_coefficient(5.0, 0.2, 0.0, -0.5, "
             "-0.002, profile)\n"
@@ -69,15 +69,16 @@ NOTEBOOKS = {
             "meshcat = StartMeshcat()  # open the printed URL to watch"),
         new_code_cell(
             "from pydrake.systems.analysis import Simulator\n"
-            "from kinteach_drake import kinematics, scenarios\n"
+            "from kinteach_drake import robot\n"
+            "from kinteach_drake.teach import MakeTeachingDiagram\n"
             "from kinteach_drake.experiments.free_motion import Setup, "
-            "Method, _params\n"
+            "Method, method_params\n"
             "setup = Setup()\n"
-            "teaching = scenarios.MakeTeachingDiagram(params=_params(setup, "
+            "teaching = MakeTeachingDiagram(params=method_params(setup, "
             "Method('state_dependent', profile='h5', inertia='constrained'))"
             ", meshcat=meshcat)\n"
-            "q0 = kinematics.solve_tcp_pose(teaching.plant, setup.start)\n"
-            "v = kinematics.joint_velocity_for_tcp_velocity(teaching.plant, "
+            "q0 = robot.solve_tcp_pose(teaching.plant, setup.start)\n"
+            "v = robot.joint_velocity_for_tcp_velocity(teaching.plant, "
             "q0, [0, 0, -0.5])\n"
             "simulator = Simulator(teaching.diagram)\n"
             "context = simulator.get_mutable_context()\n"
@@ -89,10 +90,13 @@ NOTEBOOKS = {
             "print(f'ζ after {t[-1]:.1f} s: {zeta[-1] * 1000:.1f} mm')"),
         new_code_cell(
             "from kinteach_drake.experiments import free_motion\n"
-            "methods = free_motion.METHODS if not TEST_MODE else "
-            "(free_motion.METHODS[0], free_motion.METHODS[3])\n"
-            "summary = free_motion.run_free_motion(OUT, v0s=(0.5,) if "
-            "TEST_MODE else free_motion.V0S, methods=methods)\n"
+            "from kinteach_drake.experiments.free_motion import Method\n"
+            "# Every speed and law of Fig. 4; in test mode free motion and h2 "
+            "at 0.5 m/s.\n"
+            "short = dict(v0s=(0.5,), methods=(Method('free'), Method("
+            "'state_dependent', profile='h2', inertia='constrained')))\n"
+            "summary = free_motion.run_free_motion(OUT, **(short if TEST_MODE "
+            "else {}))\n"
             "for run in summary['runs']:\n"
             "    print(run['method'], run['profile'], run['inertia'], "
             "run['v0'], run['touchdown_speed'], run['stop_gap'])\n"
@@ -109,8 +113,8 @@ NOTEBOOKS = {
             "11 × 4 × 4 version."),
         new_code_cell(SETUP),
         new_code_cell(
-            "from kinteach_drake.operator import StudyParticipants\n"
-            "for person in StudyParticipants(3, seed=0):\n"
+            "from kinteach_drake.teach import study_participants\n"
+            "for person in study_participants(3, seed=0):\n"
             "    print(person)"),
         new_code_cell(
             "from kinteach_drake.experiments import comparison\n"
@@ -146,11 +150,10 @@ NOTEBOOKS = {
             "# The same steps through the library API, on the saved "
             "recording.\n"
             "import numpy as np\n"
-            "from kinteach_drake.recording import load_demonstration\n"
-            "from kinteach_drake.contacts import detect_contacts\n"
-            "from kinteach_drake.path import extract_path\n"
-            "from kinteach_drake.topp import TOPPLimits, solve_topp\n"
-            "from kinteach_drake.trajectory import resample\n"
+            "from kinteach_drake.record import load_demonstration\n"
+            "from kinteach_drake.plan import (TOPPLimits, extract_path, "
+            "resample,\n"
+            "                                 solve_topp)\n"
             "demo = load_demonstration(OUT / 'recording.npz')\n"
             "path = extract_path(demo, n_points=350)\n"
             "limits = TOPPLimits(velocity=np.array(wiping."

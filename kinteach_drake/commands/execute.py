@@ -38,7 +38,7 @@ def run(args):
         meshcat = StartMeshcatWithCamera()
     environment = None if args.environment == "none" else args.environment
     logs = execute.SimulateExecution(trajectory, environment=environment,
-                                       settle=args.settle, meshcat=meshcat)
+                                     settle=args.settle, meshcat=meshcat)
     tracking = execute.tracking_error(logs)
     touchdowns = execute.touchdowns(logs, logs["plant"], (0.0, 0.0, 1.0))
     print(f"executed {trajectory.duration:.3f} s: tracking RMS "

@@ -43,6 +43,7 @@ def configure_parser(parser):
                         default=_DEFAULTS.cutoff_hz,
                         help="low-pass cutoff before differentiation")
 
+
 def _vector(v):
     return "[" + ", ".join(f"{x:+.3f}" for x in v) + "]"
 

@@ -1,7 +1,5 @@
 """``kinteach model``: a summary of the FR3 model as Drake loads it."""
 
-import numpy as np
-
 
 def configure_parser(parser):
     parser.add_argument("--no-tool", action="store_true",
@@ -25,7 +23,7 @@ def summary(with_tool: bool = True) -> str:
     fmt = lambda a: "[" + ", ".join(f"{x:.4g}" for x in a) + "]"  # noqa: E731
     lines = [
         f"FR3 model: {robot.FR3_URL}" + ("" if not with_tool else
-                                          f" + {robot.WIPING_TOOL_URL}"),
+                                         f" + {robot.WIPING_TOOL_URL}"),
         f"  positions {plant.num_positions()}, actuators "
         f"{plant.num_actuators()}, bodies {plant.num_bodies()}",
         f"  arm mass {mass:.3f} kg",

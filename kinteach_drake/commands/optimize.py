@@ -73,23 +73,18 @@ def _contacts(demo):
     return detect_contacts(demo), "detected"
 
 
-def _reference_checks(plant, traj, limits, path):
-    """Largest |q̇|/q̇_max and |τ|/τ_max over the reference (rigid-body
-    torque M q̈ + C q̇ − τ_g), and the normal TCP speed at each contact."""
+def _approach_speeds(plant, traj, path):
+    """The normal TCP speed |nᵀ J q̇| (m/s) of the reference at each
+    contact of the path."""
     from kinteach_drake import plan
 
-    velocity_ratio = float(np.max(np.abs(traj.dq) / limits.velocity))
-    _, c, g = plan.path_torque_coefficients(plant, traj.q, traj.dq, traj.ddq)
-    torque = c + g  # ṡ = 1, s̈ = 0 with q′ = q̇ and q″ = q̈
-    torque_ratio = float(np.max(np.abs(torque) / limits.torque)) \
-        if limits.torque is not None else None
     approach = []
     for contact in path.contacts:
         k = int(np.argmin(np.abs(traj.s - contact.s)))
         speed = plan.contact_speed_coefficients(
             plant, traj.q[k:k + 1], traj.dq[k:k + 1], [contact.normal])[0]
         approach.append(abs(float(speed)))
-    return velocity_ratio, torque_ratio, approach
+    return approach
 
 
 def _plot(result, traj, path, filename):
@@ -131,7 +126,7 @@ def _plot(result, traj, path, filename):
 
 
 def run(args):
-    from kinteach_drake import plan, robot
+    from kinteach_drake import execute, plan, robot
     from kinteach_drake.cli import reported_warnings
     from kinteach_drake.fileio import (check_output_dir, ensure_output_dir,
                                        write_json)
@@ -169,8 +164,8 @@ def run(args):
                              objective=args.objective, solver=args.solver,
                              plant=plant)
     traj = resample(path, result, rate_hz=args.rate)
-    velocity_ratio, torque_ratio, approach = _reference_checks(
-        plant, traj, limits, path)
+    ratios = execute.reference_limit_ratios(plant, traj, limits)
+    approach = _approach_speeds(plant, traj, path)
 
     out = ensure_output_dir(args.out, argument="--out")
     files = {"trajectory": out / "trajectory.csv",
@@ -205,8 +200,7 @@ def run(args):
         "slack": {name: {"minimum": slack.minimum,
                          "binding_knots": int(slack.binding.size)}
                   for name, slack in result.slack.items()},
-        "max_joint_velocity_ratio": velocity_ratio,
-        "max_torque_ratio": torque_ratio,
+        **ratios,
         "rate_hz": args.rate,
         "samples": int(traj.t.size),
         "files": {k: v.name for k, v in files.items()},

@@ -10,6 +10,8 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
         "touchdown_speeds"),
     "pdplus": (
         "DEFAULT_KP", "JointPdPlusController", "matched_damping"),
+    "limits": (
+        "reference_limit_ratios",),
     "diagram": (
         "ExecutionDiagram", "MakeExecutionDiagram", "SimulateExecution",
         "tcp_velocities", "touchdowns", "tracking_error"),

@@ -154,10 +154,10 @@ def touchdowns(logs, plant, normal, *, threshold: float = 2.0,
     t, wrench = logs["wrench"]
     _, state = logs["state"]
     indices = detect_touchdowns(t, wrench[:, :3], threshold=threshold,
-                                        min_gap=min_gap)
+                                min_gap=min_gap)
     before = np.maximum(indices - 1, 0)
     speeds = touchdown_speeds(tcp_velocities(plant, state, before),
-                                      normal, np.arange(len(before)))
+                              normal, np.arange(len(before)))
     peaks = peak_forces(t, wrench[:, :3], t[indices], window=window)
     return [{"time_s": float(t[k]), "approach_speed_mps": float(v),
              "peak_force_N": float(f)}

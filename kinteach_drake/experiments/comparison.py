@@ -1,8 +1,8 @@
 """Experiment B (paper §VI-B, Table I, quantitative rows): the four teaching
 modes compared with simulated participants wiping a pipe.
 
-Each simulated participant (``operator.StudyParticipants(n, seed)``)
-performs ``cycles`` wiping cycles (``operator.WipingScript``: a fast
+Each simulated participant (``teach.study_participants(n, seed)``)
+performs ``cycles`` wiping cycles (``teach.wiping_script``: a fast
 approach into contact with the pipe, a short press, a wipe along the pipe
 while pressing, a lift, the move back) with each of the four methods, with
 the same participant parameters for every method. A *trial* is one
@@ -13,7 +13,7 @@ cycle.
 
 Set-up (``Setup``; world frame, SI units):
 
-- the pipe of ``scenarios`` (models/pipe.sdf): axis along world y through
+- the pipe of ``robot.world`` (models/pipe.sdf): axis along world y through
   (0.5, 0, 0.2) m, radius 0.05 m; the TCP (centre of the 1 cm tool tip)
   touches down at z = 0.26 m. Point contact, ≈ 9e4 N/m (tip and pipe in
   series);
@@ -30,7 +30,7 @@ Set-up (``Setup``; world frame, SI units):
   (η = 1e-3 N·m², capped at 30 N), constant damping d = 60 N·s/m,
   state-dependent damping with h5.
 
-Metrics (``kinteach_drake.metrics``), one value per cycle:
+Metrics (``kinteach_drake.execute.metrics``), one value per cycle:
 
 - touch-down: the first contact sample (contact force > 0.1 N) of the
   cycle; contacts separated by less than 0.5 s without contact are one
@@ -73,7 +73,7 @@ from kinteach_drake.fileio import (atomic_output, ensure_output_dir,
                                    save_figure, write_json)
 
 # Table I of the paper: method -> law of ImpactAwareParams.
-METHODS = {
+MODES = {
     "gravity_compensation": "free",
     "potential_field": "potential_field",
     "constant_damping": "constant",
@@ -116,15 +116,15 @@ class Setup:
     max_cycle_time: float = 30.0  # s, timeout per cycle
 
     def params(self, method: str):
-        """The controller parameters for ``method`` (a key of METHODS)."""
+        """The controller parameters for ``method`` (a key of MODES)."""
         from kinteach_drake import teach
         from kinteach_drake.teach import ImpactAwareParams
 
-        if method not in METHODS:
+        if method not in MODES:
             raise ValueError(f"method: unknown method {method!r}; choose "
-                             f"from {list(METHODS)}")
+                             f"from {list(MODES)}")
         return ImpactAwareParams(
-            method=METHODS[method], profile=self.profile,
+            method=MODES[method], profile=self.profile,
             surfaces=(teach.pipe_surface(),), p_ths=self.p_ths,
             v_ths=self.v_ths, constant_damping=self.constant_damping,
             torque_rate_limit=self.torque_rate_limit)
@@ -133,8 +133,8 @@ class Setup:
         from kinteach_drake.teach import wiping_script
 
         return wiping_script(participant, self.start, self.touch, self.end,
-                            lift_height=self.lift_height,
-                            press_time=self.press_time)
+                             lift_height=self.lift_height,
+                             press_time=self.press_time)
 
 
 def simulate_trial(setup: Setup, participant, method: str,
@@ -239,7 +239,7 @@ def _run_trial(job, meshcat=None):
     per_cycle = trial_metrics(setup, result["logs"], result["starts"],
                               result["end"])
     row = {"participant": index, "method": method,
-           "law": METHODS[method], "completed": result["completed"],
+           "law": MODES[method], "completed": result["completed"],
            "simulated_s": result["end"],
            "wall_time_s": result["wall_time_s"],
            "cpu_time_s": result["cpu_time_s"],
@@ -266,7 +266,7 @@ def _planned_duration(setup: Setup, participant, cycles: int) -> float:
 
 
 def run_comparison(out_dir, *, participants: int = 11, cycles: int = 4,
-                   seed: int = 0, jobs: int = 1, methods=tuple(METHODS),
+                   seed: int = 0, jobs: int = 1, methods=tuple(MODES),
                    setup: Setup = Setup(), progress=None,
                    meshcat=None) -> dict:
     """Runs the comparison and writes ``summary.json``, ``table1.md`` and
@@ -285,9 +285,9 @@ def run_comparison(out_dir, *, participants: int = 11, cycles: int = 4,
                              f"{value!r}")
     methods = tuple(methods)
     if not methods or len(set(methods)) != len(methods) or any(
-            m not in METHODS for m in methods):
+            m not in MODES for m in methods):
         raise ValueError(f"methods: must be distinct names from "
-                         f"{list(METHODS)}, got {list(methods)!r}")
+                         f"{list(MODES)}, got {list(methods)!r}")
     out_dir = ensure_output_dir(out_dir)
     people = study_participants(participants, seed)
     work = [(setup, i, p, m, cycles) for i, p in enumerate(people)
@@ -329,7 +329,7 @@ def run_comparison(out_dir, *, participants: int = 11, cycles: int = 4,
     field = setup.params("potential_field")
     summary = {
         "setup": {**dataclasses.asdict(setup),
-                  "methods": {m: METHODS[m] for m in methods},
+                  "methods": {m: MODES[m] for m in methods},
                   "potential_gain": field.potential_gain,
                   "potential_force_max": field.potential_force_max,
                   "rotational_stiffness": field.rotational_stiffness,
@@ -470,9 +470,9 @@ def run(args) -> int:
     if args.seed < 0:
         raise ValueError(f"--seed: must be ≥ 0, got {args.seed}")
     out = ensure_output_dir(args.out, argument="--out")
-    total = args.participants * len(METHODS)
+    total = args.participants * len(MODES)
     print(f"comparison: {total} trials ({args.participants} participants × "
-          f"{len(METHODS)} methods, {args.cycles} cycles each) on "
+          f"{len(MODES)} methods, {args.cycles} cycles each) on "
           f"{args.jobs} process(es)", file=sys.stderr, flush=True)
     started = time.perf_counter()
 

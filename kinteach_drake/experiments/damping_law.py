@@ -132,7 +132,7 @@ def _closed_loop_touch_down(profile, approach_speed, p):
                          events=[at_probe, at_surface])
     if solution.status != 1:
         raise KinteachError(f"closed loop with {profile.name} did not reach "
-                           f"the surface ({solution.message})")
+                            f"the surface ({solution.message})")
     return {"approach_speed": approach_speed,
             "speed_at_probe": float(-solution.y_events[0][0][1]),
             "speed_at_surface": float(-solution.y_events[1][0][1]),

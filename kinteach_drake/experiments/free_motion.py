@@ -69,7 +69,7 @@ class Method:
         return f"{self.profile} ({self.inertia})"
 
 
-METHODS = (
+EXPERIMENT_A_METHODS = (
     Method("free"),
     Method("constant", d=10.0),
     Method("constant", d=60.0),
@@ -106,11 +106,11 @@ def simulate_run(setup: Setup, method: Method, v0: float, *,
     from kinteach_drake import robot, teach
 
     teaching = teach.MakeTeachingDiagram(params=method_params(setup, method),
-                                             meshcat=meshcat)
+                                         meshcat=meshcat)
     plant = teaching.plant
     q0 = robot.solve_tcp_pose(plant, setup.start)
     v_joint = robot.joint_velocity_for_tcp_velocity(plant, q0,
-                                                         [0.0, 0.0, -v0])
+                                                    [0.0, 0.0, -v0])
     simulator = Simulator(teaching.diagram)
     context = simulator.get_mutable_context()
     teaching.SetInitialState(context, q0, v_joint)
@@ -185,7 +185,7 @@ def check_arguments(v0s, jobs, names=("v0", "jobs")) -> tuple:
     return v0s
 
 
-def run_free_motion(out_dir, *, v0s=V0S, methods=METHODS,
+def run_free_motion(out_dir, *, v0s=V0S, methods=EXPERIMENT_A_METHODS,
                     setup: Setup = Setup(), jobs: int = 1,
                     progress=None, meshcat=None) -> dict:
     """Runs Experiment A and writes ``summary.json`` and ``fig4.png`` (at

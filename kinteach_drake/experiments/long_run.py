@@ -5,7 +5,7 @@ minutes; checks that nothing drifts, grows or leaks.
 Set-up: the study's (``experiments.comparison.Setup``: the pipe, start
 (0.5, −0.2, 0.42) m, touch-down (0.5, −0.2, 0.26) m, wipe end
 (0.5, 0.2, 0.26) m, world frame), the default ``Participant`` (mid-range
-parameters, tremor 0.5 mm) repeating ``WipingScript`` for the whole run,
+parameters, tremor 0.5 mm) repeating ``teach.wiping_script`` for the whole run,
 and the teaching configuration of the controller (``Setup.params(
 "state_dependent")``: h5, p_ths 0.15 m, v_ths −0.002 m/s, torque rate
 1000 N·m/s; everything else at its default, in particular the null-space
@@ -81,7 +81,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import sys
 import time
 
 import numpy as np
@@ -198,7 +197,7 @@ def simulate_long_run(duration_s: float = 600.0, *, chunk_s: float = 10.0,
                          f"None, got {null_space_stiffness!r}")
     participant = Participant() if participant is None else participant
     if not isinstance(participant, Participant):
-        raise ValueError("participant: must be an operator.Participant")
+        raise ValueError("participant: must be a teach.Participant")
     params = setup.params("state_dependent")
     if null_space_stiffness is not None:
         params = dataclasses.replace(
@@ -447,7 +446,8 @@ def run_markdown(run, checks, title) -> list:
         "", "| criterion | measured | bound | result | detail |",
         "|---|---:|---:|---|---|"]
     for c in checks:
-        lines.append(f"| {c['name']} | {format_value(c['value'], c['unit'])} | "
+        lines.append(f"| {c['name']} | "
+                     f"{format_value(c['value'], c['unit'])} | "
                      f"{format_value(c['bound'], c['unit'])} | "
                      f"{'PASS' if c['passed'] else '**FAIL**'} | "
                      f"{c['detail']} |")

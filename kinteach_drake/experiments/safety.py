@@ -52,12 +52,12 @@ import numpy as np
 
 from kinteach_drake.fileio import ensure_output_dir, save_figure, write_json
 
-PROFILES = ("h2", "h3", "h4", "h5")
+TRIAL_PROFILES = ("h2", "h3", "h4", "h5")
 P_THS = (0.05, 0.10, 0.15, 0.20, 0.25)
 V_THS = -0.002
 TOUCH = 1e-3  # m
 SAFE_FACTOR = 3.0
-MIN_TIME, MAX_TIME = 8.0, 20.0  # s simulated per trial (see above)
+MIN_TRIAL_TIME, MAX_TRIAL_TIME = 8.0, 20.0  # s simulated per trial (see above)
 # label -> (controller method, constant d (N·s/m), the default law's
 # additions beyond the paper (hold reaction, normal decoupling))
 LAWS = {
@@ -115,7 +115,7 @@ def draw_trial(rng: np.random.Generator, index: int, *, push_max: float = 0.0
                  normal=tuple(_unit(n)), start=tuple(start),
                  direction=tuple(_unit(direction)),
                  speed=float(rng.uniform(0.05, 1.5)),
-                 profile=str(rng.choice(PROFILES)),
+                 profile=str(rng.choice(TRIAL_PROFILES)),
                  p_ths=float(rng.choice(P_THS)),
                  push=float(rng.uniform(0.0, push_max)) if push_max else 0.0)
 
@@ -154,7 +154,7 @@ def initial_state(plant, trial: Trial, *, seeds: int = 6):
         guess = FR3_READY_Q + (0 if k == 0 else 0.4) * rng.standard_normal(7)
         try:
             q = robot.solve_tcp_pose(plant, trial.start, R,
-                                          q_guess=guess, max_iterations=100)
+                                     q_guess=guess, max_iterations=100)
         except ValueError:
             continue
         v = robot.joint_velocity_for_tcp_velocity(
@@ -188,7 +188,8 @@ def run_trial(trial: Trial, law: str, *, meshcat=None) -> dict:
     # The horizon: ϱ hardly enters the 1-D kinematics (d*/ϱ is free of it
     # below d_max), so a typical 3 kg serves.
     _, arrival_1d = predict_touchdown(trial, speed, rho=3.0)
-    horizon = float(np.clip(1.25 * arrival_1d + 1.0, MIN_TIME, MAX_TIME))
+    horizon = float(np.clip(1.25 * arrival_1d + 1.0, MIN_TRIAL_TIME,
+                            MAX_TRIAL_TIME))
     simulator = Simulator(teaching.diagram)
     context = simulator.get_mutable_context()
     teaching.SetInitialState(context, q, v)
@@ -371,7 +372,7 @@ def summarize(rows) -> dict:
     for law in LAWS:
         mine = [r for r in rows if r["method"] == law and r["reachable"]]
         groups = {p: [r for r in mine if r["trial"]["profile"] == p]
-                  for p in PROFILES} if law in OURS else {"all": mine}
+                  for p in TRIAL_PROFILES} if law in OURS else {"all": mine}
         out[law] = {}
         for name, group in groups.items():
             limited = [r for r in group if _limited(r)]

@@ -6,8 +6,8 @@ contact transitions, then execute it time-optimally.
    the impact-aware controller (h5, v_ths = −0.002 m/s, p_ths = 0.15 m,
    orientation held, torque-rate limit 1000 N·m/s), recorded at 1 kHz.
 2. Contacts: detected from the derivative of the TCP contact force
-   (``contacts.detect_contacts``), surface normal +z.
-3. Path: 350 knots (``path.extract_path``).
+   (``record.detect_contacts``), surface normal +z.
+3. Path: 350 knots (``plan.extract_path``).
 4. TOPP: q̇_max = (2, 1, 1.5, 1.25, 3, 1.5, 3) rad/s and τ_max = (87, 87,
    87, 87, 12, 12, 12) N·m as in the paper (Franka's suggested rectangular
    velocity limits, the FR3 efforts), the contact-approach limit ζ̇_max
@@ -156,28 +156,6 @@ def teach_wiping(setup: WipingSetup, *, meshcat=None,
     return demo, teaching.logs(context), teaching.plant
 
 
-def reference_ratios(plant, trajectory, limits) -> dict:
-    """Largest |q̇|/q̇_max and |τ|/τ_max over the 1 kHz reference; τ from an
-    independent inverse dynamics (``CalcInverseDynamics`` with gravity)."""
-    from pydrake.multibody.tree import MultibodyForces
-
-    context = plant.CreateDefaultContext()
-    forces = MultibodyForces(plant)
-    worst_tau = 0.0
-    torque = np.asarray(limits.torque)
-    for q, v, a in zip(trajectory.q, trajectory.dq, trajectory.ddq):
-        plant.SetPositions(context, q)
-        plant.SetVelocities(context, np.zeros(7))
-        forces.SetZero()
-        plant.CalcForceElementsContribution(context, forces)  # gravity
-        plant.SetVelocities(context, v)
-        tau = plant.CalcInverseDynamics(context, a, forces)
-        worst_tau = max(worst_tau, float(np.max(np.abs(tau) / torque)))
-    return {"max_joint_velocity_ratio": float(np.max(
-                np.abs(trajectory.dq) / np.asarray(limits.velocity))),
-            "max_torque_ratio": worst_tau}
-
-
 def run_wiping(out_dir, *, setup: WipingSetup = WipingSetup(),
                meshcat=None, meshcat_period: float = 1 / 64,
                progress=print) -> dict:
@@ -224,7 +202,8 @@ def run_wiping(out_dir, *, setup: WipingSetup = WipingSetup(),
     executed = execute.touchdowns(logs, logs["plant"], NORMAL)
     taught = execute.touchdowns(teaching_logs, plant, NORMAL)
     tracking = execute.tracking_error(logs)
-    ratios = reference_ratios(logs["plant"], trajectory, limits)
+    ratios = execute.reference_limit_ratios(logs["plant"], trajectory,
+                                            limits)
 
     moving = path.sample_index
     teaching_duration = float(demo.t[moving[-1]] - demo.t[moving[0]])

@@ -1,7 +1,7 @@
 """The check of every limit between grid points, and what it inserts.
 
-The public entry point is :func:`kinteach_drake.topp.solve_topp`, which
-runs the rounds of refinement; the docstring of :mod:`kinteach_drake.topp`
+The public entry point is :func:`kinteach_drake.plan.topp.solve_topp`, which
+runs the rounds of refinement; the docstring of :mod:`kinteach_drake.plan.topp`
 describes the method, the screen and its error estimate ("the module
 docstring" below refers to it).
 
@@ -24,7 +24,8 @@ import numpy as np
 
 from kinteach_drake.plan._program import NUM_JOINTS, contact_points
 
-# The screen between grid points (see the docstring of kinteach_drake.topp):
+# The screen between grid points (see the docstring of
+# kinteach_drake.plan.topp):
 # its error estimate is this factor times the predicted interpolation error,
 # plus this fraction of the limit; up to this many intervals it clears
 # (closest to the limit, where twice the estimate would not) test the
@@ -260,7 +261,7 @@ def check_between(path, terms, b, limits, options, evaluator, state):
                                                state):
             state.screen = False
             return check_between(path, terms, b, limits, options,
-                                  evaluator, state)
+                                 evaluator, state)
     in_window = np.zeros(K, dtype=bool)
     for lo, hi, _ in evaluator.windows:
         in_window |= (s[:-1] >= lo) & (s[1:] <= hi)
@@ -276,7 +277,7 @@ def check_between(path, terms, b, limits, options, evaluator, state):
                     evaluator):
                 state.contact_screen = False
                 return check_between(path, terms, b, limits, options,
-                                      evaluator, state)
+                                     evaluator, state)
     contact_cleared = contact <= limit
     ks = np.flatnonzero(~cleared | ~contact_cleared)
     if not ks.size:  # the bounds clear every interval
@@ -298,7 +299,7 @@ def check_between(path, terms, b, limits, options, evaluator, state):
         if trusted and not state.screen:
             # the estimate failed its test: check again without it
             return check_between(path, terms, b, limits, options,
-                                  evaluator, state)
+                                 evaluator, state)
     worst_at = np.full(sigma.shape, np.nan)
     out = {}
     for name, value in bounds.items():

@@ -1,7 +1,7 @@
 """The TOPP on one grid: bounds, presolve, pins, program, diagnosis.
 
-The public entry point is :func:`kinteach_drake.topp.solve_topp`; the
-docstring of :mod:`kinteach_drake.topp` describes the method.
+The public entry point is :func:`kinteach_drake.plan.topp.solve_topp`; the
+docstring of :mod:`kinteach_drake.plan.topp` describes the method.
 
 On a grid 0 = s_0 < … < s_K = 1 with b_k = ṡ²(s_k): the path dynamics at
 the grid points, τ = m a + c b + g with m = M q′, c = M q″ + C(q, q′) q′
@@ -17,7 +17,7 @@ diagnosis of an infeasible problem; the slack; and ``solve_grid``, which
 builds and solves all of it on one grid.
 
 TOPPError and ConstraintSlack are defined here and re-exported by
-kinteach_drake.topp (the same objects).
+kinteach_drake.plan.topp (the same objects).
 """
 
 from __future__ import annotations
@@ -356,7 +356,7 @@ def _max_velocity_curve(rows_list, hi):
             direct = np.where(c > 0, (1.0 - g) / c,
                               np.where(c < 0, (-1.0 - g) / c, np.inf))
         b_max = np.minimum(b_max, np.min(np.where(free, direct, np.inf),
-                                          axis=1))
+                                         axis=1))
         pos = m > 0
         # a = (±1 − g − c b)/m; which end is the lower depends on sign(m)
         lo_const = np.where(pos, -1.0 - g, 1.0 - g) * inv
@@ -524,7 +524,7 @@ class Evaluator:
         def zeta(x):
             _, normals = contact_points(windows, x)
             return contact_terms(plant, path.position(x), path.velocity(x),
-                                  normals, context)
+                                 normals, context)
         self._contact = _PointStore(zeta)
 
     @property
@@ -540,7 +540,6 @@ class Evaluator:
         """ζ′ = nᵀ J_tra q′ at the points ``s``, each inside a contact
         window (its normal is the window's)."""
         return self._contact.get(s)[0]
-
 
     def grid(self, s) -> _Terms:
         """Everything the program needs on the grid ``s``."""

@@ -100,9 +100,9 @@ Code layout: this module is the public API (the limits, the refinement
 options, the result types, the path coefficients, the grid and
 :func:`solve_topp`). The program on one grid — bounds, presolve, pins, the
 MathematicalProgram, the diagnosis of an infeasible problem and the slack —
-is in :mod:`kinteach_drake.topp_program`; the check of every limit between
+is in :mod:`kinteach_drake.plan._program`; the check of every limit between
 grid points, which chooses the points to insert, in
-:mod:`kinteach_drake.topp_check`.
+:mod:`kinteach_drake.plan._check`.
 """
 
 from __future__ import annotations
@@ -114,11 +114,8 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
 from kinteach_drake import robot
-# The constants, ConstraintSlack and TOPPError of the lower modules are
-# re-exported here (part of this module's API).
 from kinteach_drake.plan._check import CheckState, check_between
-from kinteach_drake.plan._program import (ConstraintSlack, Evaluator,
-                                          TOPPError, constraint_slack,
+from kinteach_drake.plan._program import (Evaluator, constraint_slack,
                                           contact_terms, contact_windows,
                                           path_dynamics, solve_grid)
 from kinteach_drake.plan.path import JointPath
@@ -523,7 +520,7 @@ def solve_topp(path: JointPath, *, limits: TOPPLimits | None = None,
 
     start = time.perf_counter()
     evaluator = Evaluator(path, limits, plant, context,
-                           contact_windows(path, s, limits))
+                          contact_windows(path, s, limits))
     terms = evaluator.grid(s)
     dynamics_time = time.perf_counter() - start
     solution = solve_grid(terms, limits, objective, solver,
@@ -534,13 +531,13 @@ def solve_topp(path: JointPath, *, limits: TOPPLimits | None = None,
     report = None
     if refinement is not None:
         state = CheckState(screen=refinement.screen,
-                            contact_screen=refinement.screen)
+                           contact_screen=refinement.screen)
         inserted = []
         rounds = 0
         while True:
             tic = time.perf_counter()
             check = check_between(path, terms, solution.b, limits,
-                                   refinement, evaluator, state)
+                                  refinement, evaluator, state)
             check_time += time.perf_counter() - tic
             if check.converged or rounds == refinement.max_rounds:
                 break
@@ -554,7 +551,7 @@ def solve_topp(path: JointPath, *, limits: TOPPLimits | None = None,
             grid_time = time.perf_counter() - tic - (evaluator.seconds
                                                      - seconds)
             solution = solve_grid(terms, limits, objective, solver,
-                          presolve=presolve, pins=pins)
+                                  presolve=presolve, pins=pins)
             build_time += solution.build_time + grid_time
             solve_time += solution.solve_time
             solves += solution.solves

@@ -148,9 +148,10 @@ class Trajectory:
         values = np.hstack([self.q, self.dq, self.ddq])
         end = values[-1].copy()
         end[2 * NUM_JOINTS:] = 0.0
+        start = float(start_time)
         breaks = np.concatenate([
-            self.t + (float(start_time) - _SAMPLE_LEAD),
-            self.t[-1] + float(start_time) + np.array([1.0, 2.0]) * _SAMPLE_LEAD])
+            self.t + (start - _SAMPLE_LEAD),
+            self.t[-1] + start + np.array([1.0, 2.0]) * _SAMPLE_LEAD])
         samples = np.vstack([values, end, end])
         return PiecewisePolynomial.ZeroOrderHold(breaks, samples.T)
 

@@ -338,7 +338,7 @@ def detect_contacts(demo, *, options: ContactDetectionOptions | None = None,
     """
     options = _options(options, overrides)
     imposed = None if normal is None else unit_vector(normal, "normal",
-                                                    normalize=True)
+                                                      normalize=True)
     if signals is None:
         sig = detection_signals(demo, options)
     elif not isinstance(signals, DetectionSignals) or \

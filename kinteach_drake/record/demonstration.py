@@ -504,10 +504,10 @@ class Demonstration:
 
 
 def _meta_to_json(meta: dict) -> str:
-    from kinteach_drake.fileio import _to_json
+    from kinteach_drake.fileio import json_default
 
     try:
-        return json.dumps(meta, default=_to_json, allow_nan=False)
+        return json.dumps(meta, default=json_default, allow_nan=False)
     except (TypeError, ValueError) as error:
         raise ValueError(
             f"meta: cannot be saved as JSON ({error}); keep meta to numbers, "

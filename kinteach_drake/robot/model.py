@@ -239,7 +239,7 @@ def MakeWeldMergedPlant(plant: MultibodyPlant, frame):
             or plant.get_frame(frame.index()).body().index() \
             != frame.body().index():
         raise ValueError("frame: must be a frame of plant (e.g. "
-                         "models.GetTcpFrame(plant))")
+                         "robot.GetTcpFrame(plant))")
     context = plant.CreateDefaultContext()
     world = plant.world_body()
     joints = [plant.get_joint(i) for i in plant.GetJointIndices()]

@@ -29,7 +29,8 @@ def unit_vector(value, name: str, *, normalize: bool = False) -> np.ndarray:
         vector = np.array(value, dtype=float).reshape(3)
     except (TypeError, ValueError):
         raise ValueError(
-            f"{name}: expected a unit 3-vector, got {value!r}") from None
+            f"{name}: expected 3 numbers (a unit vector), got {value!r}") \
+            from None
     if not np.all(np.isfinite(vector)):
         raise ValueError(f"{name}: must be finite, got {vector}")
     length = float(np.linalg.norm(vector))
@@ -38,7 +39,7 @@ def unit_vector(value, name: str, *, normalize: bool = False) -> np.ndarray:
     if abs(length - 1.0) > UNIT_NORM_TOLERANCE:
         if not normalize:
             raise ValueError(
-                f"{name}: must be unit length, got |n| = {length:.6g}; pass "
-                f"{name} / np.linalg.norm({name})")
+                f"{name}: must be unit length, got |n| = {length:.6g}; "
+                "divide it by its length")
         vector = vector / length
     return vector

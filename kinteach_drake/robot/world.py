@@ -51,7 +51,7 @@ def check_period(name: str, value: float) -> None:
 
 
 def AddWorld(builder, environment: str | None, *, time_step: float,
-              log_period: float):
+             log_period: float):
     """The plant (discrete, ``time_step`` s, point contact) with the FR3,
     the wiping tool and the rigid ``environment``, finalized, and its
     SceneGraph: the world that teaching and execution share. Checks first

@@ -14,10 +14,12 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
         "tangent_plane_above_cylinder"),
     "controller": (
         "DIAGNOSTICS", "INERTIA_MODELS", "METHODS", "TASK_INERTIA_DAMPING",
-        "TCP_STATE_SIZE", "ImpactAwareComplianceController",
+        "TCP_STATE_SIZE", "Diagnostics", "ImpactAwareComplianceController",
         "ImpactAwareParams", "effective_inertia"),
     "hand": (
-        "PHASE_KINDS", "Participant", "Phase", "SimulatedOperator",
+        "HAND_PATH", "PHASE_KINDS", "SLIDERS", "HandDriver", "HandImpedance",
+        "MeshcatHand", "MeshcatSliders", "Participant", "Phase",
+        "ScriptedForce", "SimulatedOperator", "SimulatedPerson",
         "TcpForceSource", "study_participants", "tcp_force",
         "tcp_force_template", "wiping_script"),
     "diagram": (
@@ -29,6 +31,5 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
         "CAMERA_POSITION", "CAMERA_TARGET", "MAX_REPLAY_BYTES",
         "SetDefaultCamera", "StartMeshcatWithCamera", "WriteReplayHtml"),
     "interactive": (
-        "HAND_PATH", "SLIDERS", "STOP_BUTTON", "MeshcatHand",
-        "TeachingSession", "TeachInteractively"),
+        "STOP_BUTTON", "TeachingSession", "TeachInteractively"),
 })

@@ -14,9 +14,10 @@ import dataclasses
 import math
 
 import numpy as np
+from pydrake.common.containers import namedview
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 from scipy.linalg import lapack
 
 from kinteach_drake.robot import (NUM_JOINTS, Fr3Limits, GetTcpFrame,
@@ -31,6 +32,9 @@ INERTIA_MODELS = ("paper", "constrained")
 # Layout of the diagnostics vector held in discrete state.
 DIAGNOSTICS = ("zeta", "zeta_dot", "d_star", "f_imp", "rho", "fault",
                "saturated")
+# The diagnostics vector (or a logged row of it) by name:
+# Diagnostics(values).f_imp.
+Diagnostics = namedview("Diagnostics", DIAGNOSTICS)
 _DIAG = {name: i for i, name in enumerate(DIAGNOSTICS)}
 # The entries a surface fills (ζ, ζ̇, d*, f_IMP, ϱ: contiguous, in order).
 _SURFACE_DIAG = slice(_DIAG["zeta"], _DIAG["rho"] + 1)
@@ -532,9 +536,8 @@ class ImpactAwareComplianceController(LeafSystem):
     ``fr3.actuation`` (7 N·m, the commanded torque, held between updates);
     ``diagnostics`` (7: ζ m, ζ̇ m/s, d* N·s/m, f_IMP N (surface force along
     n), ϱ kg (effective inertia used), fault (1 while the state input is
-    not finite), saturated (1 when a torque hit its effort limit)), the same
-    values one per port (``zeta``, ``zeta_dot``, ``d_star``, ``f_imp``,
-    ``rho``, ``fault``, ``saturated``), and ``tcp_state`` (18: p_WT m,
+    not finite), saturated (1 when a torque hit its effort limit); named
+    by ``Diagnostics``), and ``tcp_state`` (18: p_WT m,
     v_WT m/s, ω_WT rad/s, R_WT row-major). With several surfaces the
     diagnostics describe the nearest one; with none, ζ is +inf.
 
@@ -624,16 +627,10 @@ class ImpactAwareComplianceController(LeafSystem):
         self.DeclareStateOutputPort("fr3.actuation", tau)
         self.DeclareStateOutputPort("diagnostics", diag)
         self.DeclareStateOutputPort("tcp_state", tcp_state)
-        ticket = {self.discrete_state_ticket(diag)}
         # The group indices as plain ints: pybind converts a
         # DiscreteStateIndex argument through __index__, ≈ 1 µs per call.
         self._tau, self._diag, self._tcp_state, self._memory, self._hold = (
             int(i) for i in (tau, diag, tcp_state, memory, hold))
-        for index, name in enumerate(DIAGNOSTICS):
-            self.DeclareVectorOutputPort(
-                name, 1, lambda context, out, i=index: out.SetAtIndex(
-                    0, context.get_discrete_state(self._diag)[i]),
-                prerequisites_of_calc=ticket)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0,
                                                 self._update)

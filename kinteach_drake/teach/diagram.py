@@ -131,8 +131,8 @@ class TeachingDiagram:
 
     ``loggers`` maps a signal name to its ``VectorLogSink``: ``state``
     (q, v), ``torque`` (commanded, N·m), ``tcp_state`` (p_WT m, v_WT m/s,
-    ω_WT rad/s, R_WT row-major), ``diagnostics`` (ζ, ζ̇, d*, f_IMP, ϱ, fault, saturated;
-    see the controller), ``wrench`` (contact wrench on the tool, world
+    ω_WT rad/s, R_WT row-major), ``diagnostics`` (ζ, ζ̇, d*, f_IMP, ϱ,
+    fault, saturated; see the controller), ``wrench`` (contact wrench on the tool, world
     frame, force first), ``hand_force`` (operator force, N, when an operator
     is present).
     """
@@ -163,7 +163,8 @@ class TeachingDiagram:
         v = np.zeros(NUM_JOINTS) if v is None else np.asarray(v, dtype=float)
         if q.shape != (NUM_JOINTS,) or v.shape != (NUM_JOINTS,) or not np.all(
                 np.isfinite(q)) or not np.all(np.isfinite(v)):
-            raise ValueError("q, v: expected 7 finite values each (rad, rad/s)")
+            raise ValueError(
+                "q, v: expected 7 finite values each (rad, rad/s)")
         plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
         self.plant.SetPositions(plant_context, q)
         self.plant.SetVelocities(plant_context, v)
@@ -186,7 +187,8 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
             ``spatial_forces`` (list of ExternallyAppliedSpatialForce) and may
             have an input port ``tcp_state`` (connected to the controller's
             TCP state, 18: p_WT, v_WT, ω_WT, R_WT) and ``contact_wrench``
-            (the tool's contact wrench, 6) and a vector output ``hand_force`` (logged).
+            (the tool's contact wrench, 6) and a vector output
+            ``hand_force`` (logged).
         hand_force: shorthand for a scripted force ``t -> (3,) N`` on the TCP
             (``TcpForceSource``); give at most one of operator, hand_force.
         sensor: an optional system between the plant's state and the
@@ -203,8 +205,9 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
     if operator is not None and hand_force is not None:
         raise ValueError("operator, hand_force: give at most one of them")
     builder = DiagramBuilder()
-    plant, scene_graph = world.AddWorld(builder, environment, time_step=time_step,
-                                   log_period=log_period)
+    plant, scene_graph = world.AddWorld(builder, environment,
+                                        time_step=time_step,
+                                        log_period=log_period)
 
     controller = builder.AddNamedSystem(
         "controller", ImpactAwareComplianceController(plant, params))

@@ -69,8 +69,8 @@ class Hyperplane(Surface):
 
 
 def tangent_plane_above_cylinder(axis_point, radius: float, *,
-                              tip_radius: float = 0.0,
-                              up=(0.0, 0.0, 1.0)) -> Hyperplane:
+                                 tip_radius: float = 0.0,
+                                 up=(0.0, 0.0, 1.0)) -> Hyperplane:
     """The hyperplane tangent to the top of a horizontal cylinder (a pipe).
 
     ``axis_point`` is a point on the cylinder's axis (m), ``radius`` its
@@ -97,8 +97,9 @@ def tangent_plane_above_cylinder(axis_point, radius: float, *,
 def pipe_surface() -> Hyperplane:
     """The damping surface of the pipe task: the plane tangent to the top
     of the pipe, raised by the tool-tip radius (ζ = 0 at touch-down)."""
-    return tangent_plane_above_cylinder(world.PIPE_AXIS_POINT, world.PIPE_RADIUS,
-                                        tip_radius=world.TOOL_TIP_RADIUS)
+    return tangent_plane_above_cylinder(
+        world.PIPE_AXIS_POINT, world.PIPE_RADIUS,
+        tip_radius=world.TOOL_TIP_RADIUS)
 
 
 def table_surface() -> Hyperplane:

@@ -10,13 +10,13 @@ from pydrake.geometry import Box, Cylinder, MeshcatCone, Rgba
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
-from kinteach_drake.teach.controller import DIAGNOSTICS, TCP_STATE_SIZE
+from kinteach_drake.teach.controller import (DIAGNOSTICS, TCP_STATE_SIZE,
+                                             Diagnostics)
 from kinteach_drake.teach.surfaces import Hyperplane
 
 REGION_COLOR = Rgba(0.2, 0.6, 1.0, 0.18)
 NORMAL_COLOR = Rgba(0.1, 0.3, 0.9, 1.0)
 FORCE_COLOR = Rgba(0.95, 0.35, 0.1, 1.0)
-_F_IMP, _ZETA = DIAGNOSTICS.index("f_imp"), DIAGNOSTICS.index("zeta")
 
 
 def _frame_along(normal, origin) -> RigidTransform:
@@ -82,9 +82,9 @@ class DampingForceArrow(LeafSystem):
         self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
 
     def _publish(self, context):
-        diag = self._diagnostics.Eval(context)
+        diag = Diagnostics(self._diagnostics.Eval(context))
         tcp = self._tcp.Eval(context)
-        force = float(diag[_F_IMP])
+        force = float(diag.f_imp)
         t = context.get_time()
         visible = math.isfinite(force) and force > 1e-3
         self._meshcat.SetProperty(self._path, "visible", visible, t)
