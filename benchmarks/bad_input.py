@@ -61,7 +61,8 @@ def section(run: bool) -> str:
         "or `TOPPError` for well-formed but infeasible limits, whose one-line "
         "message names the argument or the file's line and column; no numpy "
         "RuntimeWarning on the way; no file left in the output folder) and "
-        f"{n_cli} through the `kinteach` command (subprocesses: exit code 2, "
+        f"{n_cli} through the `kinteach` command (`cli.main` in-process, output "
+        "captured at the file descriptors: exit code 2, "
         "exactly one stderr line `kinteach[ COMMAND]: error: ...`, no "
         "traceback, nothing on stdout, no file left in the output folder).",
         "",
@@ -78,8 +79,7 @@ def section(run: bool) -> str:
         load = os.getloadavg()[0]
         lines += ["", f"Run: {passed} of {n_api + n_cli} cases pass in "
                       f"{wall:.1f} s wall time (load average {load:.1f} at "
-                      "the end; each CLI case is a fresh `kinteach` "
-                      "process, most of whose time is imports)."]
+                      "the end)."]
         if failed:
             lines.append("Failing: " + ", ".join(f"`{f}`" for f in failed))
     return "\n".join(lines)
