@@ -139,9 +139,8 @@ def test_sign_convention_and_offset_do_not_change_the_times():
 def test_an_undetectable_transition_is_reported_and_does_not_shift_pairing(
         slow):
     """A contact whose lift-off (or touch-down) is a slow 4 N ramp over 0.3 s
-    (13 N/s), then a sharp contact: the slow transition is reported (a slow
-    lift-off of a detected contact is placed by level), every sharp one is
-    still found with the right kind."""
+    (13 N/s), then a sharp contact: the slow transition is reported and
+    placed by level, every sharp one is still found with the right kind."""
     t = np.arange(0, 4, 1 / RATE_HZ)
     rise, fall = (0.0, 0.3) if slow == "lift-off" else (0.3, 0.0)
     profile = 4.0 * _profile(t, 0.5, 1.2, rise, fall) + \
@@ -152,8 +151,13 @@ def test_an_undetectable_transition_is_reported_and_does_not_shift_pairing(
     demo = Demonstration.from_arrays(
         t, np.tile(robot.FR3_READY_Q, (t.size, 1)), wrench=force)
     if slow == "touch-down":
+        # The slow touch-down is placed where the force left the
+        # free-motion level, inside its ramp, with a warning: the result
+        # stays an alternation that starts with a touch-down.
         with pytest.warns(UserWarning, match="a touch-down .*was not detected"):
             found = detect_contacts(demo)
+        assert found[0].kind == "touchdown" and 0.5 <= found[0].time < 0.8
+        found = found[1:]
         sharp = [(1.2, "liftoff"), (2.0, "touchdown"), (3.0, "liftoff")]
     else:
         # The slow lift-off of a detected contact is placed where the force
@@ -181,8 +185,11 @@ def test_free_motion_with_noise_has_no_contacts():
     quiet = np.random.default_rng(7).normal(0, 0.5, demo.wrench.shape) + 2.0
     demo = dataclasses.replace(demo, wrench=quiet)
     assert detect_contacts(demo) == ()
-    assert detection_signals(demo).rate.max() < \
-        ContactDetectionOptions().rate_threshold
+    signals = detection_signals(demo)
+    # At 1 kHz the threshold is the floor of the 20 Hz cutoff, 100 N/s,
+    # above every noise peak (σ = 0.5 N).
+    assert signals.rate_threshold == 100.0
+    assert signals.rate.max() < signals.rate_threshold
     assert t.size == demo.num_samples
 
 

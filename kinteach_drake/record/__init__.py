@@ -1,5 +1,6 @@
-"""Recording (paper §V-A): the demonstration type and its file formats,
-contact-transition detection and manual annotation, the signal filter.
+"""Recording (paper §V-A): the demonstration type and its file formats
+(.npz, CSV, ROS 2 bags), contact-transition detection and manual
+annotation, the signal filter.
 """
 
 from kinteach_drake._exports import lazy_exports
@@ -12,6 +13,10 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
         "NPZ_FORMAT", "ContactTransition", "Demonstration",
         "demonstration_from_teaching", "load_demonstration"),
     "contacts": (
-        "ContactDetectionOptions", "DetectionSignals", "add_contact",
-        "detect_contacts", "detection_signals", "remove_contact"),
+        "SOURCES", "ContactDetectionOptions", "DetectionSignals",
+        "add_contact", "detect_contacts", "detection_signals",
+        "remove_contact", "robust_noise"),
+    "bag": (
+        "BAG_TOPICS", "JOINT_STATE_TYPE", "WRENCH_TYPE", "is_bag",
+        "read_bag"),
 })

@@ -3,9 +3,11 @@ file formats and their validation.
 
 A demonstration holds time ``t`` (s), joint positions ``q`` (rad) and,
 optionally, joint velocities ``dq`` (rad/s), measured joint torques ``tau``
-(N·m) and the external wrench on the TCP ``wrench`` (base frame, force first:
-[fx fy fz mx my mz] in N and N·m), plus the annotated contact transitions and
-free-form ``meta``.
+(N·m), the external wrench on the TCP ``wrench`` (base frame, force first:
+[fx fy fz mx my mz] in N and N·m) and the robot's own estimate of the
+external joint torques ``tau_ext`` (N·m: libfranka's ``tau_ext_hat_filtered``,
+franka_ros2's ``external_joint_torques``), plus the annotated contact
+transitions and free-form ``meta``.
 
 Wrench convention: in our simulation ``wrench`` is the contact wrench the
 environment exerts on the tool, expressed in the base (world) frame. A real
@@ -20,11 +22,13 @@ Files (chosen by suffix):
     our own format, lossless (arrays as written, contacts, meta as JSON).
 ``.csv``
     a header row, then one row per sample. Columns ``t, q1..q7`` are
-    required; ``dq1..dq7``, ``tau1..tau7`` and ``fx, fy, fz, mx, my, mz`` are
-    optional. libfranka / franka_ros names are accepted too: time ``time`` (or
-    ``%time`` from ``rostopic echo -p``), ``q_0..q_6`` / ``q[0]..q[6]`` /
-    ``q0..q6``, ``dq_*``, ``tau_J_*``, ``O_F_ext_hat_K_0..5`` (a ``field.``
-    prefix is ignored, and so are other columns). Separators: comma,
+    required; ``dq1..dq7``, ``tau1..tau7``, ``fx, fy, fz, mx, my, mz`` and
+    ``tau_ext1..tau_ext7`` are optional. libfranka / franka_ros names are
+    accepted too: time ``time`` (or ``%time`` from ``rostopic echo -p``),
+    ``q_0..q_6`` / ``q[0]..q[6]`` / ``q0..q6``, ``dq_*``, ``tau_J_*``,
+    ``O_F_ext_hat_K_0..5``, ``tau_ext_hat_filtered_0..6`` (a ``field.``
+    prefix is ignored; other columns are ignored and listed in
+    ``meta["ignored_columns"]``). Separators: comma,
     semicolon or tab. Time is in seconds, or in nanoseconds with
     ``time_unit="ns"`` (then re-zeroed at the first sample, the original
     first stamp kept in ``meta["time_origin_ns"]``, since float seconds
@@ -74,14 +78,15 @@ NPZ_FORMAT = "kinteach-demonstration/1"
 CSV_TAG = "# kinteach"
 
 _GROUP_SIZES = {"q": NUM_JOINTS, "dq": NUM_JOINTS, "tau": NUM_JOINTS,
-                "wrench": 6}
+                "wrench": 6, "tau_ext": NUM_JOINTS}
 _OUR_COLUMNS = {
     "q": [f"q{i + 1}" for i in range(NUM_JOINTS)],
     "dq": [f"dq{i + 1}" for i in range(NUM_JOINTS)],
     "tau": [f"tau{i + 1}" for i in range(NUM_JOINTS)],
     "wrench": ["fx", "fy", "fz", "mx", "my", "mz"],
+    "tau_ext": [f"tau_ext{i + 1}" for i in range(NUM_JOINTS)],
 }
-_OPTIONAL = ("dq", "tau", "wrench")
+_OPTIONAL = ("dq", "tau", "wrench", "tau_ext")
 
 
 def _sample_label(k: int) -> str:
@@ -109,15 +114,16 @@ def _as_array(value, name: str, ncols: int | None) -> np.ndarray:
     return array
 
 
-def _check_arrays(t, q, dq=None, tau=None, wrench=None, *, row=_sample_label,
-                  column=_default_column) -> dict:
+def _check_arrays(t, q, dq=None, tau=None, wrench=None, tau_ext=None, *,
+                  row=_sample_label, column=_default_column) -> dict:
     """Validated float copies of the arrays (see Demonstration.from_arrays).
 
     ``row(k)`` names sample k in messages, ``column(group, j)`` names column j
     of a group ("t", "q", "dq", "tau", "wrench").
     """
     arrays = {"t": _as_array(t, "t", None), "q": _as_array(q, "q", NUM_JOINTS)}
-    for name, value in (("dq", dq), ("tau", tau), ("wrench", wrench)):
+    for name, value in (("dq", dq), ("tau", tau), ("wrench", wrench),
+                        ("tau_ext", tau_ext)):
         arrays[name] = None if value is None else _as_array(
             value, name, _GROUP_SIZES[name])
     n = arrays["t"].shape[0]
@@ -296,6 +302,8 @@ class Demonstration:
             first [fx fy fz mx my mz], N and N·m, or None.
         contacts: annotated contact transitions, ordered by sample.
         meta: free-form information (JSON-compatible to be saved).
+        tau_ext: the robot's estimate of the external joint torques (N, 7),
+            N·m (libfranka's tau_ext_hat_filtered), or None.
     """
 
     t: np.ndarray
@@ -305,10 +313,12 @@ class Demonstration:
     wrench: np.ndarray | None = None
     contacts: tuple[ContactTransition, ...] = ()
     meta: dict = dataclasses.field(default_factory=dict)
+    tau_ext: np.ndarray | None = None
 
     def __post_init__(self):
         self._set_fields(
-            _check_arrays(self.t, self.q, self.dq, self.tau, self.wrench),
+            _check_arrays(self.t, self.q, self.dq, self.tau, self.wrench,
+                          self.tau_ext),
             self.contacts, self.meta)
 
     @classmethod
@@ -337,11 +347,11 @@ class Demonstration:
 
     @classmethod
     def from_arrays(cls, t, q, *, dq=None, tau=None, wrench=None,
-                    contacts=(), meta=None) -> "Demonstration":
+                    tau_ext=None, contacts=(), meta=None) -> "Demonstration":
         """A demonstration from arrays (copied), validated: shapes, NaN/inf
         (naming sample and column), time strictly increasing, at least 4
         samples, positions within the FR3 limits (± 0.01 rad)."""
-        return cls(t=t, q=q, dq=dq, tau=tau, wrench=wrench,
+        return cls(t=t, q=q, dq=dq, tau=tau, wrench=wrench, tau_ext=tau_ext,
                    contacts=contacts, meta={} if meta is None else meta)
 
     @classmethod
@@ -535,18 +545,44 @@ def demonstration_from_teaching(teaching, root_context, meta=None
         wrench_log=loggers["wrench"].FindLog(root_context), meta=meta)
 
 
-def load_demonstration(path, *, time_unit: str = "s") -> Demonstration:
-    """Reads a recording (.npz or .csv, by suffix).
+def load_demonstration(path, *, time_unit: str = "s", **topics
+                       ) -> Demonstration:
+    """Reads a recording: .npz or .csv (by suffix), or a ROS 2 bag folder
+    (``record.bag.read_bag``; ``topics``: its ``joint_states_topic``,
+    ``wrench_topic``, ``external_torque_topic``).
 
     ``time_unit`` ("s" or "ns") is the unit of a CSV's time column. Raises
     ValueError, naming the line (1-based, header = line 1) and column, for
     any problem with the file (see the module docstring); warns about exact
     duplicate rows, which it drops.
     """
+    from kinteach_drake.record.bag import BAG_TOPICS, is_bag, read_bag
+
     if time_unit not in ("s", "ns"):
         raise ValueError(
             f"time_unit: expected 's' or 'ns', got {time_unit!r}")
+    unknown = sorted(set(topics) - set(BAG_TOPICS))
+    if unknown:
+        raise ValueError(
+            f"unknown argument {unknown[0]!r}; the bag topics are "
+            f"{', '.join(BAG_TOPICS)}")
     path = pathlib.Path(path)
+    if is_bag(path):
+        if time_unit != "s":
+            raise ValueError(
+                f"time_unit: {path.name} is a ROS 2 bag, whose header "
+                "stamps are nanoseconds; time_unit applies to .csv files "
+                "only")
+        return read_bag(path, **topics)
+    given = [name for name, value in topics.items() if value is not None]
+    if given:
+        raise ValueError(
+            f"{given[0]}: {path.name} is not a ROS 2 bag folder (a folder "
+            "with metadata.yaml); topics apply to bags only")
+    if path.is_dir():
+        raise ValueError(
+            f"{path}: a folder without metadata.yaml is not a ROS 2 bag; "
+            "give a bag folder, or a .npz or .csv recording")
     suffix = path.suffix.lower()
     if suffix not in (".npz", ".csv"):
         raise ValueError(
@@ -585,6 +621,7 @@ def _read_npz(path: pathlib.Path) -> Demonstration:
             from None
     fields = _check_arrays(arrays["t"], arrays["q"], arrays.get("dq"),
                            arrays.get("tau"), arrays.get("wrench"),
+                           arrays.get("tau_ext"),
                            row=lambda k: f"{path.name}: sample index {k}")
     contacts = []
     for index, time, kind, normal in zip(
@@ -606,8 +643,10 @@ def _read_npz(path: pathlib.Path) -> Demonstration:
 # (q_0..q_6, q[0]..q[6], rostopic's q0..q6: 0-based).
 _TIME_NAMES = ("t", "time")
 _GROUP_BASES = {"q": "q", "dq": "dq", "tau": "tau", "tau_j": "tau",
-                "o_f_ext_hat_k": "wrench"}
-_LIBFRANKA_BASES = {"tau_j", "o_f_ext_hat_k"}  # always numbered from 0
+                "o_f_ext_hat_k": "wrench", "tau_ext": "tau_ext",
+                "tau_ext_hat_filtered": "tau_ext"}
+# always numbered from 0
+_LIBFRANKA_BASES = {"tau_j", "o_f_ext_hat_k", "tau_ext_hat_filtered"}
 _NAME = re.compile(
     r"^(?P<base>[a-z_]+?)"
     r"(?:_(?P<sep>\d+)|\[(?P<bracket>\d+)\]|(?P<bare>\d+))$")
@@ -682,7 +721,8 @@ def _map_columns(header: list[str]) -> tuple[int, dict, list[str]]:
                     "ambiguous wrench columns: both fx..mz and "
                     "O_F_ext_hat_K_* are present; keep one set")
         label = {"q": "joint position", "dq": "joint velocity",
-                 "tau": "joint torque", "wrench": "wrench"}[group]
+                 "tau": "joint torque", "wrench": "wrench",
+                 "tau_ext": "external joint torque"}[group]
         missing = sorted(expected - numbers)
         extra = sorted(numbers - expected)
         if missing or extra:
@@ -805,7 +845,8 @@ def _read_csv(path: pathlib.Path, time_unit: str) -> Demonstration:
 
     fields = _check_arrays(
         t, block("q"), block("dq"), block("tau"), block("wrench"),
-        row=lambda k: f"{where}, line {line_numbers[k]}", column=column)
+        block("tau_ext"), row=lambda k: f"{where}, line {line_numbers[k]}",
+        column=column)
     step = np.median(np.diff(fields["t"]))
     if time_unit == "s" and step > 1.0:
         raise ValueError(

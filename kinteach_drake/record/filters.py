@@ -14,13 +14,16 @@ from kinteach_drake.robot import is_real
 
 
 def low_pass(raw, rate_hz, cutoff_hz, order=2, *, causal: bool = False,
-             name: str = "cutoff_hz") -> np.ndarray:
+             name: str = "cutoff_hz", padlen: int | None = None
+             ) -> np.ndarray:
     """Butterworth low-pass of order ``order`` and cutoff ``cutoff_hz`` (Hz)
     of the samples ``raw`` (N × …, along axis 0, uniformly sampled at
     ``rate_hz`` Hz).
 
     By default zero-phase (``scipy.signal.filtfilt``: no lag, for whole
-    recordings). With ``causal`` the filter runs forward only
+    recordings), the ends padded by odd reflection over ``padlen`` samples
+    (default: scipy's, three filter lengths; a few time constants of the
+    filter keep its start-up transient out of the result). With ``causal`` the filter runs forward only
     (``sosfilt``), starting at rest at the first sample: what a force
     sensor of that bandwidth reports.
 
@@ -49,5 +52,7 @@ def low_pass(raw, rate_hz, cutoff_hz, order=2, *, causal: bool = False,
         sos = signal.butter(order, cutoff_hz, fs=rate_hz, output="sos")
         return signal.sosfilt(sos, raw - raw[0], axis=0) + raw[0]
     b, a = signal.butter(order, cutoff_hz / (0.5 * rate_hz))
-    padlen = min(3 * max(len(a), len(b)), len(raw) - 1)
+    if padlen is None:
+        padlen = 3 * max(len(a), len(b))
+    padlen = min(int(padlen), len(raw) - 1)
     return signal.filtfilt(b, a, raw, axis=0, padlen=padlen)
