@@ -53,7 +53,7 @@ def test_plot(kinteach, recording, tmp_path):
     figure = tmp_path / "fig6.png"
     code, out, err = kinteach(path, "--plot", figure, "--source", "torque")
     assert code == 0, err
-    assert "from the torque" in out
+    assert "from the external torque estimated from tau" in out
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert figure.stat().st_size > 10_000
     assert [p.name for p in tmp_path.iterdir()] == ["fig6.png"]
@@ -75,7 +75,7 @@ def test_thresholds_from_the_command_line(kinteach, recording):
     code, out, _ = kinteach(path, "--rate-threshold", "1e5")
     assert code == 0 and "detected contacts: 0" in out
     code, _, err = kinteach(path, "--cutoff-hz", "-3")
-    assert code == 2 and "cutoff_hz" in err
+    assert code == 2 and "--cutoff-hz: expected a positive number" in err
 
 
 def test_time_unit_ns(kinteach, tmp_path):

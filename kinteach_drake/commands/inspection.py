@@ -5,43 +5,17 @@ from __future__ import annotations
 
 import pathlib
 
-from kinteach_drake.record import ContactDetectionOptions
-
-_DEFAULTS = ContactDetectionOptions()
+from kinteach_drake.commands.recording_options import (
+    add_detection_arguments, add_recording_arguments)
 
 
 def configure_parser(parser):
-    parser.add_argument("recording",
-                        help="recording file: .npz (ours) or .csv (ours or "
-                             "libfranka / franka_ros column names)")
-    parser.add_argument("--time-unit", choices=("s", "ns"), default="s",
-                        help="unit of a CSV's time column")
+    add_recording_arguments(parser)
     parser.add_argument("--plot", metavar="FILE.png",
-                        help="write the plot of joint positions and wrench "
-                             "rate with the contact lines")
-    parser.add_argument("--source", choices=("auto", "wrench", "torque"),
-                        default=_DEFAULTS.source,
-                        help="signal to detect contacts from (auto: the "
-                             "wrench if recorded, else the joint torques)")
-    parser.add_argument("--rate-threshold", type=float, metavar="N/s",
-                        default=_DEFAULTS.rate_threshold,
-                        help="wrench source: minimum peak of the force rate")
-    parser.add_argument("--force-threshold", type=float, metavar="N",
-                        default=_DEFAULTS.force_threshold,
-                        help="wrench source: minimum force change of a "
-                             "touch-down")
-    parser.add_argument("--torque-rate-threshold", type=float,
-                        metavar="N·m/s",
-                        default=_DEFAULTS.torque_rate_threshold,
-                        help="torque source: minimum peak of the external "
-                             "torque rate")
-    parser.add_argument("--torque-threshold", type=float, metavar="N·m",
-                        default=_DEFAULTS.torque_threshold,
-                        help="torque source: minimum external torque change "
-                             "of a touch-down")
-    parser.add_argument("--cutoff-hz", type=float, metavar="HZ",
-                        default=_DEFAULTS.cutoff_hz,
-                        help="low-pass cutoff before differentiation")
+                        help="write the plot of joint positions, the force "
+                             "(or external torque) level and its rate with "
+                             "the thresholds and the contact lines")
+    add_detection_arguments(parser)
 
 
 def _vector(v):
@@ -71,25 +45,68 @@ def summary(demo, path, detected, signals) -> str:
         f"  rate      {demo.rate_hz:.2f} Hz  (time step "
         f"{steps.min() * 1e3:.3f} .. {steps.max() * 1e3:.3f} ms)",
         f"  channels  {', '.join(demo.channels)}",
-        f"annotated contacts: {len(demo.contacts)}",
-        *_contact_lines(demo.contacts),
     ]
+    ignored = demo.meta.get("ignored_columns")
+    if ignored:
+        lines.append(f"  ignored   {len(ignored)} columns: "
+                     f"{', '.join(map(str, ignored))}")
+    topics = demo.meta.get("topics")
+    if isinstance(topics, dict):
+        lines.append("  topics    " + ", ".join(
+            f"{k} {v}" for k, v in topics.items() if v))
+    lines += [f"annotated contacts: {len(demo.contacts)}",
+              *_contact_lines(demo.contacts)]
     if signals is None:
         lines.append("detected contacts: not detected (the recording has no "
                      "wrench or joint torques; annotate contacts by hand)")
     else:
+        o = signals.options
+        what = {"wrench": "wrench",
+                "external": "robot's external-torque estimate (tau_ext)",
+                "torque": "external torque estimated from tau and our "
+                          "model"}[signals.source]
         lines.append(
-            f"detected contacts: {len(detected)}  (from the {signals.source}:"
-            f" rate peaks > {signals.rate_threshold:g} {signals.unit}/s, "
-            f"level change > {signals.level_threshold:g} {signals.unit}; "
+            f"detected contacts: {len(detected)}  (from the {what}: "
+            f"rate peaks > {signals.rate_threshold:.4g} {signals.unit}/s, "
+            f"level change > {signals.level_threshold:.4g} {signals.unit}; "
             f"peak rate {signals.rate.max():.4g} {signals.unit}/s)")
+        lines.append(
+            f"  settings  cutoff {o.cutoff_hz:.4g} Hz, timing cutoff "
+            f"{o.timing_cutoff_hz:.4g} Hz, separation "
+            f"{o.min_separation * 1e3:.4g} ms, level window "
+            f"{o.level_window * 1e3:.4g} ms; noise σ "
+            f"{float(np.max(signals.noise)):.3g} {signals.unit}, rate noise "
+            f"{signals.rate_noise:.3g} {signals.unit}/s")
         lines += _contact_lines(detected)
     return "\n".join(lines)
 
 
+def free_level_distance(signals, detected):
+    """‖level − free-motion level‖ at each sample (N or N·m): the level the
+    pairing compares with its threshold; the free-motion level is that of
+    the first level window, then the one after each lift-off."""
+    import numpy as np
+
+    rate_hz = 1.0 / float(np.median(np.diff(signals.t)))
+    window = max(1, int(round(signals.options.level_window * rate_hz)))
+    level = signals.level
+    reference = np.empty_like(level)
+    free = level[:window].mean(axis=0)
+    start = 0
+    for c in detected:
+        if c.kind == "liftoff":
+            reference[start:c.index] = free
+            free = level[c.index:c.index + window].mean(axis=0)
+            start = c.index
+    reference[start:] = free
+    return np.linalg.norm(level - reference, axis=1)
+
+
 def plot(demo, detected, signals, filename):
-    """Fig. 6(a)/(b)-style figure: (a) joint positions, (b) rate of the
-    force (or torque) with the contact lines; written atomically."""
+    """Fig. 6(a)/(b)-style figure: (a) joint positions, (b) the force (or
+    external torque) level against the free-motion level with its
+    threshold, (c) its rate with the rate threshold, all with the contact
+    lines; written atomically."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -97,8 +114,8 @@ def plot(demo, detected, signals, filename):
 
     from kinteach_drake.fileio import save_figure
 
-    rows = 2 if signals is not None else 1
-    fig, axes = plt.subplots(rows, 1, sharex=True, figsize=(8, 2.6 * rows),
+    rows = 3 if signals is not None else 1
+    fig, axes = plt.subplots(rows, 1, sharex=True, figsize=(8, 2.4 * rows),
                              squeeze=False)
     axes = axes[:, 0]
     for j in range(demo.q.shape[1]):
@@ -107,12 +124,19 @@ def plot(demo, detected, signals, filename):
     axes[0].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
     axes[0].set_title("(a) joint positions")
     if signals is not None:
-        axes[1].plot(signals.t, signals.rate, lw=1, color="k")
-        axes[1].axhline(signals.rate_threshold, color="0.5", ls=":",
+        symbol = "f" if signals.source == "wrench" else "τ"
+        axes[1].plot(signals.t, free_level_distance(signals, detected),
+                     lw=1, color="k")
+        axes[1].axhline(signals.level_threshold, color="0.5", ls=":",
                         label="threshold")
-        axes[1].set_ylabel(f"‖d{'f' if signals.source == 'wrench' else 'τ'}"
-                           f"/dt‖ ({signals.unit}/s)")
-        axes[1].set_title(f"(b) rate of the filtered {signals.source}")
+        axes[1].set_ylabel(f"‖{symbol} − {symbol}_free‖ ({signals.unit})")
+        axes[1].set_title(f"(b) level of the filtered {signals.source} "
+                          "against the free-motion level")
+        axes[2].plot(signals.t, signals.rate, lw=1, color="k")
+        axes[2].axhline(signals.rate_threshold, color="0.5", ls=":",
+                        label="threshold")
+        axes[2].set_ylabel(f"‖d{symbol}/dt‖ ({signals.unit}/s)")
+        axes[2].set_title(f"(c) rate of the filtered {signals.source}")
     colors = {"touchdown": "tab:green", "liftoff": "tab:red"}
     for contacts, style, label in ((detected, "-", "detected"),
                                    (demo.contacts, "--", "annotated")):
@@ -132,26 +156,18 @@ def plot(demo, detected, signals, filename):
 
 def run(args):
     from kinteach_drake.cli import reported_warnings
-    from kinteach_drake.record import (detect_contacts, detection_signals,
-                                       load_demonstration)
+    from kinteach_drake.commands.recording_options import (
+        detect, detection_options, load_recording)
 
     if args.plot:  # before any output: the summary alone is not the result
         folder = pathlib.Path(args.plot).parent
         if not folder.is_dir():
             raise ValueError(f"--plot: folder {folder} does not exist; "
                              "create it or choose another path")
+    options = detection_options(args)
     with reported_warnings():
-        demo = load_demonstration(args.recording, time_unit=args.time_unit)
-        options = ContactDetectionOptions(
-            source=args.source, rate_threshold=args.rate_threshold,
-            force_threshold=args.force_threshold,
-            torque_rate_threshold=args.torque_rate_threshold,
-            torque_threshold=args.torque_threshold, cutoff_hz=args.cutoff_hz)
-        signals, detected = None, ()
-        if demo.wrench is not None or demo.tau is not None:
-            signals = detection_signals(demo, options)
-            detected = detect_contacts(demo, options=options,
-                                       signals=signals)
+        demo = load_recording(args)
+        signals, detected = detect(demo, options)
     print(summary(demo, args.recording, detected, signals))
     if args.plot:
         plot(demo, detected, signals, args.plot)

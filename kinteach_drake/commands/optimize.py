@@ -1,29 +1,51 @@
 """``kinteach optimize RECORDING --out DIR``: from a recording to the
 time-optimal, contact-aware joint reference (paper §V-B to §V-D).
 
-recording → contacts (annotated in the file, else detected) → path of
-``--points`` knots → TOPP → 1 kHz reference. Writes ``DIR/trajectory.csv``
+recording → contacts (``--contacts-from``, else annotated in the file, else
+detected with the same settings and flags as ``kinteach inspect``) → path
+of ``--points`` knots → TOPP → 1 kHz reference (with ``--keep-dwell``, the
+stationary stretches in contact as holds). Writes ``DIR/trajectory.csv``
 (``t, q1..q7, dq1..dq7, ddq1..ddq7``), ``DIR/summary.json`` and
 ``DIR/topp.png`` (ṡ²(s) with its bounds, and q_ref(t)).
 """
 
 from __future__ import annotations
 
+import argparse
 import math
 
 import numpy as np
 
+from kinteach_drake.commands.recording_options import (
+    add_detection_arguments, add_recording_arguments)
 from kinteach_drake.errors import as_option_error
+
+# The path filter's rule: min(10 Hz, a quarter of the sampling rate).
+_PATH_CUTOFF_HZ, _PATH_CUTOFF_NYQUIST = 10.0, 0.5
 
 
 def configure_parser(parser):
-    parser.add_argument("recording",
-                        help="recording file: .npz (ours) or .csv (ours or "
-                             "libfranka / franka_ros column names)")
+    add_recording_arguments(parser)
     parser.add_argument("--out", required=True, metavar="DIR",
                         help="output folder (created if needed)")
-    parser.add_argument("--time-unit", choices=("s", "ns"), default="s",
-                        help="unit of a CSV's time column")
+    parser.add_argument("--contacts-from", metavar="RECORDING",
+                        default=None,
+                        help="take the contacts annotated in this recording "
+                             "(add_contact, saved with Demonstration.save) "
+                             "instead of those of RECORDING or the detected "
+                             "ones")
+    parser.add_argument("--keep-dwell", type=float, metavar="SECONDS",
+                        default=None,
+                        help="beyond the paper: every stretch in contact "
+                             "where the arm stood still for longer than "
+                             "SECONDS becomes a hold of its taught duration "
+                             "(default: off, the paper's path keeps only "
+                             "geometry and drops it)")
+    parser.add_argument("--path-cutoff-hz", type=float, metavar="HZ",
+                        default=argparse.SUPPRESS,
+                        help="zero-phase low-pass of q before the path is "
+                             "extracted, Hz (default: min(10 Hz, half the "
+                             "Nyquist frequency))")
     parser.add_argument("--points", type=int, default=350, metavar="N",
                         help="knots of the path, which are the TOPP's grid")
     parser.add_argument("--contact-speed", type=float, default=None,
@@ -54,6 +76,7 @@ def configure_parser(parser):
                              "torque binds along much of the path)")
     parser.add_argument("--rate", type=float, default=1000.0, metavar="HZ",
                         help="sample rate of trajectory.csv, Hz")
+    add_detection_arguments(parser)
 
 
 _OPTION_OF = {"velocity": "--velocity-limits", "torque": "--torque-limits",
@@ -61,16 +84,44 @@ _OPTION_OF = {"velocity": "--velocity-limits", "torque": "--torque-limits",
               "contact_neighbors": "--contact-neighbors"}
 
 
-def _contacts(demo):
-    """The recording's annotated contacts, else the detected ones (from the
-    wrench, or the joint torques), else none; and where they came from."""
-    from kinteach_drake.record import detect_contacts
+def _contacts(demo, args, options):
+    """The contacts of ``--contacts-from``, else the recording's annotated
+    contacts, else the detected ones (exactly those ``kinteach inspect``
+    prints with the same flags), else none; and where they came from."""
+    from kinteach_drake.commands.recording_options import (detect,
+                                                           load_recording)
+    from kinteach_drake.record import ContactTransition
 
+    if args.contacts_from is not None:
+        other = load_recording(args, args.contacts_from,
+                               argument="--contacts-from")
+        if not other.contacts:
+            raise ValueError(
+                f"--contacts-from: {args.contacts_from} has no annotated "
+                "contacts; add them with add_contact and save the recording")
+        step = float(np.median(np.diff(demo.t)))
+        mapped = []
+        for c in other.contacts:
+            try:
+                k = demo.nearest_index(c.time)
+            except ValueError:
+                k = None
+            if k is None or abs(demo.t[k] - c.time) > 0.5 * step:
+                raise ValueError(
+                    f"--contacts-from: the {c.kind} at t = {c.time:.4f} s is "
+                    f"not at a sample of {args.recording} (t = "
+                    f"{demo.t[0]:.4f} .. {demo.t[-1]:.4f} s); annotate the "
+                    "same recording")
+            mapped.append(ContactTransition(index=k, time=float(demo.t[k]),
+                                            kind=c.kind, q=demo.q[k],
+                                            normal=c.normal))
+        return tuple(mapped), f"from {args.contacts_from}"
     if demo.contacts:
         return demo.contacts, "annotated"
-    if demo.wrench is None and demo.tau is None:
+    signals, detected = detect(demo, options)
+    if signals is None:
         return (), "none (no wrench or joint torques recorded to detect them)"
-    return detect_contacts(demo), "detected"
+    return detected, "detected"
 
 
 def _approach_speeds(plant, traj, path):
@@ -87,7 +138,9 @@ def _approach_speeds(plant, traj, path):
     return approach
 
 
-def _plot(result, traj, path, filename):
+def _plot(results, spans, traj, path, filename):
+    """ṡ²(s) of each piece (one without --keep-dwell) on the whole path's
+    s, with its bounds and the contacts; q_ref(t) below."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -96,15 +149,22 @@ def _plot(result, traj, path, filename):
     from kinteach_drake.fileio import save_figure
 
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6))
-    top.plot(result.s, result.b_velocity, color="0.6", lw=1,
-             label="velocity bound")
-    if np.any(result.b_upper < result.b_velocity):
-        top.plot(result.s, result.b_upper, color="tab:orange", lw=1,
-                 ls="--", label="velocity and contact bound")
-    top.plot(result.s, result.b, color="k", lw=1.5, label="ṡ² (TOPP)")
-    finite = result.b_velocity[np.isfinite(result.b_velocity)]
-    top.set_ylim(0, 1.2 * max(result.b.max(), 1e-12) if finite.size == 0
-                 else min(1.2 * finite.max(), 3 * max(result.b.max(), 1e-12)))
+    peak, bound_peak = 1e-12, 0.0
+    for result, (s0, scale) in zip(results, spans):
+        s_, factor = s0 + scale * result.s, scale ** 2
+        top.plot(s_, factor * result.b_velocity, color="0.6", lw=1,
+                 label="velocity bound")
+        if np.any(result.b_upper < result.b_velocity):
+            top.plot(s_, factor * result.b_upper, color="tab:orange", lw=1,
+                     ls="--", label="velocity and contact bound")
+        top.plot(s_, factor * result.b, color="k", lw=1.5,
+                 label="ṡ² (TOPP)")
+        peak = max(peak, factor * float(result.b.max()))
+        finite = result.b_velocity[np.isfinite(result.b_velocity)]
+        if finite.size:
+            bound_peak = max(bound_peak, factor * float(finite.max()))
+    top.set_ylim(0, 1.2 * peak if bound_peak == 0.0
+                 else min(1.2 * bound_peak, 3 * peak))
     colors = {"touchdown": "tab:green", "liftoff": "tab:red"}
     for contact in path.contacts:
         top.axvline(contact.s, color=colors[contact.kind], lw=1,
@@ -114,8 +174,10 @@ def _plot(result, traj, path, filename):
     top.legend(unique.values(), unique.keys(), fontsize=7, loc="upper right")
     top.set_xlabel("path coordinate s")
     top.set_ylabel("ṡ² (1/s²)")
-    top.set_title(f"time-optimal parameterization: {result.traversal_time:.3f}"
-                  f" s ({result.objective}, {result.solver})")
+    traversal = sum(r.traversal_time for r in results)
+    top.set_title(f"time-optimal parameterization: {traversal:.3f} s "
+                  f"({results[0].objective}, {results[0].solver}"
+                  f"{f', {len(results)} pieces' if len(results) > 1 else ''})")
     for j in range(traj.q.shape[1]):
         bottom.plot(traj.t, traj.q[:, j], lw=1, label=f"q{j + 1}")
     bottom.set_xlabel("time (s)")
@@ -125,13 +187,31 @@ def _plot(result, traj, path, filename):
     save_figure(fig, filename)
 
 
+def _path_cutoff(args, demo):
+    """The path filter's cutoff, Hz: --path-cutoff-hz, else min(10 Hz,
+    half the Nyquist frequency)."""
+    if hasattr(args, "path_cutoff_hz"):
+        return args.path_cutoff_hz
+    return min(_PATH_CUTOFF_HZ, _PATH_CUTOFF_NYQUIST * 0.5 * demo.rate_hz)
+
+
+def _environment(demo):
+    """The world the recording was taught in (its meta), if it names one
+    of ours."""
+    environment = demo.meta.get("environment")
+    return environment if environment in ("pipe", "table") else None
+
+
 def run(args):
     from kinteach_drake import execute, plan, robot
     from kinteach_drake.cli import reported_warnings
+    from kinteach_drake.commands.recording_options import (detection_options,
+                                                           load_recording)
     from kinteach_drake.fileio import (check_output_dir, ensure_output_dir,
                                        write_json)
-    from kinteach_drake.plan import extract_path, resample
-    from kinteach_drake.record import load_demonstration
+    from kinteach_drake.plan import (dwell_knots, extract_path, find_dwells,
+                                     join_with_holds, resample,
+                                     split_at_dwells)
 
     if args.points < 4:
         raise ValueError(f"--points: need at least 4 knots, got "
@@ -139,6 +219,10 @@ def run(args):
     if args.contact_neighbors < 0:
         raise ValueError(f"--contact-neighbors: must be ≥ 0, got "
                          f"{args.contact_neighbors}")
+    if args.keep_dwell is not None and not (
+            math.isfinite(args.keep_dwell) and args.keep_dwell > 0):
+        raise ValueError(f"--keep-dwell: must be a duration > 0 s, got "
+                         f"{args.keep_dwell}")
     fr3 = robot.GetFr3Limits()
     try:
         limits = plan.TOPPLimits(
@@ -153,31 +237,56 @@ def run(args):
     if not (math.isfinite(args.rate) and args.rate > 0):
         raise ValueError(f"--rate: must be a finite rate > 0 Hz, got "
                          f"{args.rate}")
+    options = detection_options(args)
     check_output_dir(args.out, argument="--out")
     with reported_warnings():
-        demo = load_demonstration(args.recording, time_unit=args.time_unit)
-        contacts, source = _contacts(demo)
-        path = extract_path(demo.with_contacts(contacts),
-                            n_points=args.points)
+        demo = load_recording(args)
+        contacts, source = _contacts(demo, args, options)
+        demo = demo.with_contacts(contacts)
+        try:
+            path = extract_path(demo, n_points=args.points,
+                                filter_cutoff_hz=_path_cutoff(args, demo))
+        except ValueError as error:
+            raise as_option_error(
+                error, {"filter_cutoff_hz": "--path-cutoff-hz"}) from None
+    dwells = () if args.keep_dwell is None else find_dwells(demo,
+                                                             args.keep_dwell)
+    holds = dwell_knots(path, dwells)
+    pieces = split_at_dwells(path, holds)
     plant = robot.SharedFr3Plant(with_tool=True)
-    result = plan.solve_topp(path, limits=limits, grid="knots",
-                             objective=args.objective, solver=args.solver,
-                             plant=plant)
-    traj = resample(path, result, rate_hz=args.rate)
+    results, trajectories = [], []
+    for piece in pieces:
+        result = plan.solve_topp(piece, limits=limits, grid="knots",
+                                 objective=args.objective,
+                                 solver=args.solver, plant=plant)
+        results.append(result)
+        trajectories.append(resample(piece, result, rate_hz=args.rate))
+    if len(pieces) == 1 and not holds:
+        traj = trajectories[0]
+    else:
+        traj = join_with_holds(path, holds, pieces, trajectories)
+    spans = [(float(path.s[a]), float(path.s[a + p.num_knots - 1]
+                                      - path.s[a]))
+             for p, a in zip(pieces, np.cumsum(
+                 [0] + [p.num_knots - 1 for p in pieces[:-1]]))]
     ratios = execute.reference_limit_ratios(plant, traj, limits)
     approach = _approach_speeds(plant, traj, path)
+    traversal = sum(r.traversal_time for r in results) + \
+        sum(duration for _, duration in holds)
+    result = results[0]
 
     out = ensure_output_dir(args.out, argument="--out")
     files = {"trajectory": out / "trajectory.csv",
              "summary": out / "summary.json", "plot": out / "topp.png"}
     traj.save_csv(files["trajectory"])
-    _plot(result, traj, path, files["plot"])
+    _plot(results, spans, traj, path, files["plot"])
     summary = {
         "recording": str(args.recording),
+        "environment": _environment(demo),
         "teaching_duration_s": demo.duration,
         "executed_duration_s": traj.duration,
-        "traversal_time_s": result.traversal_time,
-        "speedup": demo.duration / result.traversal_time,
+        "traversal_time_s": traversal,
+        "speedup": demo.duration / traversal,
         "contacts_source": source,
         "contacts": [
             {"kind": c.kind, "time_s": c.time, "s": c.s, "knot": c.index,
@@ -185,31 +294,50 @@ def run(args):
              "approach_speed_reference_mps": speed,
              "contact_speed_limit_mps": limits.contact_speed}
             for c, speed in zip(path.contacts, approach)],
-        "path": {"knots": path.num_knots, "length_rad": path.length},
+        "dwell": {"keep_dwell_s": args.keep_dwell,
+                  "holds": [{"knot": k, "duration_s": d} for k, d in holds],
+                  "stationary_in_contact": [
+                      {"time_s": d.time, "duration_s": d.duration}
+                      for d in dwells]},
+        "path": {"knots": path.num_knots, "length_rad": path.length,
+                 "filter_cutoff_hz": _path_cutoff(args, demo),
+                 "pieces": len(pieces)},
         "limits": {"velocity_rad_s": limits.velocity,
                    "torque_nm": limits.torque,
                    "contact_speed_mps": limits.contact_speed,
                    "contact_neighbors": limits.contact_neighbors},
         "objective": result.objective,
         "solver": result.solver,
-        "status": result.status,
-        "message": result.message,
-        "topp_dynamics_s": result.dynamics_time,
-        "topp_build_s": result.build_time,
-        "topp_solve_s": result.solve_time,
-        "slack": {name: {"minimum": slack.minimum,
-                         "binding_knots": int(slack.binding.size)}
-                  for name, slack in result.slack.items()},
+        "status": result.status if len(results) == 1 else
+        [r.status for r in results],
+        "message": result.message if len(results) == 1 else
+        [r.message for r in results],
+        "topp_dynamics_s": sum(r.dynamics_time for r in results),
+        "topp_build_s": sum(r.build_time for r in results),
+        "topp_solve_s": sum(r.solve_time for r in results),
+        "slack": {name: {"minimum": min(r.slack[name].minimum
+                                        for r in results if name in r.slack),
+                         "binding_knots": int(sum(r.slack[name].binding.size
+                                                  for r in results
+                                                  if name in r.slack))}
+                  for name in dict.fromkeys(n for r in results
+                                            for n in r.slack)},
         **ratios,
         "rate_hz": args.rate,
         "samples": int(traj.t.size),
         "files": {k: v.name for k, v in files.items()},
     }
     write_json(files["summary"], summary)
+    dwell_text = "" if args.keep_dwell is None else \
+        f", {len(holds)} holds ({sum(d for _, d in holds):.3f} s)"
     print(f"teaching {demo.duration:.3f} s → executed "
-          f"{result.traversal_time:.3f} s (speed-up "
+          f"{traversal:.3f} s (speed-up "
           f"{summary['speedup']:.2f}); {len(path.contacts)} contacts "
-          f"({source}); TOPP {1e3 * result.total_time:.1f} ms")
+          f"({source}){dwell_text}; TOPP "
+          f"{1e3 * sum(r.total_time for r in results):.1f} ms")
+    if args.keep_dwell is None:
+        print("  dwell: dropped (the path keeps only geometry); "
+              "--keep-dwell SECONDS keeps the stationary stretches in contact")
     for name in ("trajectory", "summary", "plot"):
         print(f"{name}: {files[name]}")
     return 0

@@ -7,6 +7,9 @@ from kinteach_drake._exports import lazy_exports
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "path": (
         "JointPath", "PathContact", "extract_path"),
+    "dwell": (
+        "DWELL_SPEED", "Dwell", "dwell_knots", "find_dwells",
+        "join_with_holds", "split_at_dwells"),
     "trajectory": (
         "CSV_COLUMNS", "Trajectory", "load_trajectory_csv",
         "reconstruct_time", "resample", "sample_path_parameter"),
