@@ -12,14 +12,13 @@ import json
 import math
 import pathlib
 
-ENVIRONMENTS = ("pipe", "table")
 
 
 def configure_parser(parser):
     parser.add_argument("trajectory", help="trajectory CSV (kinteach optimize "
                                            "writes one)")
     parser.add_argument("--environment",
-                        choices=("auto",) + ENVIRONMENTS + ("none",),
+                        choices=("auto", "pipe", "table", "none"),
                         default="auto",
                         help="rigid environment in the simulation; auto: "
                              "the one the plan was taught in (its "
@@ -48,8 +47,10 @@ def plan_environment(trajectory_path):
     files = data.get("files") if isinstance(data, dict) else None
     if not isinstance(files, dict) or files.get("trajectory") != path.name:
         return None, f"{summary} does not describe {path.name}"
+    from kinteach_drake.robot.world import ENVIRONMENTS
+
     environment = data.get("environment")
-    if environment in ENVIRONMENTS:
+    if environment is not None and environment in ENVIRONMENTS:
         return environment, f"taught there ({summary})"
     return None, f"{summary} records no world it was taught in"
 

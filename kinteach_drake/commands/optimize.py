@@ -198,8 +198,10 @@ def _path_cutoff(args, demo):
 def _environment(demo):
     """The world the recording was taught in (its meta), if it names one
     of ours."""
+    from kinteach_drake.robot.world import ENVIRONMENTS
+
     environment = demo.meta.get("environment")
-    return environment if environment in ("pipe", "table") else None
+    return environment if environment in ENVIRONMENTS else None
 
 
 def run(args):
