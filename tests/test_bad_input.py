@@ -308,7 +308,8 @@ API_CASES = [
             r"^rec\.csv, line 1: missing time column"),
     ApiCase("csv-nanoseconds-as-seconds", "recording file",
             _load(_csv_text(rows=[[str(k * 1_000_000)] + r[1:]
-                                  for k, r in enumerate(_rows())])),
+                                  for k, r in enumerate(_rows())]),
+                  time_unit="s"),
             r"^rec\.csv: the median time step is 1e\+06 s; if the time "
             r"column is in nanoseconds, use time_unit='ns'"),
     ApiCase("csv-bad-contact-annotation", "recording file",
@@ -316,7 +317,7 @@ API_CASES = [
             r"^rec\.csv, line 10: cannot read the contact annotation"),
     ApiCase("csv-time-unit-ms", "recording file",
             _load(_csv_text(), time_unit="ms"),
-            r"^time_unit: expected 's' or 'ns', got 'ms'"),
+            r"^time_unit: expected 'auto', 's' or 'ns', got 'ms'"),
     ApiCase("missing-file", "recording file",
             lambda i, o: load_demonstration(i / "none.csv"),
             r"none\.csv: no such file"),
@@ -844,7 +845,7 @@ CLI_CASES = [
     CliCase("cli-inspect-negative-threshold", "inspect",
             lambda f, out: ["inspect", f["recording"], "--rate-threshold",
                             "-5"],
-            r"rate_threshold: expected a positive number"),
+            r"--rate-threshold: expected a positive number"),
     CliCase("cli-inspect-plot-in-missing-folder", "inspect",
             lambda f, out: ["inspect", f["recording"], "--plot",
                             out / "missing" / "plot.png"],

@@ -88,10 +88,11 @@ def test_time_unit_ns(kinteach, tmp_path):
         for ns, row in zip(t_ns, np.hstack([demo.q, demo.wrench]).tolist())]
     path = tmp_path / "franka.csv"
     path.write_text("\n".join(lines) + "\n")
-    code, out, err = kinteach(path, "--time-unit", "ns")
-    assert code == 0, err
-    assert "duration  0.0490 s" in out
-    code, _, err = kinteach(path)
+    for flags in (["--time-unit", "ns"], []):  # integer ns stamps: auto
+        code, out, err = kinteach(path, *flags)
+        assert code == 0, err
+        assert "duration  0.0490 s" in out
+    code, _, err = kinteach(path, "--time-unit", "s")
     assert code == 2 and "--time-unit ns" in err
 
 

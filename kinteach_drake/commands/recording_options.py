@@ -100,8 +100,11 @@ def add_recording_arguments(parser, *, what: str = "recording"):
                         help=f"{what}: .npz (ours), .csv (ours or "
                              "libfranka / franka_ros column names) or a "
                              "ROS 2 bag folder (sqlite3 or mcap)")
-    parser.add_argument("--time-unit", choices=("s", "ns"), default="s",
-                        help="unit of a CSV's time column")
+    parser.add_argument("--time-unit", choices=("auto", "s", "ns"),
+                        default="auto",
+                        help="unit of a CSV's time column (auto: ns for "
+                             "integer stamps whose median step exceeds "
+                             "1000, else s)")
     for field, (flag, text) in _TOPIC_FLAGS.items():
         parser.add_argument(flag, default=argparse.SUPPRESS, metavar="TOPIC",
                             help=f"ROS 2 bag: {text} (default: "

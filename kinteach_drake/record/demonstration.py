@@ -30,7 +30,10 @@ Files (chosen by suffix):
     prefix is ignored; other columns are ignored and listed in
     ``meta["ignored_columns"]``). Separators: comma,
     semicolon or tab. Time is in seconds, or in nanoseconds with
-    ``time_unit="ns"`` (then re-zeroed at the first sample, the original
+    ``time_unit="ns"`` (``"auto"``, the default, takes nanoseconds when
+    the time column holds integers whose median step exceeds 1000, which no
+    recording in seconds has) (then re-zeroed at the first sample, the
+    original
     first stamp kept in ``meta["time_origin_ns"]``, since float seconds
     cannot hold epoch nanoseconds exactly).
 
@@ -76,6 +79,8 @@ MIN_SAMPLES = 4
 JOINT_LIMIT_TOLERANCE = 0.01  # rad
 NPZ_FORMAT = "kinteach-demonstration/1"
 CSV_TAG = "# kinteach"
+# time_unit="auto": integer stamps whose median step exceeds this are ns.
+_NS_STEP = 1000.0
 
 _GROUP_SIZES = {"q": NUM_JOINTS, "dq": NUM_JOINTS, "tau": NUM_JOINTS,
                 "wrench": 6, "tau_ext": NUM_JOINTS}
@@ -545,22 +550,23 @@ def demonstration_from_teaching(teaching, root_context, meta=None
         wrench_log=loggers["wrench"].FindLog(root_context), meta=meta)
 
 
-def load_demonstration(path, *, time_unit: str = "s", **topics
+def load_demonstration(path, *, time_unit: str = "auto", **topics
                        ) -> Demonstration:
     """Reads a recording: .npz or .csv (by suffix), or a ROS 2 bag folder
     (``record.bag.read_bag``; ``topics``: its ``joint_states_topic``,
     ``wrench_topic``, ``external_torque_topic``).
 
-    ``time_unit`` ("s" or "ns") is the unit of a CSV's time column. Raises
+    ``time_unit`` ("s", "ns", or "auto": ns for integer stamps with a
+    median step above 1000) is the unit of a CSV's time column. Raises
     ValueError, naming the line (1-based, header = line 1) and column, for
     any problem with the file (see the module docstring); warns about exact
     duplicate rows, which it drops.
     """
     from kinteach_drake.record.bag import BAG_TOPICS, is_bag, read_bag
 
-    if time_unit not in ("s", "ns"):
+    if time_unit not in ("auto", "s", "ns"):
         raise ValueError(
-            f"time_unit: expected 's' or 'ns', got {time_unit!r}")
+            f"time_unit: expected 'auto', 's' or 'ns', got {time_unit!r}")
     unknown = sorted(set(topics) - set(BAG_TOPICS))
     if unknown:
         raise ValueError(
@@ -568,7 +574,7 @@ def load_demonstration(path, *, time_unit: str = "s", **topics
             f"{', '.join(BAG_TOPICS)}")
     path = pathlib.Path(path)
     if is_bag(path):
-        if time_unit != "s":
+        if time_unit not in ("auto", "s"):
             raise ValueError(
                 f"time_unit: {path.name} is a ROS 2 bag, whose header "
                 "stamps are nanoseconds; time_unit applies to .csv files "
@@ -591,7 +597,7 @@ def load_demonstration(path, *, time_unit: str = "s", **topics
     if not path.is_file():
         raise ValueError(f"{path}: no such file")
     if suffix == ".npz":
-        if time_unit != "s":
+        if time_unit not in ("auto", "s"):
             raise ValueError(
                 f"time_unit: {path.name} is a .npz recording, which stores "
                 "seconds; time_unit applies to .csv files only")
@@ -804,6 +810,11 @@ def _read_csv(path: pathlib.Path, time_unit: str) -> Demonstration:
                            f"{cell[:20]!r} is not a number")) from None
     keys = values.copy()
     time_ns = None
+    if time_unit == "auto":
+        stamps = values[:, 0]
+        time_unit = "ns" if stamps.size > 1 and np.all(
+            stamps == np.round(stamps)) and np.median(
+            np.abs(np.diff(stamps))) > _NS_STEP else "s"
     if time_unit == "ns" and len(rows):
         try:
             time_ns = cells[:, 0].astype(np.int64)
