@@ -348,7 +348,9 @@ BAD_FILES = [
     ("too few", "a.csv", _csv(HEADER, _rows(3)), r"at least 4 samples"),
     ("joint limit", "a.csv", _csv(HEADER, _edit(_rows(), 3, 4, "0.5")),
      r"line 3, column 'q4': joint 4 is 0.5 rad, outside the FR3 limits"),
-    ("nanoseconds", "a.csv", _csv(HEADER, [[str(k * 1_000_000)] + r[1:]
+    # Not integers, so not taken for nanoseconds by time_unit="auto".
+    ("nanoseconds", "a.csv", _csv(HEADER, [[str(k * 1_000_000 + 0.25)]
+                                           + r[1:]
                                            for k, r in enumerate(_rows())]),
      r"time column is in nanoseconds, use time_unit='ns'"),
     ("annotation json", "a.csv", _csv(HEADER, _rows(),
