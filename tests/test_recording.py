@@ -403,7 +403,7 @@ def test_good_rows_of_the_bad_file_table_load():
 def test_other_load_errors(tmp_path):
     with pytest.raises(ValueError, match="no such file"):
         load_demonstration(tmp_path / "missing.csv")
-    with pytest.raises(ValueError, match="time_unit: expected 's' or 'ns'"):
+    with pytest.raises(ValueError, match="time_unit: expected 'auto', 's' or 'ns'"):
         load_demonstration(tmp_path / "missing.csv", time_unit="ms")
     path = make_demo().save(tmp_path / "demo.npz")
     with pytest.raises(ValueError, match="time_unit applies to .csv"):
