@@ -54,7 +54,7 @@ _DETECTION_FLAGS = {
     "torque_threshold": ("--torque-threshold", dict(
         type=float, metavar="N·m",
         help="joint torques: minimum external torque change of a "
-             "touch-down (default: 1 N·m, or 5 σ of the level noise if "
+             "touch-down (default: 5 N·m, or 5 σ of the level noise if "
              "higher)")),
     "torque_model": ("--torque-model", dict(
         choices=("inverse_dynamics", "gravity", "none"),

@@ -45,13 +45,21 @@ measured in the recording (:meth:`ContactDetectionOptions.resolved`):
   max(0.05 s, 5 samples);
 - rate threshold = max(floor, ``noise_factor`` × (median + 1.4826·MAD) of
   the rate), the floor being 5 N/s (wrench) or 1 N·m/s (joint torques) per
-  Hz of ``cutoff_hz``: a step's rate peak through the filter grows with the
-  cutoff, so the smallest step that passes is the same at every rate (2.3 N
-  at 20 Hz cutoff: 100 N/s; 0.45 N·m: 20 N·m/s);
-- level threshold = max(2 N (wrench) or 1 N·m (joint torques), 5 σ_jump),
+  Hz of ``cutoff_hz`` (100 N/s, 20 N·m/s at 1 kHz): a step's rate peak
+  through the filter grows with the cutoff, so the smallest step that
+  passes the floor is the same at every rate (2.3 N, 0.45 N·m); with
+  noise the threshold follows the noise and the level test below decides;
+- level threshold = max(2 N (wrench) or 5 N·m (joint torques), 5 σ_jump),
   σ_jump the standard deviation that the sensor noise gives the
   difference of two adjacent level windows, from the noise σ̂ = 1.4826·
-  MAD(Δx)/√2 of each raw component (robust to steps and slow motion).
+  MAD(Δx)/√2 of each raw component (robust to steps and slow motion). The
+  5 N·m of the joint torques is above the 3–4.5 N·m span that the FR3's
+  own estimate shows over a whole free-motion recording (joint friction
+  and model error), so that free motion is not taken for contact;
+- joint torques only: a joint whose motion reverses or starts across an
+  event changes its friction between its Coulomb levels, which no torque
+  estimate tells from contact; its part of the change is left out of the
+  touch-down test.
 
 A number given explicitly is used as given (a cutoff at or above the
 Nyquist frequency is an error naming it).
@@ -102,7 +110,9 @@ _SEPARATION_S, _SEPARATION_SAMPLES = 0.05, 3
 _WINDOW_S, _WINDOW_SAMPLES = 0.05, 5
 _RATE_FLOOR_PER_HZ = {"wrench": 5.0, "external": 1.0, "torque": 1.0}
 _LEVEL_SIGMAS = 5.0
-_LEVEL_FLOOR = {"wrench": 2.0, "external": 1.0, "torque": 1.0}  # N, N·m
+_LEVEL_FLOOR = {"wrench": 2.0, "external": 5.0, "torque": 5.0}  # N, N·m
+# rad/s: a joint slower than this stands (friction, see _contact_change).
+_STANDING_SPEED = 0.01
 # MAD → standard deviation of a normal distribution.
 _MAD_TO_SIGMA = 1.4826
 SOURCES = ("auto", "wrench", "external", "torque")
@@ -144,7 +154,7 @@ class ContactDetectionOptions:
         torque_rate_threshold: as rate_threshold for the torque sources,
             N·m/s (None: from the cutoff and the noise).
         torque_threshold: as force_threshold for the torque sources, N·m
-            (None: 1 N·m, or 5 σ of the level noise).
+            (None: 5 N·m, or 5 σ of the level noise).
         torque_model: for the "torque" source, what is subtracted from the
             measured torques so that only the external torque (−Jᵀ F, for a
             wrench F on the TCP) remains: "inverse_dynamics" (M q̈ + C q̇ −
@@ -313,9 +323,10 @@ def _edge_pad(rate_hz, cutoff_hz, n):
     return int(min(n - 1, max(9, math.ceil(3.0 * rate_hz / cutoff_hz))))
 
 
-def _filtered(raw, rate_hz, cutoff_hz, order, name):
+def _filtered(raw, rate_hz, cutoff_hz, order, name, edges="pad"):
     return low_pass(raw, rate_hz, cutoff_hz, order, name=name,
-                    padlen=_edge_pad(rate_hz, cutoff_hz, len(raw)))
+                    padlen=_edge_pad(rate_hz, cutoff_hz, len(raw)),
+                    edges=edges)
 
 
 def _model_torques(demo, model: str, options=None) -> np.ndarray:
@@ -340,8 +351,12 @@ def _model_torques(demo, model: str, options=None) -> np.ndarray:
         return out
     v = demo.dq if demo.dq is not None else np.gradient(q, demo.t, axis=0)
     if options is not None:
+        # Gustafsson's edges: odd reflection would pin the filtered q̇ to
+        # the noisy first sample, and its derivative would start with a
+        # spike of (noise / time constant) × M.
         v = _filtered(v, demo.rate_hz, options.velocity_cutoff_hz,
-                      options.filter_order, "velocity_cutoff_hz")
+                      options.filter_order, "velocity_cutoff_hz",
+                      edges="gust")
     vdot = np.gradient(v, demo.t, axis=0)
     forces = MultibodyForces(plant)
     for k in range(q.shape[0]):
@@ -540,6 +555,14 @@ def detect_contacts(demo, *, options: ContactDetectionOptions | None = None,
 
     timing = _filtered(sig.raw, demo.rate_hz, options.timing_cutoff_hz,
                        options.filter_order, "timing_cutoff_hz")
+    # Joint torques: the joint velocities, to tell joint friction from
+    # contact (see _contact_change).
+    velocity = None
+    if sig.source != "wrench":
+        velocity = demo.dq if demo.dq is not None else \
+            np.gradient(demo.q, demo.t, axis=0)
+        velocity = _filtered(velocity, rate_hz, options.cutoff_hz,
+                             options.filter_order, "cutoff_hz", edges="gust")
     in_contact = {"free": False, "contact": True, "auto": None}[
         options.initial_state]
     found = _Alternation(n)  # (index, kind, free-motion level, time)
@@ -554,7 +577,11 @@ def detect_contacts(demo, *, options: ContactDetectionOptions | None = None,
             else slice(n - 1, n)
         mean_before = level[before].mean(axis=0)
         mean_after = level[after].mean(axis=0)
-        jump = float(np.linalg.norm(mean_after - mean_before))
+        change = mean_after - mean_before
+        if velocity is not None and in_contact is not True:
+            change = _contact_change(change, velocity[before].mean(axis=0),
+                                     velocity[after].mean(axis=0))
+        jump = float(np.linalg.norm(change))
         if jump <= threshold:
             continue
         if in_contact is None:
@@ -644,6 +671,21 @@ def detect_contacts(demo, *, options: ContactDetectionOptions | None = None,
     return tuple(ContactTransition(index=k, time=float(demo.t[k]), kind=kind,
                                    q=demo.q[k], normal=nrm)
                  for (k, kind, _, _), nrm in zip(found, normals))
+
+
+def _contact_change(change, v_before, v_after):
+    """The part of a joint-torque change (N·m, 7) that can be contact: a
+    joint whose motion reverses or starts across the event (its velocity,
+    rad/s, goes from one sign to the other, or from standing to moving)
+    changes its friction from one Coulomb level to the other, which a
+    torque sensor cannot tell from an external torque; its change is left
+    out. (A joint that stops, as at a touch-down, keeps its change.)"""
+    def direction(v):
+        return np.where(np.abs(v) < _STANDING_SPEED, 0, np.sign(v))
+
+    before, after = direction(v_before), direction(v_after)
+    friction = (after != 0) & (after != before)
+    return np.where(friction, 0.0, change)
 
 
 class _Alternation:

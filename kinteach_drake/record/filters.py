@@ -14,8 +14,8 @@ from kinteach_drake.robot import is_real
 
 
 def low_pass(raw, rate_hz, cutoff_hz, order=2, *, causal: bool = False,
-             name: str = "cutoff_hz", padlen: int | None = None
-             ) -> np.ndarray:
+             name: str = "cutoff_hz", padlen: int | None = None,
+             edges: str = "pad") -> np.ndarray:
     """Butterworth low-pass of order ``order`` and cutoff ``cutoff_hz`` (Hz)
     of the samples ``raw`` (N × …, along axis 0, uniformly sampled at
     ``rate_hz`` Hz).
@@ -23,7 +23,11 @@ def low_pass(raw, rate_hz, cutoff_hz, order=2, *, causal: bool = False,
     By default zero-phase (``scipy.signal.filtfilt``: no lag, for whole
     recordings), the ends padded by odd reflection over ``padlen`` samples
     (default: scipy's, three filter lengths; a few time constants of the
-    filter keep its start-up transient out of the result). With ``causal`` the filter runs forward only
+    filter keep its start-up transient out of the result). With
+    ``edges="gust"`` the initial conditions are Gustafsson's instead (the
+    forward and backward passes agree at both ends): no transient, and,
+    unlike odd reflection, a noisy first or last sample does not anchor
+    the result. With ``causal`` the filter runs forward only
     (``sosfilt``), starting at rest at the first sample: what a force
     sensor of that bandwidth reports.
 
@@ -52,6 +56,10 @@ def low_pass(raw, rate_hz, cutoff_hz, order=2, *, causal: bool = False,
         sos = signal.butter(order, cutoff_hz, fs=rate_hz, output="sos")
         return signal.sosfilt(sos, raw - raw[0], axis=0) + raw[0]
     b, a = signal.butter(order, cutoff_hz / (0.5 * rate_hz))
+    if edges == "gust":
+        return signal.filtfilt(b, a, raw, axis=0, method="gust")
+    if edges != "pad":
+        raise ValueError(f"edges: expected 'pad' or 'gust', got {edges!r}")
     if padlen is None:
         padlen = 3 * max(len(a), len(b))
     padlen = min(int(padlen), len(raw) - 1)
