@@ -690,6 +690,80 @@ API_CASES = [
 ]
 
 
+def _bag(**kwargs):
+    """A case: a 1 s, 100 Hz bag written by rosbags (write_bag keywords),
+    read with ``read`` keywords."""
+    read = kwargs.pop("read", {})
+
+    def call(inputs, out):
+        from ros_bags import write_bag
+
+        t = np.arange(kwargs.pop("n", 100)) * 0.01
+        q = np.tile(Q0, (t.size, 1))
+        path = write_bag(inputs / "bag", t, q, **kwargs)
+        return load_demonstration(path, **read)
+    return call
+
+
+BAG_CASES = [
+    ApiCase("bag-missing-joint-topic", "bag",
+            _bag(topics={"joint_states": "/joint_states_other"}),
+            r"^joint_states_topic: bag has no topic /franka_robot_state_"
+            r"broadcaster/measured_joint_states"),
+    ApiCase("bag-named-topic-missing", "bag",
+            _bag(read={"wrench_topic": "/ft_sensor"}),
+            r"^wrench_topic: bag has no topic /ft_sensor; its topics are"),
+    ApiCase("bag-wrong-message-type", "bag",
+            _bag(wrench=np.zeros((100, 6)),
+                 wrench_type="sensor_msgs/msg/JointState"),
+            r"^wrench_topic: topic /franka_robot_state_broadcaster/external_"
+            r"wrench_in_base_frame of bag is a sensor_msgs/msg/JointState, "
+            r"expected a geometry_msgs/msg/WrenchStamped"),
+    ApiCase("bag-unmatched-joint-names", "bag",
+            _bag(names=[f"joint_{j}" for j in range(1, 8)]),
+            r"^joint_states_topic: the joint names of topic .* do not name "
+            r"joints 1, 2, 3, 4, 5, 6, 7 of the arm"),
+    ApiCase("bag-empty", "bag", _bag(n=0),
+            r"^joint_states_topic: topic /franka_robot_state_broadcaster/"
+            r"measured_joint_states of bag has no messages"),
+    ApiCase("bag-three-messages", "bag", _bag(n=3),
+            r"^bag \(/franka_robot_state_broadcaster/measured_joint_states"
+            r"\): t: a demonstration needs at least 4 samples, got 3"),
+    ApiCase("bag-time-unit-ns", "bag", _bag(read={"time_unit": "ns"}),
+            r"^time_unit: bag is a ROS 2 bag"),
+    ApiCase("bag-folder-without-metadata", "bag",
+            lambda i, o: load_demonstration(i),
+            r"a folder without metadata\.yaml is not a ROS 2 bag"),
+    ApiCase("bag-broken-metadata", "bag",
+            lambda i, o: ((i / "b").mkdir(), (i / "b" / "metadata.yaml")
+                          .write_text("rosbag2_bagfile_information: 3\n"),
+                          load_demonstration(i / "b")),
+            r"b: cannot read it as a ROS 2 bag"),
+    ApiCase("csv-topic-given", "bag",
+            lambda i, o: load_demonstration(
+                _demo(20).save(i / "rec.csv"), wrench_topic="/w"),
+            r"^wrench_topic: rec\.csv is not a ROS 2 bag folder"),
+    ApiCase("csv-libfranka-six-external-torques", "recording file",
+            _load(_csv_text(HEADER + [f"tau_ext_hat_filtered_{j}"
+                                      for j in range(6)],
+                            [r + ["0.0"] * 6 for r in _rows()])),
+            r"^rec\.csv, line 1: wrong number of external joint torque "
+            r"columns"),
+    ApiCase("detection-no-tau-ext", "contacts",
+            lambda i, o: record.detect_contacts(_demo(wrench=True),
+                                                source="external"),
+            r"^demo: has no external joint torques"),
+    ApiCase("detection-unknown-source", "contacts",
+            lambda i, o: ContactDetectionOptions(source="force"),
+            r"^source: must be one of 'auto', 'wrench', 'external', "
+            r"'torque'"),
+    ApiCase("dwell-zero-duration", "dwell",
+            lambda i, o: plan.find_dwells(_demo(20), 0.0),
+            r"^min_duration: must be a finite number > 0"),
+]
+API_CASES += BAG_CASES
+
+
 @functools.lru_cache(maxsize=None)
 def _experiments():
     import types
@@ -767,7 +841,15 @@ def cli_files(tmp_path_factory):
         "traj_no_ddq7": folder / "traj_no_ddq7.csv",
         "traj": folder / "traj.csv",
         "a_file": folder / "a-file.txt",
+        "low_rate": folder / "board20.csv",
+        "bag": folder / "bag",
     }
+    import real_like
+    from ros_bags import write_bag
+
+    real_like.write_csv(files["low_rate"], real_like.board_log(0)[0])
+    t = np.arange(50) * 0.01
+    write_bag(files["bag"], t, np.tile(Q0, (t.size, 1)))
     files["nan_recording"].write_text(
         _csv_text(rows=_edit(_rows(), 5, 3, "nan")))
     files["no_q7"].write_text(
@@ -846,6 +928,33 @@ CLI_CASES = [
             lambda f, out: ["inspect", f["recording"], "--rate-threshold",
                             "-5"],
             r"--rate-threshold: expected a positive number"),
+    CliCase("cli-inspect-low-rate-cutoff-above-nyquist", "inspect",
+            lambda f, out: ["inspect", f["low_rate"], "--cutoff-hz", "20"],
+            r"--cutoff-hz: 20 Hz must be below the Nyquist frequency "
+            r"10(\.\d+)? Hz \(half the 20(\.\d+)? Hz sampling rate\); give "
+            r"a lower --cutoff-hz, or leave it out"),
+    CliCase("cli-optimize-low-rate-path-cutoff", "optimize",
+            lambda f, out: ["optimize", f["low_rate"], "--out", out / "run",
+                            "--path-cutoff-hz", "15"],
+            r"--path-cutoff-hz: expected a cutoff in \(0, 10(\.\d+)?\) Hz"),
+    CliCase("cli-optimize-negative-torque-threshold", "optimize",
+            _optimize("--torque-threshold", "-1"),
+            r"--torque-threshold: expected a positive number"),
+    CliCase("cli-optimize-keep-dwell-zero", "optimize",
+            _optimize("--keep-dwell", "0"),
+            r"--keep-dwell: must be a duration > 0 s"),
+    CliCase("cli-optimize-contacts-from-missing", "optimize",
+            lambda f, out: ["optimize", f["recording"], "--out", out / "run",
+                            "--contacts-from", out.parent / "none.npz"],
+            r"--contacts-from: .*none\.npz: no such file"),
+    CliCase("cli-inspect-bag-missing-topic", "inspect",
+            lambda f, out: ["inspect", f["bag"], "--joint-states-topic",
+                            "/joint_states"],
+            r"--joint-states-topic: bag has no topic /joint_states"),
+    CliCase("cli-inspect-topic-for-csv", "inspect",
+            lambda f, out: ["inspect", f["nan_recording"], "--wrench-topic",
+                            "/w"],
+            r"--wrench-topic: nan\.csv is not a ROS 2 bag folder"),
     CliCase("cli-inspect-plot-in-missing-folder", "inspect",
             lambda f, out: ["inspect", f["recording"], "--plot",
                             out / "missing" / "plot.png"],

@@ -136,8 +136,10 @@ def _stamp(msg) -> int:
         int(msg.header.stamp.nanosec)
 
 
-def _read_joint_states(reader, connections, topic, flag):
-    """(stamps ns, q, dq or None, effort or None) of a JointState topic."""
+def _read_joint_states(reader, connections, topic, flag, *,
+                       positions=True):
+    """(stamps ns, q, dq or None, effort or None) of a JointState topic
+    (``positions``: required; else q may be None)."""
     stamps, rows = [], {"position": [], "velocity": [], "effort": []}
     orders = {}
     for connection, _, raw in reader.messages(connections=connections):
@@ -157,7 +159,7 @@ def _read_joint_states(reader, connections, topic, flag):
         present = [v is not None for v in values]
         if all(present):
             arrays[field] = np.array(values)
-        elif field == "position":
+        elif field == "position" and positions:
             raise ValueError(
                 f"{flag}: message {present.index(False)} of topic {topic} "
                 "does not have one position per joint name; every joint "
@@ -250,7 +252,7 @@ def read_bag(path, *, joint_states_topic: str | None = None,
             if chosen_ext is not None:
                 e_stamps, _, _, e = _read_joint_states(
                     reader, connections(chosen_ext), chosen_ext,
-                    "external_torque_topic")
+                    "external_torque_topic", positions=False)
                 if e is None:
                     raise ValueError(
                         f"external_torque_topic: topic {chosen_ext} has no "
