@@ -6,6 +6,7 @@ tool tip is pressed onto a table, with the truth taken from Drake's contact
 results."""
 
 import dataclasses
+import warnings
 
 import numpy as np
 import pytest
@@ -542,3 +543,55 @@ def test_contact_transition_validation():
     np.testing.assert_allclose(c.normal, [2 ** -0.5, 2 ** -0.5, 0])
     with pytest.raises(ValueError):
         c.q[0] = 1.0  # read-only
+
+
+# -- a property: the transitions are a strict alternation in time ------------
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2 ** 32 - 1),
+       rate=st.sampled_from([20.0, 100.0, 1000.0]),
+       presses=st.integers(0, 6), sigma=st.floats(0.0, 2.0),
+       initial_state=st.sampled_from(["free", "contact", "auto"]))
+def test_transitions_alternate_strictly(seed, rate, presses, sigma,
+                                        initial_state):
+    """Random force signals — random presses (amplitude, ramps, duration,
+    gaps, direction), white noise, an offset — give touchdown, liftoff, …
+    at strictly increasing samples (a lift-off first only when the
+    recording may start in contact)."""
+    rng = np.random.default_rng(seed)
+    duration = 12.0
+    t = np.arange(0.0, duration, 1.0 / rate)
+    force = np.zeros((t.size, 3))
+    start = rng.uniform(0.0, 1.0)
+    for _ in range(presses):
+        rise, fall = rng.uniform(0.0, 0.3, 2)
+        hold = rng.uniform(0.05, 2.0)
+        if start + rise + hold + fall > duration:
+            break
+        direction = rng.normal(size=3)
+        force += (rng.uniform(1.0, 30.0) * _profile(
+            t, start, start + rise + hold, rise, fall))[:, None] * \
+            direction / np.linalg.norm(direction)
+        start += rise + hold + fall + rng.uniform(0.02, 1.5)
+    force += rng.normal(0.0, 2.0, 3) + rng.normal(0.0, sigma + 1e-9,
+                                                    force.shape)
+    demo = Demonstration.from_arrays(
+        t, np.tile(robot.FR3_READY_Q, (t.size, 1)),
+        wrench=np.hstack([force, np.zeros_like(force)]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # missed-transition warnings
+        found = detect_contacts(demo, initial_state=initial_state)
+    indices = [c.index for c in found]
+    assert all(b > a for a, b in zip(indices, indices[1:])), found
+    kinds = [c.kind for c in found]
+    if kinds and kinds[0] == "liftoff":
+        assert initial_state != "free", found
+    for a, b in zip(kinds, kinds[1:]):
+        assert a != b, found
+    # And with_contacts accepts them (no two transitions at one sample).
+    assert demo.with_contacts(found).contacts == found
