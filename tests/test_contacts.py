@@ -6,6 +6,7 @@ tool tip is pressed onto a table, with the truth taken from Drake's contact
 results."""
 
 import dataclasses
+import warnings
 
 import numpy as np
 import pytest
@@ -139,9 +140,8 @@ def test_sign_convention_and_offset_do_not_change_the_times():
 def test_an_undetectable_transition_is_reported_and_does_not_shift_pairing(
         slow):
     """A contact whose lift-off (or touch-down) is a slow 4 N ramp over 0.3 s
-    (13 N/s), then a sharp contact: the slow transition is reported (a slow
-    lift-off of a detected contact is placed by level), every sharp one is
-    still found with the right kind."""
+    (13 N/s), then a sharp contact: the slow transition is reported and
+    placed by level, every sharp one is still found with the right kind."""
     t = np.arange(0, 4, 1 / RATE_HZ)
     rise, fall = (0.0, 0.3) if slow == "lift-off" else (0.3, 0.0)
     profile = 4.0 * _profile(t, 0.5, 1.2, rise, fall) + \
@@ -152,8 +152,13 @@ def test_an_undetectable_transition_is_reported_and_does_not_shift_pairing(
     demo = Demonstration.from_arrays(
         t, np.tile(robot.FR3_READY_Q, (t.size, 1)), wrench=force)
     if slow == "touch-down":
+        # The slow touch-down is placed where the force left the
+        # free-motion level, inside its ramp, with a warning: the result
+        # stays an alternation that starts with a touch-down.
         with pytest.warns(UserWarning, match="a touch-down .*was not detected"):
             found = detect_contacts(demo)
+        assert found[0].kind == "touchdown" and 0.5 <= found[0].time < 0.8
+        found = found[1:]
         sharp = [(1.2, "liftoff"), (2.0, "touchdown"), (3.0, "liftoff")]
     else:
         # The slow lift-off of a detected contact is placed where the force
@@ -181,8 +186,11 @@ def test_free_motion_with_noise_has_no_contacts():
     quiet = np.random.default_rng(7).normal(0, 0.5, demo.wrench.shape) + 2.0
     demo = dataclasses.replace(demo, wrench=quiet)
     assert detect_contacts(demo) == ()
-    assert detection_signals(demo).rate.max() < \
-        ContactDetectionOptions().rate_threshold
+    signals = detection_signals(demo)
+    # At 1 kHz the threshold is the floor of the 20 Hz cutoff, 100 N/s,
+    # above every noise peak (σ = 0.5 N).
+    assert signals.rate_threshold == 100.0
+    assert signals.rate.max() < signals.rate_threshold
     assert t.size == demo.num_samples
 
 
@@ -535,3 +543,55 @@ def test_contact_transition_validation():
     np.testing.assert_allclose(c.normal, [2 ** -0.5, 2 ** -0.5, 0])
     with pytest.raises(ValueError):
         c.q[0] = 1.0  # read-only
+
+
+# -- a property: the transitions are a strict alternation in time ------------
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2 ** 32 - 1),
+       rate=st.sampled_from([20.0, 100.0, 1000.0]),
+       presses=st.integers(0, 6), sigma=st.floats(0.0, 2.0),
+       initial_state=st.sampled_from(["free", "contact", "auto"]))
+def test_transitions_alternate_strictly(seed, rate, presses, sigma,
+                                        initial_state):
+    """Random force signals — random presses (amplitude, ramps, duration,
+    gaps, direction), white noise, an offset — give touchdown, liftoff, …
+    at strictly increasing samples (a lift-off first only when the
+    recording may start in contact)."""
+    rng = np.random.default_rng(seed)
+    duration = 12.0
+    t = np.arange(0.0, duration, 1.0 / rate)
+    force = np.zeros((t.size, 3))
+    start = rng.uniform(0.0, 1.0)
+    for _ in range(presses):
+        rise, fall = rng.uniform(0.0, 0.3, 2)
+        hold = rng.uniform(0.05, 2.0)
+        if start + rise + hold + fall > duration:
+            break
+        direction = rng.normal(size=3)
+        force += (rng.uniform(1.0, 30.0) * _profile(
+            t, start, start + rise + hold, rise, fall))[:, None] * \
+            direction / np.linalg.norm(direction)
+        start += rise + hold + fall + rng.uniform(0.02, 1.5)
+    force += rng.normal(0.0, 2.0, 3) + rng.normal(0.0, sigma + 1e-9,
+                                                    force.shape)
+    demo = Demonstration.from_arrays(
+        t, np.tile(robot.FR3_READY_Q, (t.size, 1)),
+        wrench=np.hstack([force, np.zeros_like(force)]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # missed-transition warnings
+        found = detect_contacts(demo, initial_state=initial_state)
+    indices = [c.index for c in found]
+    assert all(b > a for a, b in zip(indices, indices[1:])), found
+    kinds = [c.kind for c in found]
+    if kinds and kinds[0] == "liftoff":
+        assert initial_state != "free", found
+    for a, b in zip(kinds, kinds[1:]):
+        assert a != b, found
+    # And with_contacts accepts them (no two transitions at one sample).
+    assert demo.with_contacts(found).contacts == found

@@ -348,7 +348,9 @@ BAD_FILES = [
     ("too few", "a.csv", _csv(HEADER, _rows(3)), r"at least 4 samples"),
     ("joint limit", "a.csv", _csv(HEADER, _edit(_rows(), 3, 4, "0.5")),
      r"line 3, column 'q4': joint 4 is 0.5 rad, outside the FR3 limits"),
-    ("nanoseconds", "a.csv", _csv(HEADER, [[str(k * 1_000_000)] + r[1:]
+    # Not integers, so not taken for nanoseconds by time_unit="auto".
+    ("nanoseconds", "a.csv", _csv(HEADER, [[str(k * 1_000_000 + 0.25)]
+                                           + r[1:]
                                            for k, r in enumerate(_rows())]),
      r"time column is in nanoseconds, use time_unit='ns'"),
     ("annotation json", "a.csv", _csv(HEADER, _rows(),
@@ -401,7 +403,7 @@ def test_good_rows_of_the_bad_file_table_load():
 def test_other_load_errors(tmp_path):
     with pytest.raises(ValueError, match="no such file"):
         load_demonstration(tmp_path / "missing.csv")
-    with pytest.raises(ValueError, match="time_unit: expected 's' or 'ns'"):
+    with pytest.raises(ValueError, match="time_unit: expected 'auto', 's' or 'ns'"):
         load_demonstration(tmp_path / "missing.csv", time_unit="ms")
     path = make_demo().save(tmp_path / "demo.npz")
     with pytest.raises(ValueError, match="time_unit applies to .csv"):
