@@ -22,7 +22,8 @@ import dataclasses
 
 import numpy as np
 
-from kinteach_drake.plan._program import NUM_JOINTS, contact_points
+from kinteach_drake.plan._program import (NUM_JOINTS, contact_points,
+                                          velocity_in_direction)
 
 # The screen between grid points (see the docstring of
 # kinteach_drake.plan.topp):
@@ -233,7 +234,9 @@ def check_between(path, terms, b, limits, options, evaluator, state):
     many = ~shape.inside
     many[k] = False
     speed[many] = acceleration[many] = np.inf
-    bounds = {"velocity": np.max(speed / limits.velocity, axis=1)}
+    velocity = limits.velocity if terms.velocity is None else np.minimum(
+        terms.velocity[:-1], terms.velocity[1:])
+    bounds = {"velocity": np.max(speed / velocity, axis=1)}
     if limits.acceleration is not None:
         bounds["acceleration"] = np.max(acceleration / limits.acceleration,
                                         axis=1)
@@ -327,8 +330,9 @@ def _sample_limits(path, terms, ks, sigma, lam, b, a, b_in, curvature,
     1 + tolerance, the exact dynamics elsewhere (module docstring)."""
     a = a[ks]
     dq = path.velocity(sigma)
+    velocity = velocity_in_direction(limits, path.position(sigma), dq)
     out = {"velocity": np.max(np.abs(dq) * np.sqrt(b_in)[..., None]
-                              / limits.velocity, axis=2)}
+                              / velocity, axis=2)}
     if limits.acceleration is not None or limits.torque is not None:
         # q̈ = q′ s̈ + q″ ṡ² at the check points
         ddq = dq * a[:, None, None] + path.acceleration(sigma) * \

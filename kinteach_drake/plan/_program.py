@@ -165,6 +165,18 @@ def contact_terms(plant, q, dq, normals, context):
     return out, rows
 
 
+def velocity_in_direction(limits, q, dq):
+    """The joint speed limit (N, 7), rad/s, in the direction of q′ (ṡ ≥ 0):
+    the constant q̇_max, and with a position-dependent formula
+    (``limits.velocity_formula``) the smaller of the two at q."""
+    velocity = np.broadcast_to(limits.velocity, q.shape).copy()
+    if limits.velocity_formula is not None:
+        up = limits.velocity_formula.upper(q)
+        down = -limits.velocity_formula.lower(q)
+        velocity = np.minimum(velocity, np.where(dq >= 0, up, down))
+    return velocity
+
+
 # ---------------------------------------------------------------------------
 # Problem data
 
@@ -419,8 +431,11 @@ def contact_windows(path, s, limits):
         return []
     K = s.shape[0] - 1
     j = limits.contact_neighbors
+    kinds = ("touchdown",) if limits.contact_limit_at == "touchdowns" else \
+        ("touchdown", "liftoff")
     return [(s[max(0, index - j)], s[min(K, index + j)], contact.normal)
-            for index, contact in _contact_grid_indices(path, s)]
+            for index, contact in _contact_grid_indices(path, s)
+            if contact.kind in kinds]
 
 
 def contact_points(windows, s):
@@ -454,6 +469,8 @@ class _Terms:
     contact_idx: np.ndarray
     contact_coeff: np.ndarray
     contact_rows: np.ndarray
+    velocity: np.ndarray | None = None  # (N, 7) limit in the direction of q′
+    tcp_coeff: np.ndarray | None = None  # (N,) ‖J_tra q′‖, m
 
 
 class _PointStore:
@@ -526,11 +543,15 @@ class Evaluator:
             return contact_terms(plant, path.position(x), path.velocity(x),
                                  normals, context)
         self._contact = _PointStore(zeta)
+        self._tcp = _PointStore(lambda x: contact_terms(
+            plant, path.position(x), path.velocity(x), [None] * len(x),
+            context))
 
     @property
     def seconds(self) -> float:
         """Time spent computing dynamics and contact coefficients, s."""
-        return self._dynamics.seconds + self._contact.seconds
+        return (self._dynamics.seconds + self._contact.seconds
+                + self._tcp.seconds)
 
     def dynamics(self, s):
         """(m, c, g, mass, bias) at the points ``s`` (1-D)."""
@@ -546,20 +567,28 @@ class Evaluator:
         path, limits = self.path, self.limits
         dq, ddq = path.velocity(s), path.acceleration(s)
         m = c = g = mass = bias = None
-        if limits.torque is not None:
+        if limits.torque is not None or limits.torque_rate is not None:
             m, c, g, mass, bias = self.dynamics(s)
         contact_idx, _ = contact_points(self.windows, s)
         contact_coeff, contact_rows = self._contact.get(s[contact_idx]) \
             if contact_idx.size else (np.zeros(0), np.zeros((0, NUM_JOINTS)))
+        velocity = velocity_in_direction(limits, path.position(s), dq)
+        tcp = self._tcp.get(s)[0] if limits.tcp_speed is not None else None
         return _Terms(s, dq, ddq, m, c, g, mass, bias, contact_idx,
-                      contact_coeff, contact_rows)
+                      contact_coeff, contact_rows, velocity, tcp)
 
 
-def _build_problem(s, limits, dq, ddq, m, c, g, contact_idx, contact_coeff):
+def _build_problem(s, limits, dq, ddq, m, c, g, contact_idx, contact_coeff,
+                   velocity=None, tcp_coeff=None):
     ds = np.diff(s)
+    if velocity is None:
+        velocity = limits.velocity
     with np.errstate(divide="ignore"):
-        # eq. 14: b ≤ q̇_max,i² / q′_i²
-        b_velocity = np.min((limits.velocity / np.abs(dq)) ** 2, axis=1)
+        # eq. 14: b ≤ q̇_max,i² / q′_i² (q̇_max,i at q where it depends on q)
+        b_velocity = np.min((velocity / np.abs(dq)) ** 2, axis=1)
+        if tcp_coeff is not None:  # ‖J_tra q′‖² b ≤ v_tcp²
+            b_velocity = np.minimum(b_velocity,
+                                    limits.tcp_speed ** 2 / tcp_coeff ** 2)
     if not np.all(np.isfinite(b_velocity)):
         k = int(np.flatnonzero(~np.isfinite(b_velocity))[0])
         raise ValueError(
@@ -623,7 +652,7 @@ def _check_bounds(problem, limits):
 _SOLVERS: dict = {}
 
 
-def _solver(name):
+def solver_and_options(name):
     """(solver, SolverOptions) for ``name``, made once."""
     if name not in _SOLVERS:
         if name == "clarabel":
@@ -898,7 +927,7 @@ def _diagnose(problem, limits):
     and raises the TOPPError naming it."""
     s, lo, hi = problem.s, problem.lo, problem.hi
     K = s.shape[0] - 1
-    if problem.g is not None:
+    if problem.g is not None and limits.torque is not None:
         over = np.abs(problem.g) > limits.torque
         if np.any(over):
             k, i = np.argwhere(over)[0]
@@ -1044,7 +1073,8 @@ def solve_grid(terms, limits, objective, solver, *, presolve: bool = True,
     s = terms.s
     problem = _build_problem(s, limits, terms.dq, terms.ddq, terms.m,
                              terms.c, terms.g, terms.contact_idx,
-                             terms.contact_coeff)
+                             terms.contact_coeff, terms.velocity,
+                             terms.tcp_coeff)
     _check_bounds(problem, limits)
     u = problem.hi
     if problem.rows:
@@ -1058,7 +1088,7 @@ def solve_grid(terms, limits, objective, solver, *, presolve: bool = True,
     problem.u = np.maximum(u, problem.lo)
     rows_total = 2 * sum(rows.alpha.size for rows in problem.rows)
     pinned = _pin_candidates(problem) if pins else None
-    the_solver, options = _solver(solver)
+    the_solver, options = solver_and_options(solver)
     build_time = time.perf_counter() - started
     solve_time = 0.0
     solves = 0

@@ -115,15 +115,26 @@ from pydrake.multibody.plant import MultibodyPlant
 
 from kinteach_drake import robot
 from kinteach_drake.plan._check import CheckState, check_between
-from kinteach_drake.plan._program import (Evaluator, constraint_slack,
-                                          contact_terms, contact_windows,
-                                          path_dynamics, solve_grid)
+from kinteach_drake.plan._program import (Evaluator, TOPPError,
+                                          constraint_slack, contact_terms,
+                                          contact_windows, path_dynamics,
+                                          solve_grid, solver_and_options)
+from kinteach_drake.plan._smooth import (build_data, check_smooth_between,
+                                         profile_values, smooth_slack,
+                                         solve_smooth)
 from kinteach_drake.plan.path import JointPath
 from kinteach_drake.plan.trajectory import reconstruct_time
 from kinteach_drake.robot import NUM_JOINTS
 
 OBJECTIVES = ("time", "lp")
 SOLVERS = ("clarabel", "osqp")
+PROFILES = ("smooth", "bang-bang")
+PRESETS = ("paper", "fr3")
+CONTACT_LIMIT_AT = ("all", "touchdowns")
+# The paper's limits (§VI-C): q̇_max (Franka's suggested rectangular
+# velocity limits, see models/fr3_parameters.json) and τ_max (the efforts).
+PAPER_VELOCITY_LIMITS = (2.0, 1.0, 1.5, 1.25, 3.0, 1.5, 3.0)  # rad/s
+PAPER_TORQUE_LIMITS = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)  # N·m
 
 
 def _fr3_velocity():
@@ -136,9 +147,9 @@ def _fr3_effort():
 
 @dataclasses.dataclass(frozen=True)
 class TOPPLimits:
-    """The limits of the TOPP (defaults: the FR3 model's velocity and effort
-    limits, no acceleration or contact limit; the paper's q̇_max/τ_max are
-    passed explicitly by the experiments).
+    """The limits of the TOPP, each optional and per joint (defaults: the
+    FR3 model's velocity and effort limits only; :meth:`preset` gives the
+    paper's set and the FR3's complete set).
 
     Attributes:
         velocity: joint speed limits q̇_max, (7,) rad/s, > 0 (eq. 14).
@@ -151,6 +162,17 @@ class TOPPLimits:
             each side of a contact sample (1: on both intervals that meet
             there, so also between grid points).
         sd_start, sd_end: path speed ṡ at s = 0 and s = 1, 1/s, ≥ 0.
+        position: (2, 7) lower and upper joint positions, rad, or None; the
+            path must stay inside (TOPPError "position" otherwise).
+        velocity_formula: a ``robot.Fr3VelocityFormula`` (the FR3's
+            position-dependent velocity limit), or None; with it the speed
+            limit of joint i at q is the smaller of ``velocity`` and the
+            formula's.
+        jerk: joint jerk limits q⃛_max, (7,) rad/s³, or None.
+        torque_rate: joint torque-rate limits τ̇_max, (7,) N·m/s, or None.
+        tcp_speed: a cap on the TCP's translational speed, m/s, > 0, or None.
+        contact_limit_at: "all" (eq. 15 at every contact transition, the
+            paper's reading) or "touchdowns".
     """
 
     velocity: np.ndarray = dataclasses.field(default_factory=_fr3_velocity)
@@ -160,13 +182,56 @@ class TOPPLimits:
     contact_neighbors: int = 1
     sd_start: float = 0.0
     sd_end: float = 0.0
+    position: np.ndarray | None = None
+    velocity_formula: robot.Fr3VelocityFormula | None = None
+    jerk: np.ndarray | None = None
+    torque_rate: np.ndarray | None = None
+    tcp_speed: float | None = None
+    contact_limit_at: str = "all"
+
+    @classmethod
+    def preset(cls, name: str, **overrides) -> "TOPPLimits":
+        """The limit set ``name`` with ``overrides`` (any field):
+
+        - "paper": q̇_max = PAPER_VELOCITY_LIMITS, τ_max =
+          PAPER_TORQUE_LIMITS (§VI-C);
+        - "fr3": everything the model holds — the position limits, the
+          velocity limits with the position-dependent formula, acceleration,
+          jerk, torque and torque rate (``robot.GetFr3Limits``,
+          ``robot.GetFr3VelocityFormula``).
+        """
+        if name not in PRESETS:
+            raise ValueError(f"limits: expected a preset in {PRESETS}, got "
+                             f"{name!r}")
+        if name == "paper":
+            values = dict(velocity=np.array(PAPER_VELOCITY_LIMITS),
+                          torque=np.array(PAPER_TORQUE_LIMITS))
+        else:
+            fr3 = robot.GetFr3Limits()
+            values = dict(
+                velocity=fr3.velocity.copy(), torque=fr3.effort.copy(),
+                acceleration=fr3.acceleration.copy(), jerk=fr3.jerk.copy(),
+                torque_rate=fr3.torque_rate.copy(),
+                position=np.stack([fr3.position_lower, fr3.position_upper]),
+                velocity_formula=robot.GetFr3VelocityFormula())
+        unknown = sorted(set(overrides) - {f.name for f in
+                                            dataclasses.fields(cls)})
+        if unknown:
+            raise ValueError(f"{unknown[0]}: not a field of TOPPLimits")
+        values.update(overrides)
+        return cls(**values)
+
+    def without(self, *names) -> "TOPPLimits":
+        """The same limits with the fields ``names`` set to None."""
+        return dataclasses.replace(self, **{name: None for name in names})
 
     def __post_init__(self):
         def set_(name, value):
             object.__setattr__(self, name, value)
 
         set_("velocity", _joint_vector(self.velocity, "velocity", "rad/s"))
-        for name, unit in (("torque", "N·m"), ("acceleration", "rad/s²")):
+        for name, unit in (("torque", "N·m"), ("acceleration", "rad/s²"),
+                           ("jerk", "rad/s³"), ("torque_rate", "N·m/s")):
             value = getattr(self, name)
             if value is not None:
                 set_(name, _joint_vector(value, name, unit))
@@ -177,6 +242,12 @@ class TOPPLimits:
                     f"contact_speed: must be ≥ 0 m/s (or None for no limit), "
                     f"got {speed}")
             set_("contact_speed", speed)
+        if self.tcp_speed is not None:
+            speed = _scalar(self.tcp_speed, "tcp_speed")
+            if speed <= 0:
+                raise ValueError(f"tcp_speed: must be > 0 m/s (or None for "
+                                 f"no cap), got {speed}")
+            set_("tcp_speed", speed)
         j = self.contact_neighbors
         if isinstance(j, bool) or not isinstance(j, (int, np.integer)) or \
                 j < 0:
@@ -189,6 +260,27 @@ class TOPPLimits:
                 raise ValueError(f"{name}: path speed must be ≥ 0 1/s, got "
                                  f"{value}")
             set_(name, value)
+        if self.position is not None:
+            try:
+                position = np.array(self.position, dtype=float)
+            except (TypeError, ValueError):
+                position = np.zeros(0)
+            if position.shape != (2, NUM_JOINTS) or not np.all(
+                    np.isfinite(position)) or np.any(position[0]
+                                                     >= position[1]):
+                raise ValueError(
+                    "position: expected (lower, upper), 7 finite rad each, "
+                    "lower < upper")
+            set_("position", position)
+        if self.velocity_formula is not None and not isinstance(
+                self.velocity_formula, robot.Fr3VelocityFormula):
+            raise ValueError(
+                f"velocity_formula: expected a robot.Fr3VelocityFormula or "
+                f"None, got {type(self.velocity_formula).__name__}")
+        if self.contact_limit_at not in CONTACT_LIMIT_AT:
+            raise ValueError(f"contact_limit_at: expected one of "
+                             f"{CONTACT_LIMIT_AT}, got "
+                             f"{self.contact_limit_at!r}")
 
 
 def _joint_vector(value, name, unit) -> np.ndarray:
@@ -223,8 +315,13 @@ class Refinement:
     """How :func:`solve_topp` enforces the limits between grid points.
 
     Attributes:
-        tolerance: each limit may be exceeded by this fraction of it at the
-            check points (0.005: |value| ≤ 1.005 · limit); > 0.
+        tolerance: bang-bang profile: each limit may be exceeded by this
+            fraction of it at the check points (0.005: |value| ≤ 1.005 ·
+            limit); > 0.
+        margin: smooth profile: the program holds every limit with this
+            margin (|value| ≤ (1 − margin) · limit at the grid points), and
+            a check point is inserted where a value exceeds
+            (1 − margin/2) · limit; in [0, 0.5).
         sub_points: check points inside every interval, equally spaced
             (s_k + i Δs_k/(sub_points + 1)); ≥ 1.
         max_rounds: re-solves with the violating check points inserted into
@@ -240,6 +337,7 @@ class Refinement:
     sub_points: int = 7
     max_rounds: int = 6
     screen: bool = True
+    margin: float = 0.01
 
     def __post_init__(self):
         tolerance = _scalar(self.tolerance, "tolerance")
@@ -247,6 +345,11 @@ class Refinement:
             raise ValueError(f"tolerance: must be > 0 (a fraction of the "
                              f"limit, e.g. 0.005), got {tolerance}")
         object.__setattr__(self, "tolerance", tolerance)
+        margin = _scalar(self.margin, "margin")
+        if not 0 <= margin < 0.5:
+            raise ValueError(f"margin: must be in [0, 0.5) (a fraction of "
+                             f"the limit, e.g. 0.01), got {margin}")
+        object.__setattr__(self, "margin", margin)
         for name, least in (("sub_points", 1), ("max_rounds", 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(
@@ -334,6 +437,16 @@ class TOPPResult:
         check_time: the check between grid points (all rounds, including
             its exact dynamics), s; 0 without refinement.
         refinement: a RefinementReport, or None when not requested.
+        profile: "smooth" or "bang-bang".
+        sdd: smooth profile: s̈ at the grid points, (K+1,), 1/s² (s̈ is
+            linear in s between them, continuous); None for bang-bang.
+        iterations: smooth profile: SCP iterations on the final grid (all
+            rounds in ``solves``); 0 for bang-bang.
+        scp_converged: the last relative improvement was below the
+            tolerance (False: stopped at max_iterations).
+        lower_bound_time: smooth profile: the traversal time of the
+            bang-bang profile on the same grid without jerk and torque-rate
+            limits (the warm start), s; None for bang-bang.
     """
 
     status: str
@@ -358,6 +471,11 @@ class TOPPResult:
     solve_time: float
     check_time: float = 0.0
     refinement: RefinementReport | None = None
+    profile: str = "bang-bang"
+    sdd: np.ndarray | None = None
+    iterations: int = 0
+    scp_converged: bool = True
+    lower_bound_time: float | None = None
 
     @property
     def sd(self) -> np.ndarray:
@@ -442,7 +560,9 @@ def solve_topp(path: JointPath, *, limits: TOPPLimits | None = None,
                grid="knots", objective: str = "lp",
                solver: str = "clarabel", plant=None, context=None,
                refinement: Refinement | None = Refinement(),
-               presolve: bool = True, pins: bool = True) -> TOPPResult:
+               presolve: bool = True, pins: bool = True,
+               profile: str = "smooth", scp_tolerance: float = 1e-3,
+               max_iterations: int = 30) -> TOPPResult:
     """Time-optimal parameterization of ``path`` under ``limits`` (§V-C).
 
     Args:
@@ -466,6 +586,15 @@ def solve_topp(path: JointPath, *, limits: TOPPLimits | None = None,
         pins: fix the grid points whose upper bound provably is the
             optimum (certified after the solve, else solved again without;
             False pins none).
+        profile: "smooth" (default: s̈ continuous and linear in s between
+            grid points, jerk and torque-rate limits by sequential convex
+            programming, warm-started from the bang-bang profile; objective
+            "lp" only) or "bang-bang" (the paper's: s̈ constant on each
+            interval, no jerk or torque-rate limits).
+        scp_tolerance: smooth profile: stop when an iteration improves the
+            objective Σ w_k b_k by less than this fraction; > 0.
+        max_iterations: smooth profile: at most this many SCP iterations
+            per grid; ≥ 1.
 
     Returns a TOPPResult (on the refined grid: the initial grid and the
     inserted points). Raises ValueError for a bad argument and TOPPError
@@ -498,6 +627,25 @@ def solve_topp(path: JointPath, *, limits: TOPPLimits | None = None,
         raise ValueError(
             "solver: OSQP cannot solve the SOCP time objective; use "
             "objective='lp' (same optimum) or solver='clarabel'")
+    if profile not in PROFILES:
+        raise ValueError(f"profile: expected one of {PROFILES}, got "
+                         f"{profile!r}")
+    if profile == "bang-bang" and (limits.jerk is not None
+                                   or limits.torque_rate is not None):
+        raise ValueError(
+            "profile: the bang-bang profile's s̈ jumps, so it cannot hold "
+            "jerk or torque-rate limits; use profile='smooth'")
+    if profile == "smooth" and objective != "lp":
+        raise ValueError(
+            "objective: the smooth profile maximises Σ w_k ṡ²_k (objective "
+            "'lp'); the SOCP time objective needs profile='bang-bang'")
+    scp_tolerance = _scalar(scp_tolerance, "scp_tolerance")
+    if scp_tolerance <= 0:
+        raise ValueError(f"scp_tolerance: must be > 0, got {scp_tolerance}")
+    if isinstance(max_iterations, bool) or not isinstance(
+            max_iterations, (int, np.integer)) or max_iterations < 1:
+        raise ValueError(f"max_iterations: must be an integer ≥ 1, got "
+                         f"{max_iterations!r}")
     if plant is None:
         plant = robot.SharedFr3Plant(with_tool=True)
         if context is None:
@@ -517,12 +665,17 @@ def solve_topp(path: JointPath, *, limits: TOPPLimits | None = None,
         if context is None:
             context = plant.CreateDefaultContext()
     s = make_grid(path, grid)
+    _check_position(path, s, limits)
 
     start = time.perf_counter()
     evaluator = Evaluator(path, limits, plant, context,
                           contact_windows(path, s, limits))
     terms = evaluator.grid(s)
     dynamics_time = time.perf_counter() - start
+    if profile == "smooth":
+        return _solve_smooth(path, limits, solver, refinement, presolve, pins,
+                             scp_tolerance, int(max_iterations), evaluator,
+                             terms, dynamics_time)
     solution = solve_grid(terms, limits, objective, solver,
                           presolve=presolve, pins=pins)
     build_time, solve_time = solution.build_time, solution.solve_time
@@ -590,3 +743,111 @@ def solve_topp(path: JointPath, *, limits: TOPPLimits | None = None,
         pinned=pinned_count,
         dynamics_time=dynamics_time, build_time=build_time,
         solve_time=solve_time, check_time=check_time, refinement=report)
+
+
+def _check_position(path, s, limits):
+    """TOPPError "position" where the path (its knots and the grid) leaves
+    the position limits."""
+    if limits.position is None:
+        return
+    for where, q in (("knot", path.q), ("grid point", path.position(s))):
+        below = q < limits.position[0]
+        above = q > limits.position[1]
+        bad = below | above
+        if bad.any():
+            k, i = np.argwhere(bad)[0]
+            side = "lower" if below[k, i] else "upper"
+            limit = limits.position[0 if below[k, i] else 1, i]
+            raise TOPPError(
+                f"position: the path leaves the {side} position limit of "
+                f"joint {i + 1} ({limit:.6g} rad) at {where} {k} (q = "
+                f"{q[k, i]:.6g} rad); the TOPP cannot change the path: "
+                f"record it inside the limits",
+                index=int(k), constraint="position", joint=int(i) + 1)
+
+
+def _solve_smooth(path, limits, solver, refinement, presolve, pins,
+                  scp_tolerance, max_iterations, evaluator, terms,
+                  dynamics_time) -> TOPPResult:
+    """solve_topp with profile="smooth" (see the module docstring)."""
+    base = limits.without("jerk", "torque_rate")
+    tic = time.perf_counter()
+    warm = solve_grid(terms, base, "lp", solver, presolve=presolve,
+                      pins=pins)
+    build_time = warm.build_time
+    solve_time = warm.solve_time
+    solves = warm.solves
+    lower_bound = float(reconstruct_time(terms.s, warm.b)[-1])
+    margin = refinement.margin if refinement is not None else 0.0
+    pair = solver_and_options(solver)
+    rest0, rest1 = limits.sd_start == 0.0, limits.sd_end == 0.0
+    warm_b = warm.b
+    rounds, inserted, check_time, exact = 0, [], 0.0, 0
+    check = None
+    while True:
+        tic = time.perf_counter()
+        data = build_data(path, terms, limits, margin, terms.tcp_coeff)
+        build_time += time.perf_counter() - tic
+        smooth = solve_smooth(path, data, limits, pair, warm_b=warm_b,
+                              margin=margin, tolerance=scp_tolerance,
+                              max_iterations=max_iterations,
+                              solver_name=solver)
+        build_time += smooth.build_time
+        solve_time += smooth.solve_time
+        solves += smooth.solves
+        if refinement is None:
+            break
+        tic = time.perf_counter()
+        seconds = evaluator.seconds
+        check = check_smooth_between(
+            path, data, smooth.b, smooth.a, limits, refinement.sub_points,
+            margin, evaluator, evaluator.windows, rest0, rest1)
+        exact += check.exact_points
+        check_time += time.perf_counter() - tic
+        if check.converged or rounds == refinement.max_rounds:
+            break
+        inserted.append(check.insert)
+        tic = time.perf_counter()
+        new_s = np.union1d(terms.s, check.insert)
+        warm_b = profile_values(terms.s, smooth.b, smooth.a, new_s, rest0,
+                                rest1)
+        seconds = evaluator.seconds
+        terms = evaluator.grid(new_s)
+        dynamics_time += evaluator.seconds - seconds
+        build_time += time.perf_counter() - tic - (evaluator.seconds
+                                                   - seconds)
+        rounds += 1
+    s, b, sdd = terms.s, smooth.b, smooth.a
+    a = np.diff(b) / (2.0 * np.diff(s))
+    t = reconstruct_time(s, b, sdd=sdd)
+    report = None
+    if refinement is not None:
+        report = RefinementReport(
+            tolerance=refinement.tolerance,
+            sub_points=refinement.sub_points, rounds=rounds,
+            inserted_s=np.sort(np.concatenate(inserted)) if inserted
+            else np.zeros(0), bound=check.bound, exact_points=exact,
+            screened=True, converged=check.converged)
+    slack = smooth_slack(data, limits, b, sdd, rest0, rest1)
+    message = (f"smooth profile, {solver}: {t[-1]:.6g} s over {s.shape[0]} "
+               f"grid points ({lower_bound:.6g} s without jerk and torque-"
+               f"rate limits and continuity), {smooth.iterations} SCP "
+               f"iteration(s), {solves} solve(s), {smooth.rows_kept} of "
+               f"{smooth.rows_total} limit sides in the program")
+    if report is not None:
+        message += (
+            f"; between grid points: {report.inserted} inserted in "
+            f"{report.rounds} round(s), |value|/limit ≤ "
+            f"{report.worst_ratio:.5f} (margin {margin:g})")
+    return TOPPResult(
+        status="optimal", message=message, solver=solver, objective="lp",
+        s=s, b=b, a=a, t=t, traversal_time=float(t[-1]),
+        b_upper=np.minimum(data.b_bound / (1 - margin) ** 2, np.inf),
+        b_velocity=np.min((data.velocity / np.abs(terms.dq)) ** 2, axis=1),
+        contact_indices=terms.contact_idx, slack=slack,
+        rows_total=smooth.rows_total, rows_kept=smooth.rows_kept,
+        solves=solves, pinned=0, dynamics_time=dynamics_time,
+        build_time=build_time, solve_time=solve_time, check_time=check_time,
+        refinement=report, profile="smooth", sdd=sdd,
+        iterations=smooth.iterations, scp_converged=smooth.converged,
+        lower_bound_time=lower_bound)

@@ -48,16 +48,127 @@ def _grid_and_b(s, b):
     return s, np.maximum(b, 0.0)
 
 
-def reconstruct_time(s, b) -> np.ndarray:
-    """Time at each grid point (§V-D): t_0 = 0,
-    t_{k+1} = t_k + 2 (s_{k+1} − s_k) / (√b_k + √b_{k+1}).
+def reconstruct_time(s, b, sdd=None) -> np.ndarray:
+    """Time at each grid point (§V-D), t_0 = 0.
 
-    ``s`` (K+1,) path grid, ``b`` (K+1,) ṡ² in 1/s². Exact for s̈ constant on
-    each interval. One end of an interval may be at rest (b = 0); an interval
-    with both ends at rest would take forever and raises ValueError.
+    ``s`` (K+1,) path grid, ``b`` (K+1,) ṡ² in 1/s². Without ``sdd``, s̈ is
+    constant on each interval (the bang-bang profile) and
+    t_{k+1} = t_k + 2 (s_{k+1} − s_k) / (√b_k + √b_{k+1}); one end of an
+    interval may be at rest (b = 0); an interval with both ends at rest
+    would take forever and raises ValueError.
+
+    With ``sdd`` (K+1,) = s̈ at the grid points, 1/s² (the smooth profile):
+    s̈ is linear in s on each interval, so σ = s − s_k obeys
+    σ̈ = a_k + a′_k σ, solved in closed form (see :func:`smooth_motion`);
+    from rest (b_0 = 0, or b_K = 0) the first (last) interval is the
+    constant-s⃛ ramp, which takes 3Δs/√b_1.
     """
     s, b = _grid_and_b(s, b)
-    return _time_at_grid(s, b)
+    if sdd is None:
+        return _time_at_grid(s, b)
+    return _smooth_grid_times(s, b, _sdd(sdd, s))
+
+
+def _sdd(sdd, s):
+    sdd = np.asarray(sdd, dtype=float)
+    if sdd.shape != s.shape or not np.all(np.isfinite(sdd)):
+        raise ValueError(f"sdd: expected {s.shape[0]} finite values (s̈ at "
+                         f"the grid points, 1/s²), got shape {sdd.shape}")
+    return sdd
+
+
+def _series(x):
+    """(C, S, E)(x): cosh √x, sinh √x/√x and (cosh √x − 1)/x, entire in x
+    (cos and sin for x < 0), stable near 0."""
+    x = np.asarray(x, dtype=float)
+    small = np.abs(x) < 1e-3
+    r = np.sqrt(np.abs(x))
+    pos = x > 0
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        C = np.where(pos, np.cosh(r), np.cos(r))
+        S = np.where(pos, np.sinh(r), np.sin(r)) / r
+        E = (C - 1.0) / x
+    C = np.where(small, 1 + x / 2 + x * x / 24 + x ** 3 / 720, C)
+    S = np.where(small, 1 + x / 6 + x * x / 120 + x ** 3 / 5040, S)
+    E = np.where(small, 0.5 + x / 24 + x * x / 720 + x ** 3 / 40320, E)
+    return C, S, E
+
+
+def smooth_motion(root_b, a, slope, dt):
+    """σ, σ̇, σ̈, σ⃛ after ``dt`` (s) from σ = 0 with σ̇ = ``root_b`` (1/s),
+    under σ̈ = a + slope · σ (s̈ linear in s: ``a`` 1/s², ``slope`` = a′
+    1/s²): σ = √b t S(λt²) + a t² E(λt²), σ̇ = √b C + a t S with λ =
+    slope (closed form, any sign)."""
+    x = slope * dt * dt
+    C, S, E = _series(x)
+    sigma = root_b * dt * S + a * dt * dt * E
+    speed = root_b * C + a * dt * S
+    acc = a + slope * sigma
+    return sigma, speed, acc, slope * speed
+
+
+def _smooth_grid_times(s, b, sdd):
+    K = s.shape[0] - 1
+    ds = np.diff(s)
+    root = np.sqrt(b)
+    rest0, rest1 = b[0] == 0.0, b[-1] == 0.0
+    durations = np.empty(K)
+    ks = np.arange(1 if rest0 else 0, K - 1 if rest1 else K)
+    for k, rest in ((0, rest0), (K - 1, rest1)):
+        if rest:
+            if root[1 if k == 0 else K - 1] <= 0.0:
+                raise ValueError(f"b: ṡ = 0 at both ends of interval {k}; "
+                                 f"the path is never traversed there")
+            durations[k] = 3.0 * ds[k] / root[1 if k == 0 else K - 1]
+    if ks.size:
+        stopped = np.flatnonzero(root[ks] + root[ks + 1] <= 0.0)
+        if stopped.size:
+            k = int(ks[stopped[0]])
+            raise ValueError(f"b: ṡ = 0 at both ends of interval {k}; the "
+                             f"path is never traversed there")
+        slope = (sdd[ks + 1] - sdd[ks]) / ds[ks]
+        T = 2.0 * ds[ks] / (root[ks] + root[ks + 1])
+        for _ in range(50):  # Newton on σ(T) = Δs (σ̇ > 0)
+            sigma, speed, _, _ = smooth_motion(root[ks], sdd[ks], slope, T)
+            step = (sigma - ds[ks]) / np.maximum(speed, 1e-12 * (
+                root[ks] + root[ks + 1]))
+            T = np.maximum(T - step, 0.5 * T)
+            if np.all(np.abs(step) <= 1e-15 * (1.0 + T)):
+                break
+        durations[ks] = T
+    return np.concatenate([[0.0], np.cumsum(durations)])
+
+
+def _smooth_sample_at(s, b, sdd, t_grid, times):
+    """(s, ṡ, s̈, s⃛) at ``times`` for the smooth profile; past the end the
+    end state (s̈ = s⃛ = 0)."""
+    K = s.shape[0] - 1
+    ds = np.diff(s)
+    root = np.sqrt(b)
+    times = np.asarray(times, dtype=float)
+    k = np.clip(np.searchsorted(t_grid, times, side="right") - 1, 0, K - 1)
+    dt = np.clip(times - t_grid[k], 0.0, np.diff(t_grid)[k])
+    slope = (sdd[k + 1] - sdd[k]) / ds[k]
+    sigma, sd, sdd_, sddd = smooth_motion(root[k], sdd[k], slope, dt)
+    sv = s[k] + np.minimum(sigma, ds[k])
+    if b[0] == 0.0:  # the constant-s⃛ ramp from rest: s = s_0 + J t³/6
+        first = k == 0
+        J = (2 / 9) * b[1] ** 1.5 / ds[0] ** 2
+        tt = dt[first]
+        sv[first] = s[0] + J * tt ** 3 / 6
+        sd[first], sdd_[first], sddd[first] = J * tt * tt / 2, J * tt, J
+    if b[-1] == 0.0:
+        end = k == K - 1
+        J = (2 / 9) * b[K - 1] ** 1.5 / ds[K - 1] ** 2
+        tt = t_grid[-1] - t_grid[K - 1] - dt[end]
+        sv[end] = s[-1] - J * tt ** 3 / 6
+        sd[end], sdd_[end], sddd[end] = J * tt * tt / 2, -J * tt, J
+    past = times >= t_grid[-1]
+    sv = np.where(past, s[-1], sv)
+    sd = np.where(past, root[-1], np.maximum(sd, 0.0))
+    sdd_ = np.where(past, 0.0, sdd_)
+    sddd = np.where(past, 0.0, sddd)
+    return sv, sd, sdd_, sddd
 
 
 def _time_at_grid(s, b) -> np.ndarray:
@@ -167,8 +278,10 @@ class Trajectory:
 
 def resample(path, result, *, rate_hz: float = 1000.0) -> Trajectory:
     """The joint reference of ``path`` under the TOPP ``result`` (anything
-    with grid ``s`` and ``b`` = ṡ²), sampled at ``rate_hz`` (Hz) from t = 0
-    (§V-D). The last sample is the first one at or after the traversal time;
+    with grid ``s`` and ``b`` = ṡ², and for the smooth profile ``sdd`` = s̈
+    at the grid points), sampled at ``rate_hz`` (Hz) from t = 0 (§V-D);
+    each sample is q(s(t)) with s(t) exact (closed form), so the samples'
+    own finite differences follow q̇, q̈ and q⃛ of the continuous motion. The last sample is the first one at or after the traversal time;
     samples past it hold the end state (q(1), q′(1)·ṡ_end, q̈ = 0)."""
     try:
         rate = float(rate_hz) if not isinstance(rate_hz, bool) else math.nan
@@ -180,14 +293,24 @@ def resample(path, result, *, rate_hz: float = 1000.0) -> Trajectory:
     s_grid, b = _grid_and_b(result.s, result.b)
     if s_grid[0] != 0.0 or s_grid[-1] != 1.0:
         raise ValueError("result: its grid s must run from 0 to 1")
-    t_grid = _time_at_grid(s_grid, b)
+    smooth = getattr(result, "sdd", None)
+    if smooth is not None:
+        smooth = _sdd(smooth, s_grid)
+        t_grid = _smooth_grid_times(s_grid, b, smooth)
+    else:
+        t_grid = _time_at_grid(s_grid, b)
     duration = t_grid[-1]
     # A last sample within 1 ns (at 1 kHz) of the end counts as the end.
     slack = 1e-6 / rate
     n = int(math.ceil((duration - slack) * rate)) + 1
     t = np.arange(n) / rate
     past = t >= duration - slack
-    s, sd, sdd = _sample_at(s_grid, b, t_grid, np.where(past, duration, t))
+    if smooth is not None:
+        s, sd, sdd, _ = _smooth_sample_at(s_grid, b, smooth, t_grid,
+                                          np.where(past, duration, t))
+    else:
+        s, sd, sdd = _sample_at(s_grid, b, t_grid,
+                                np.where(past, duration, t))
     dqds = path.velocity(s)
     q = path.position(s)
     dq = dqds * sd[:, None]

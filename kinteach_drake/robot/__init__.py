@@ -10,10 +10,11 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
         "UNIT_NORM_TOLERANCE", "is_real", "unit_vector"),
     "model": (
         "FLANGE_FRAME", "FR3_ACCELERATION_LIMIT", "FR3_JERK_LIMIT",
-        "FR3_MODEL_NAME", "FR3_READY_Q", "FR3_TORQUE_RATE_LIMIT", "FR3_URL",
+        "FR3_MODEL_NAME", "FR3_PARAMETERS", "FR3_READY_Q", "FR3_TORQUE_RATE_LIMIT", "FR3_URL",
         "MODELS_DIR", "NUM_JOINTS", "PACKAGE_NAME", "TCP_FRAME",
         "TOOL_MODEL_NAME", "WIPING_TOOL_URL", "AddFr3", "ConfigureParser",
-        "Fr3Limits", "GetFlangeFrame", "GetFr3Limits", "GetTcpFrame",
+        "Fr3Limits", "Fr3VelocityFormula", "GetFlangeFrame", "GetFr3Limits",
+        "GetFr3VelocityFormula", "GetTcpFrame",
         "MakeFr3Plant", "MakeWeldMergedPlant", "SharedFr3Plant"),
     "kinematics": (
         "joint_velocity_for_tcp_velocity", "solve_tcp_pose", "tcp_jacobian"),

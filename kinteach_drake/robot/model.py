@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 import pathlib
 
 import numpy as np
@@ -20,6 +21,7 @@ from pydrake.multibody.tree import JointActuatorIndex, ModelInstanceIndex
 MODELS_DIR = pathlib.Path(__file__).resolve().parents[2] / "models"
 PACKAGE_NAME = "kinteach_drake"
 FR3_URL = f"package://{PACKAGE_NAME}/fr3.urdf"
+FR3_PARAMETERS = MODELS_DIR / "fr3_parameters.json"
 WIPING_TOOL_URL = f"package://{PACKAGE_NAME}/wiping_tool.sdf"
 
 FR3_MODEL_NAME = "fr3"
@@ -171,6 +173,58 @@ class Fr3Limits:
             jerk=FR3_JERK_LIMIT * ones,
             torque_rate=FR3_TORQUE_RATE_LIMIT * ones,
         )
+
+
+@dataclasses.dataclass(frozen=True)
+class Fr3VelocityFormula:
+    """The FR3's position-dependent joint velocity limits (Franka's FCI
+    documentation, ``position_based_velocity_formula`` in
+    ``models/fr3_parameters.json``): near a position limit the joint must be
+    able to stop before it, so
+
+        q̇_max,i(q) = min(q̇_max,i, max(0, −o_i + √max(0, 2 d_i (q_max,i − q_i))))
+        q̇_min,i(q) = max(−q̇_max,i, min(0, o_i − √max(0, 2 d_i (q_i − q_min,i))))
+
+    Attributes (arrays of 7): ``q_min``, ``q_max`` (rad, the FCI ranges the
+    formula is written for), ``velocity`` q̇_max (rad/s), ``offset`` o
+    (rad/s, ``qdot_offset``), ``deceleration`` d (rad/s², ``qddot_dec``).
+    """
+
+    q_min: np.ndarray
+    q_max: np.ndarray
+    velocity: np.ndarray
+    offset: np.ndarray
+    deceleration: np.ndarray
+
+    def upper(self, q) -> np.ndarray:
+        """q̇_max(q), rad/s, shaped like ``q`` (..., 7) rad; ≥ 0."""
+        q = np.asarray(q, dtype=float)
+        room = np.sqrt(np.maximum(0.0, 2.0 * self.deceleration
+                                  * (self.q_max - q)))
+        return np.minimum(self.velocity, np.maximum(0.0, room - self.offset))
+
+    def lower(self, q) -> np.ndarray:
+        """q̇_min(q), rad/s, shaped like ``q`` (..., 7) rad; ≤ 0."""
+        q = np.asarray(q, dtype=float)
+        room = np.sqrt(np.maximum(0.0, 2.0 * self.deceleration
+                                  * (q - self.q_min)))
+        return np.maximum(-self.velocity, np.minimum(0.0, self.offset - room))
+
+
+@functools.cache
+def GetFr3VelocityFormula() -> Fr3VelocityFormula:
+    """The FR3's position-dependent velocity limits, read once from
+    ``models/fr3_parameters.json`` (the FCI 2025-10 ranges, ``qdot_offset``
+    and ``qddot_dec``; q̇_max from the joints' velocity limits)."""
+    data = json.loads(FR3_PARAMETERS.read_text())
+    variant = data["joint_limit_variants"]["fci_2025_10"]
+    return Fr3VelocityFormula(
+        q_min=np.array(variant["lower"], dtype=float),
+        q_max=np.array(variant["upper"], dtype=float),
+        velocity=np.array([j["velocity"] for j in data["joints"]
+                           if j["type"] == "revolute"], dtype=float),
+        offset=np.array(variant["qdot_offset"], dtype=float),
+        deceleration=np.array(variant["qddot_dec"], dtype=float))
 
 
 def MakeFr3Plant(*, with_tool: bool = True, time_step: float = 0.0

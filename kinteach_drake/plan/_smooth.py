@@ -1,0 +1,710 @@
+"""The smooth profile: a C¹ ṡ²(s) under jerk and torque-rate limits, by
+sequential convex programming.
+
+The public entry point is :func:`kinteach_drake.plan.topp.solve_topp`
+(``profile="smooth"``, the default); the docstring of
+:mod:`kinteach_drake.plan.topp` describes the method.
+
+Unknowns on the grid: b_k = ṡ² and a_k = s̈ at every grid point. Between
+grid points s̈ is linear in s, so b is quadratic and C¹:
+b_{k+1} − b_k = Δs_k (a_k + a_{k+1}), and a′ = (a_{k+1} − a_k)/Δs_k is
+constant on the interval. From rest (b = 0 at an end) the first interval is
+the constant-s⃛ ramp s = s_0 + J t³/6: b = b_1 u^{4/3} with u = (s − s_0)/Δs,
+s̈ = ⅔ (b_1/Δs) u^{1/3}, s⃛ = (2/9) b_1^{3/2}/Δs² (the last interval the same
+backwards), which ties a_1 = ⅔ b_1/Δs_0 and makes every limit on that
+interval a bound on b_1 alone.
+
+Constraints, each at every grid point (the margin: limits × (1 − margin)):
+- velocity (eq. 14, constant or position dependent), contact approach speed
+  (eq. 15), TCP speed: bounds on b;
+- acceleration q′a + q″b and torque m a + c b + g: linear rows;
+- jerk q⃛ = √b (q′a′ + 3q″a + q‴b) and torque rate
+  τ̇ = √b (m a′ + (m′ + 2c) a + c′ b + g′), at both ends of every interval
+  with its a′: √b · L(a′, a, b) ≤ r, i.e. L ≤ r/√b, convex–concave. The
+  concave side r/√b is replaced by its tangent at the previous iterate b̄,
+  r (3/2 b̄^{−1/2} − ½ b̄^{−3/2} b) ≤ r/√b, an inner approximation: every
+  iterate is feasible and the objective cannot decrease (Debrouwere et al.,
+  T-RO 2013);
+- 0 ≤ b inside every interval, and b below the velocity bound: the
+  middle Bernstein coefficient of the quadratic, b_k + a_k Δs_k, lies in
+  [0, the smallest bound on the interval] (b stays inside the convex hull
+  of its Bernstein coefficients).
+
+m′, c′, g′ come from the grid's dynamics: M′, (C(q, q′)q′)′ and g′ are the
+chords of M, C(q, q′)q′ and g over the interval, and q′, q″, q‴ are the
+spline's (m′ = M′q′ + Mq″, c′ = M′q″ + Mq‴ + (Cq′)′).
+
+Rows are generated as needed: the program holds the rows within
+ACTIVE_RATIO of their limit at the current iterate, and after each solve
+every row is evaluated (the true √b · L for jerk and torque rate); violated
+rows join and the program is solved again. The sparse program is built once
+per grid and its coefficients are updated (``UpdateCoefficients``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+import scipy.sparse
+from pydrake.solvers import MathematicalProgram, SolutionResult
+
+from kinteach_drake.plan._program import (BINDING_SLACK, ConstraintSlack,
+                                          TOPPError, contact_points,
+                                          velocity_in_direction)
+from kinteach_drake.robot import NUM_JOINTS
+
+# A row enters the program when its value at the current iterate is above
+# this fraction of its (margined) limit.
+ACTIVE_RATIO = 0.6
+# Rows are checked at the solution to this (units of the limit).
+ROW_SLACK = 1e-7
+# The linearization point never goes below this fraction of the largest b̄.
+LINEARIZATION_FLOOR = 1e-9
+# Sample points on a rest interval (the constant-s⃛ ramp), u ∈ (0, 1].
+REST_SAMPLES = 12
+
+
+@dataclasses.dataclass
+class SmoothData:
+    """The path on the grid for the smooth profile: the _Terms of the grid
+    and what the jerk and torque-rate rows need (all (K, 7) per interval,
+    ``*0`` at s_k, ``*1`` at s_{k+1})."""
+
+    terms: object
+    ds: np.ndarray
+    jerk0: np.ndarray  # q‴ just inside the interval at s_k
+    jerk1: np.ndarray  # q‴ just inside the interval at s_{k+1}
+    velocity: np.ndarray  # (N, 7) the velocity limit in the direction of q′
+    b_bound: np.ndarray  # (N,) velocity, contact, TCP bounds on b (margined)
+    mid_bound: np.ndarray  # (K,) bound on b_k + a_k Δs_k
+    dm0: np.ndarray | None = None
+    dm1: np.ndarray | None = None
+    dc0: np.ndarray | None = None
+    dc1: np.ndarray | None = None
+    dg: np.ndarray | None = None
+
+
+def third_derivatives(path, s):
+    """q‴ of the spline just inside each interval of the grid ``s``, at its
+    start and at its end ((K, 7) each): constant inside a cubic piece."""
+    ds = np.diff(s)
+    eps = 1e-7 * ds
+    return (path.spline(s[:-1] + eps, 3), path.spline(s[1:] - eps, 3))
+
+
+def dynamics_slopes(terms, jerk0, jerk1):
+    """(m′, c′) at both ends of each interval and g′ (K, 7): chords of M,
+    C(q, q′)q′ and g, the spline's q′, q″, q‴."""
+    ds = np.diff(terms.s)[:, None]
+    mass, bias, g = terms.mass, terms.bias, terms.g
+    dmass = (mass[1:] - mass[:-1]) / ds[:, :, None]
+    dbias = (bias[1:] - bias[:-1]) / ds
+    dq, ddq = terms.dq, terms.ddq
+    mv = np.einsum
+
+    def at(p, jerk):
+        M = mass[p]
+        dm = mv("kij,kj->ki", dmass, dq[p]) + mv("kij,kj->ki", M, ddq[p])
+        dc = mv("kij,kj->ki", dmass, ddq[p]) + mv("kij,kj->ki", M, jerk) \
+            + dbias
+        return dm, dc
+
+    K = ds.shape[0]
+    dm0, dc0 = at(np.arange(K), jerk0)
+    dm1, dc1 = at(np.arange(1, K + 1), jerk1)
+    return dm0, dm1, dc0, dc1, (g[1:] - g[:-1]) / ds
+
+
+@dataclasses.dataclass
+class _Family:
+    """Rows |α·x + γ| ≤ 1 over x = [b, a] of one limit, at points or
+    interval ends: ``A`` sparse (n, 2N), γ (n,), and for the √b rows the
+    index ``p`` of the b they carry (None: plain linear rows)."""
+
+    name: str
+    A: scipy.sparse.csr_matrix
+    gamma: np.ndarray
+    p: np.ndarray | None
+    joint: np.ndarray
+    where: np.ndarray  # grid index each row is reported at
+
+    def value(self, x):
+        """|value|/limit of every row at x (the true one for √b rows)."""
+        v = self.A @ x + self.gamma
+        if self.p is not None:
+            v = v * np.sqrt(np.maximum(x[self.p], 0.0))
+        return np.abs(v)
+
+
+def _point_family(name, N, points, alpha_a, beta_b, gamma, limit):
+    """Rows (α a_p + β b_p + γ)/limit at the ``points`` (n,), per joint."""
+    n = points.size
+    scale = 1.0 / limit
+    rows = np.arange(n * NUM_JOINTS)
+    p = np.repeat(points, NUM_JOINTS)
+    data = np.concatenate([(beta_b * scale).ravel(),
+                           (alpha_a * scale).ravel()])
+    cols = np.concatenate([p, N + p])
+    A = scipy.sparse.csr_matrix((data, (np.concatenate([rows, rows]), cols)),
+                                shape=(n * NUM_JOINTS, 2 * N))
+    return _Family(name, A, (gamma * scale).ravel(), None,
+                   np.tile(np.arange(NUM_JOINTS), n), p)
+
+
+def _end_family(name, N, ks, ds, mu0, nu0, rho0, kappa0, mu1, nu1, rho1,
+                kappa1, limit):
+    """Rows L/limit at both ends of the intervals ``ks``, with
+    L = μ (a_{k+1} − a_k)/Δs + ν a_p + ρ b_p + κ (to be multiplied by √b_p):
+    coefficients (n, 7) for the end at s_k (``*0``) and at s_{k+1}."""
+    scale = 1.0 / limit
+    blocks = []
+    for end, (mu, nu, rho, kappa) in enumerate(((mu0, nu0, rho0, kappa0),
+                                                (mu1, nu1, rho1, kappa1))):
+        n = ks.size
+        k = np.repeat(ks, NUM_JOINTS)
+        p = k + end
+        h = np.repeat(1.0 / ds[ks], NUM_JOINTS)
+        m = (mu * scale).ravel() * h
+        rows = np.arange(n * NUM_JOINTS)
+        data = np.concatenate([-m, m, (nu * scale).ravel(),
+                               (rho * scale).ravel()])
+        cols = np.concatenate([N + k, N + k + 1, N + p, p])
+        r4 = np.concatenate([rows] * 4)
+        # a_p appears twice when p = k or k + 1: the sparse sum adds them
+        A = scipy.sparse.csr_matrix((data, (r4, cols)),
+                                    shape=(n * NUM_JOINTS, 2 * N))
+        blocks.append((A, (kappa * scale).ravel(), p,
+                       np.tile(np.arange(NUM_JOINTS), n)))
+    return _Family(name, scipy.sparse.vstack([b[0] for b in blocks]).tocsr(),
+                   np.concatenate([b[1] for b in blocks]),
+                   np.concatenate([b[2] for b in blocks]),
+                   np.concatenate([b[3] for b in blocks]),
+                   np.concatenate([b[2] for b in blocks]))
+
+
+def _rest_bound(data, limits, end, margin, path):
+    """The largest b at the grid point next to a rest end (end 0: the
+    first interval, 1: the last) for which every limit holds on the
+    constant-s⃛ ramp (sampled at REST_SAMPLES points, the dynamics linear
+    between the interval's ends)."""
+    terms = data.terms
+    K = terms.s.shape[0] - 1
+    k = 0 if end == 0 else K - 1
+    ds = data.ds[k]
+    sign = 1.0 if end == 0 else -1.0
+    u = np.linspace(1.0 / REST_SAMPLES, 1.0, REST_SAMPLES)
+    # λ: position in the interval from s_k; u measured from the rest end
+    lam = u if end == 0 else 1.0 - u
+    sigma = terms.s[k] + lam * ds
+    q, dq, ddq = (path.position(sigma), path.velocity(sigma),
+                  path.acceleration(sigma))
+    jerk = path.spline(np.clip(sigma, terms.s[k] + 1e-7 * ds,
+                               terms.s[k + 1] - 1e-7 * ds), 3)
+    U = u[:, None]
+    f = 1.0 - margin
+    bounds = [np.inf]
+    # velocity: |q′| √b u^{2/3} ≤ v(q)
+    v = velocity_in_direction(limits, q, dq) * f
+    with np.errstate(divide="ignore"):
+        bounds.append(np.min((v / (np.abs(dq) * U ** (2 / 3))) ** 2))
+    # acceleration: b (±⅔ q′ u^{1/3}/Δs + q″ u^{4/3})
+    acc = sign * (2 / 3) * dq * U ** (1 / 3) / ds + ddq * U ** (4 / 3)
+    if limits.acceleration is not None:
+        with np.errstate(divide="ignore"):
+            bounds.append(np.min(limits.acceleration * f / np.abs(acc)))
+    # jerk: b^{3/2} (q‴ u² ± 2 q″ u/Δs + (2/9) q′/Δs²)
+    if limits.jerk is not None:
+        j = jerk * U ** 2 + sign * 2.0 * ddq * U / ds + (2 / 9) * dq / ds ** 2
+        with np.errstate(divide="ignore"):
+            bounds.append(np.min((limits.jerk * f / np.abs(j)) ** (2 / 3)))
+    if terms.mass is not None:
+        L = lam[:, None, None]
+        M = (1 - L) * terms.mass[k] + L * terms.mass[k + 1]
+        bias = (1 - lam[:, None]) * terms.bias[k] + lam[:, None] * \
+            terms.bias[k + 1]
+        g = (1 - lam[:, None]) * terms.g[k] + lam[:, None] * terms.g[k + 1]
+        m = np.einsum("nij,nj->ni", M, dq)
+        c = np.einsum("nij,nj->ni", M, ddq) + bias
+        if limits.torque is not None:
+            coef = sign * (2 / 3) * m * U ** (1 / 3) / ds + c * U ** (4 / 3)
+            T = limits.torque * f
+            with np.errstate(divide="ignore", invalid="ignore"):
+                room = np.where(coef > 0, T - g, T + g) / np.abs(coef)
+            room = np.where(coef == 0, np.inf, room)
+            bounds.append(np.min(np.maximum(room, 0.0)))
+        if limits.torque_rate is not None:
+            dmass = (terms.mass[k + 1] - terms.mass[k]) / ds
+            dbias = (terms.bias[k + 1] - terms.bias[k]) / ds
+            dm = dq @ dmass.T + np.einsum("nij,nj->ni", M, ddq)
+            dc = ddq @ dmass.T + np.einsum("nij,nj->ni", M, jerk) + dbias
+            dg = (terms.g[k + 1] - terms.g[k]) / ds
+            Q = np.abs((2 / 9) * m / ds ** 2 + sign * (2 / 3) * (dm + 2 * c)
+                       * U / ds + dc * U ** 2)
+            G = np.abs(dg[None, :] * U ** (2 / 3))
+            R = limits.torque_rate * f
+            # largest x = √b with Q x³ + G x ≤ R (monotone): Newton from
+            # above
+            x = np.minimum((R / np.maximum(Q, 1e-300)) ** (1 / 3),
+                           R / np.maximum(G, 1e-300))
+            for _ in range(30):
+                F = Q * x ** 3 + G * x - R
+                x = x - F / (3 * Q * x * x + G + 1e-300)
+            bounds.append(float(np.min(x)) ** 2)
+    return float(min(bounds))
+
+
+def build_data(path, terms, limits, margin, tcp_speed_coeff=None):
+    """The SmoothData of the grid of ``terms`` (bounds margined)."""
+    s = terms.s
+    ds = np.diff(s)
+    jerk0, jerk1 = third_derivatives(path, s)
+    f = 1.0 - margin
+    q = path.position(s)
+    velocity = velocity_in_direction(limits, q, terms.dq)
+    with np.errstate(divide="ignore"):
+        # eq. 14: b ≤ q̇_max,i² / q′_i²
+        bound = np.min((f * velocity / np.abs(terms.dq)) ** 2, axis=1)
+    if terms.contact_idx.size:
+        with np.errstate(divide="ignore"):
+            # eq. 15: (nᵀ J_tra q′)² b ≤ ζ̇_max²
+            bound[terms.contact_idx] = np.minimum(
+                bound[terms.contact_idx],
+                (f * limits.contact_speed) ** 2 / terms.contact_coeff ** 2)
+    if tcp_speed_coeff is not None:
+        with np.errstate(divide="ignore"):
+            bound = np.minimum(bound, (f * limits.tcp_speed) ** 2
+                               / tcp_speed_coeff ** 2)
+    mid = 0.5 * (s[:-1] + s[1:])
+    dq_mid = path.velocity(mid)
+    v_mid = velocity_in_direction(limits, path.position(mid), dq_mid)
+    with np.errstate(divide="ignore"):
+        mid_bound = np.min((f * v_mid / np.abs(dq_mid)) ** 2, axis=1)
+    # the middle Bernstein coefficient of b on each interval stays below
+    # this: with both ends below their bounds, b stays below the larger
+    # (convex hull)
+    mid_bound = np.minimum(mid_bound, np.minimum(bound[:-1], bound[1:]))
+    data = SmoothData(terms, ds, jerk0, jerk1, velocity, bound, mid_bound)
+    if terms.mass is not None:
+        (data.dm0, data.dm1, data.dc0, data.dc1,
+         data.dg) = dynamics_slopes(terms, jerk0, jerk1)
+    return data
+
+
+def _families(data, limits, margin, interior, ends):
+    """Every row family: (linear point rows, √b interval-end rows)."""
+    terms = data.terms
+    N = terms.s.shape[0]
+    f = 1.0 - margin
+    dq, ddq = terms.dq, terms.ddq
+    p = interior
+    linear, rooted = [], []
+    if limits.acceleration is not None:
+        linear.append(_point_family("acceleration", N, p, dq[p], ddq[p],
+                                    np.zeros_like(dq[p]),
+                                    f * limits.acceleration))
+    if limits.torque is not None:
+        linear.append(_point_family("torque", N, p, terms.m[p], terms.c[p],
+                                    terms.g[p], f * limits.torque))
+    ks = ends
+    if ks.size and limits.jerk is not None:
+        zero = np.zeros((ks.size, NUM_JOINTS))
+        rooted.append(_end_family(
+            "jerk", N, ks, data.ds,
+            dq[ks], 3 * ddq[ks], data.jerk0[ks], zero,
+            dq[ks + 1], 3 * ddq[ks + 1], data.jerk1[ks], zero,
+            f * limits.jerk))
+    if ks.size and limits.torque_rate is not None:
+        m, c = terms.m, terms.c
+        rooted.append(_end_family(
+            "torque_rate", N, ks, data.ds,
+            m[ks], data.dm0[ks] + 2 * c[ks], data.dc0[ks], data.dg[ks],
+            m[ks + 1], data.dm1[ks] + 2 * c[ks + 1], data.dc1[ks],
+            data.dg[ks], f * limits.torque_rate))
+    return linear, rooted
+
+
+@dataclasses.dataclass
+class SmoothSolution:
+    b: np.ndarray
+    a: np.ndarray
+    iterations: int
+    solves: int
+    objectives: list
+    rows_total: int
+    rows_kept: int
+    build_time: float
+    solve_time: float
+    converged: bool
+
+
+def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
+                 tolerance, max_iterations, solver_name="clarabel"):
+    """The SCP on one grid, linearized first around ``warm_b`` (N,);
+    returns a SmoothSolution. Stops when the relative improvement of the
+    objective Σ w_k b_k is below ``tolerance`` or after
+    ``max_iterations``."""
+    started = time.perf_counter()
+    terms = data.terms
+    s = terms.s
+    N = s.shape[0]
+    K = N - 1
+    ds = data.ds
+    rest0 = limits.sd_start == 0.0
+    rest1 = limits.sd_end == 0.0
+    if K < 3 and (rest0 or rest1):
+        raise TOPPError("solver: the smooth profile needs at least 4 grid "
+                        "points", index=None, constraint="solver")
+    # box of b and a
+    lo_b = np.zeros(N)
+    hi_b = data.b_bound.copy()
+    lo_b[0] = hi_b[0] = limits.sd_start ** 2
+    lo_b[-1] = hi_b[-1] = limits.sd_end ** 2
+    if rest0:
+        hi_b[1] = min(hi_b[1], _rest_bound(data, limits, 0, margin, path))
+    if rest1:
+        hi_b[K - 1] = min(hi_b[K - 1], _rest_bound(data, limits, 1, margin,
+                                                   path))
+    lo_a = np.full(N, -np.inf)
+    hi_a = np.full(N, np.inf)
+    if rest0:
+        lo_a[0] = hi_a[0] = 0.0
+    if rest1:
+        lo_a[-1] = hi_a[-1] = 0.0
+    # equalities: b_{k+1} − b_k − Δs (a_k + a_{k+1}) = 0 (interior), and
+    # the ramps a_1 = ⅔ b_1/Δs_0, a_{K−1} = −⅔ b_{K−1}/Δs_{K−1}
+    first = 1 if rest0 else 0
+    last = K - 1 if rest1 else K
+    ks = np.arange(first, last)
+    r = np.arange(ks.size)
+    rows = [np.concatenate([r, r, r, r])]
+    cols = [np.concatenate([ks + 1, ks, N + ks, N + ks + 1])]
+    vals = [np.concatenate([np.ones(ks.size), -np.ones(ks.size),
+                            -ds[ks], -ds[ks]])]
+    n_eq = ks.size
+    if rest0:
+        rows.append(np.array([n_eq, n_eq]))
+        cols.append(np.array([N + 1, 1]))
+        vals.append(np.array([1.0, -(2 / 3) / ds[0]]))
+        n_eq += 1
+    if rest1:
+        rows.append(np.array([n_eq, n_eq]))
+        cols.append(np.array([N + K - 1, K - 1]))
+        vals.append(np.array([1.0, (2 / 3) / ds[K - 1]]))
+        n_eq += 1
+    E = scipy.sparse.csc_matrix((np.concatenate(vals), (np.concatenate(rows),
+                                np.concatenate(cols))), shape=(n_eq, 2 * N))
+    # b ≥ 0 inside every interior interval: b_k + a_k Δs_k ≥ 0
+    B = scipy.sparse.csr_matrix((np.concatenate([np.ones(ks.size), ds[ks]]),
+                                 (np.concatenate([r, r]),
+                                  np.concatenate([ks, N + ks]))),
+                                shape=(ks.size, 2 * N))
+    interior = np.arange(1 if rest0 else 0, K if rest1 else K + 1)
+    linear, rooted = _families(data, limits, margin, interior, ks)
+    rows_total = 2 * sum(f.A.shape[0] for f in linear + rooted)
+
+    prog = MathematicalProgram()
+    x = prog.NewContinuousVariables(2 * N, "x")
+    prog.AddBoundingBoxConstraint(np.concatenate([lo_b, lo_a]),
+                                  np.concatenate([hi_b, hi_a]), x)
+    prog.AddLinearEqualityConstraint(E, np.zeros(n_eq), x)
+    prog.AddLinearConstraint(B.tocsc(), np.zeros(ks.size),
+                             data.mid_bound[ks], x)
+    w = np.zeros(N)
+    w[:-1] += 0.5 * ds
+    w[1:] += 0.5 * ds
+    prog.AddLinearCost(np.concatenate([-w, np.zeros(N)]), 0.0, x)
+    if solver_name == "osqp":
+        prog.AddQuadraticCost(np.zeros((1, 1)), np.zeros(1), x[:1])
+    placeholder = scipy.sparse.csc_matrix((1, 2 * N))
+    lin_binding = prog.AddLinearConstraint(placeholder, -np.ones(1),
+                                           np.ones(1), x)
+    root_binding = prog.AddLinearConstraint(placeholder, -np.ones(1),
+                                            np.ones(1), x)
+    solver, options = solver_pair
+
+    # the current iterate: b̄ from the warm start, ā from b̄'s differences
+    b_bar = np.clip(warm_b, lo_b, hi_b)
+    x_cur = None
+    lin_active = [np.zeros(f.A.shape[0], dtype=bool) for f in linear]
+    root_active = [np.zeros(f.A.shape[0], dtype=bool) for f in rooted]
+    if True:
+        a0 = np.zeros(N)
+        slope = np.diff(b_bar) / (2 * ds)
+        a0[1:-1] = 0.5 * (slope[:-1] + slope[1:])
+        xw = np.concatenate([b_bar, a0])
+        for fam, act in zip(linear, lin_active):
+            act |= fam.value(xw) > ACTIVE_RATIO
+        for fam, act in zip(rooted, root_active):
+            act |= fam.value(xw) > ACTIVE_RATIO
+    objectives = []
+    build_time = time.perf_counter() - started
+    solve_time = 0.0
+    solves = 0
+    iterations = 0
+    converged = False
+    while iterations < max_iterations:
+        iterations += 1
+        floor = LINEARIZATION_FLOOR * max(float(np.max(b_bar)), 1e-300)
+        bl = np.maximum(b_bar, floor)
+        while True:
+            tic = time.perf_counter()
+            # linear rows
+            As, los, his = [], [], []
+            for fam, act in zip(linear, lin_active):
+                if act.any():
+                    As.append(fam.A[act])
+                    los.append(-1.0 - fam.gamma[act])
+                    his.append(1.0 - fam.gamma[act])
+            if As:
+                lin_binding.evaluator().UpdateCoefficients(
+                    scipy.sparse.vstack(As).tocsc(), np.concatenate(los),
+                    np.concatenate(his))
+            # √b rows, linearized at b̄: −φ ≤ L ≤ φ,
+            # φ = 3/2 b̄^{−1/2} − ½ b̄^{−3/2} b_p
+            As, his = [], []
+            for fam, act in zip(rooted, root_active):
+                if not act.any():
+                    continue
+                A = fam.A[act]
+                p = fam.p[act]
+                g = fam.gamma[act]
+                slope = 0.5 * bl[p] ** -1.5
+                level = 1.5 / np.sqrt(bl[p])
+                n = p.size
+                D = scipy.sparse.csr_matrix((slope, (np.arange(n), p)),
+                                            shape=(n, 2 * N))
+                As += [A + D, -A + D]
+                his += [level - g, level + g]
+            if As:
+                Ar = scipy.sparse.vstack(As).tocsc()
+                root_binding.evaluator().UpdateCoefficients(
+                    Ar, np.full(Ar.shape[0], -np.inf), np.concatenate(his))
+            toc = time.perf_counter()
+            build_time += toc - tic
+            result = solver.Solve(prog, None, options)
+            solve_time += time.perf_counter() - toc
+            solves += 1
+            tic = time.perf_counter()
+            if result.get_solution_result() != SolutionResult.kSolutionFound:
+                build_time += time.perf_counter() - tic
+                if x_cur is not None:
+                    # keep the last feasible iterate
+                    break
+                _fail(result, linear, rooted, data)
+            x_new = result.GetSolution(x)
+            added = False
+            for fam, act in zip(linear, lin_active):
+                over = (fam.value(x_new) > 1.0 + ROW_SLACK) & ~act
+                if over.any():
+                    act |= over
+                    added = True
+            for fam, act in zip(rooted, root_active):
+                over = (fam.value(x_new) > 1.0 + ROW_SLACK) & ~act
+                if over.any():
+                    act |= over
+                    added = True
+            build_time += time.perf_counter() - tic
+            if not added:
+                x_cur = x_new
+                break
+        if result.get_solution_result() != SolutionResult.kSolutionFound:
+            break
+        objective = float(w @ np.maximum(x_cur[:N], 0.0))
+        objectives.append(objective)
+        b_bar = np.maximum(x_cur[:N], 0.0)
+        # rows near their limit at the new iterate join
+        for fam, act in zip(rooted, root_active):
+            act |= fam.value(x_cur) > ACTIVE_RATIO
+        if len(objectives) > 1 and (objectives[-1] - objectives[-2]) <= \
+                tolerance * abs(objectives[-2]):
+            converged = True
+            break
+        if not rooted:  # no linearization: one solve is the optimum
+            converged = True
+            break
+    rows_kept = 2 * (sum(int(a.sum()) for a in lin_active)
+                     + sum(int(a.sum()) for a in root_active))
+    b = np.clip(x_cur[:N], lo_b, hi_b)
+    a = x_cur[N:].copy()
+    if rest0:
+        a[0] = 0.0
+    if rest1:
+        a[-1] = 0.0
+    return SmoothSolution(b, a, iterations, solves, objectives, rows_total,
+                          rows_kept, build_time, solve_time, converged)
+
+
+def _fail(result, linear, rooted, data):
+    status = result.get_solution_result()
+    raise TOPPError(
+        f"solver: the smooth profile's program failed ({status.name}); the "
+        f"limits leave no smooth motion (jerk/torque_rate with the other "
+        f"limits), or try the other solver", index=None,
+        constraint="solver")
+
+
+# ---------------------------------------------------------------------------
+# Between grid points
+
+
+def profile_at(s, b, a, sigma, k):
+    """b, a and a′ at the points ``sigma`` inside the intervals ``k`` of
+    the smooth profile (interior intervals: s̈ linear in s)."""
+    ds = s[k + 1] - s[k]
+    x = sigma - s[k]
+    slope = (a[k + 1] - a[k]) / ds
+    return b[k] + 2 * a[k] * x + slope * x * x, a[k] + slope * x, slope
+
+
+@dataclasses.dataclass
+class SmoothCheck:
+    bound: dict
+    insert: np.ndarray
+    converged: bool
+    exact_points: int = 0
+
+
+def profile_values(s, b, a, x, rest0, rest1):
+    """b = ṡ² of the smooth profile at the points ``x`` (the constant-s⃛
+    ramps on rest intervals, quadratic elsewhere)."""
+    K = s.shape[0] - 1
+    k = np.clip(np.searchsorted(s, x, side="right") - 1, 0, K - 1)
+    out, _, _ = profile_at(s, b, a, x, k)
+    u = (x - s[k]) / (s[k + 1] - s[k])
+    if rest0:
+        first = k == 0
+        out[first] = b[1] * u[first] ** (4 / 3)
+    if rest1:
+        end = k == K - 1
+        out[end] = b[K - 1] * (1 - u[end]) ** (4 / 3)
+    return np.maximum(out, 0.0)
+
+
+def smooth_slack(data, limits, b, a, rest0, rest1):
+    """ConstraintSlack per family (1 − |value|/limit at each grid point,
+    the true limits, not the margined ones) of the smooth solution."""
+    terms = data.terms
+    N = terms.s.shape[0]
+    K = N - 1
+    ks = np.arange(1 if rest0 else 0, K - 1 if rest1 else K)
+    interior = np.arange(1 if rest0 else 0, K if rest1 else K + 1)
+    linear, rooted = _families(data, limits, 0.0, interior, ks)
+    x = np.concatenate([b, a])
+    out = {}
+
+    def family(name, values):
+        k = int(np.nanargmin(values))
+        out[name] = ConstraintSlack(name, values, float(values[k]), k,
+                                    np.flatnonzero(values < BINDING_SLACK))
+
+    root = np.sqrt(np.maximum(b, 0.0))
+    family("velocity", np.min(1.0 - np.abs(terms.dq) * root[:, None]
+                              / data.velocity, axis=1))
+    for fam in linear + rooted:
+        ratio = np.zeros(N)
+        np.maximum.at(ratio, fam.where, fam.value(x))
+        family(fam.name, 1.0 - ratio)
+    if terms.contact_idx.size:
+        values = np.full(N, np.nan)
+        idx = terms.contact_idx
+        values[idx] = 1.0 - np.abs(terms.contact_coeff) * root[idx] / \
+            limits.contact_speed
+        family("contact_speed", values)
+    return out
+
+
+def check_smooth_between(path, data, b, a, limits, sub_points, margin,
+                         evaluator, windows, rest0, rest1):
+    """Every limit at ``sub_points`` check points inside every interior
+    interval (the rest intervals are bounded as a whole by the program):
+    velocity, acceleration and jerk exact from the spline and the profile;
+    torque from the dynamics linear between the grid points (exact where
+    that model comes within 2·margin of the limit), torque rate from the
+    same model; the contact speed exact. Returns the largest |value|/limit
+    per family and the check points to insert where a value exceeds
+    1 − margin/2."""
+    terms = data.terms
+    s = terms.s
+    K = s.shape[0] - 1
+    first = 1 if rest0 else 0
+    last = K - 1 if rest1 else K
+    ks = np.arange(first, last)
+    out = {}
+    exact = 0
+    if not ks.size:
+        return SmoothCheck(out, np.zeros(0), True)
+    lam = np.arange(1, sub_points + 1) / (sub_points + 1)
+    ds = data.ds[ks]
+    sigma = (s[ks, None] + ds[:, None] * lam).ravel()
+    kk = np.repeat(ks, lam.size)
+    L = np.tile(lam, ks.size)
+    bb, aa, slope = profile_at(s, b, a, sigma, kk)
+    bb = np.maximum(bb, 0.0)
+    root = np.sqrt(bb)
+    q = path.position(sigma)
+    dq, ddq = path.velocity(sigma), path.acceleration(sigma)
+    jerk = path.spline(sigma, 3)
+    ratios = {}
+    velocity = velocity_in_direction(limits, q, dq)
+    ratios["velocity"] = np.max(np.abs(dq) * root[:, None] / velocity, axis=1)
+    acc = dq * aa[:, None] + ddq * bb[:, None]
+    if limits.acceleration is not None:
+        ratios["acceleration"] = np.max(np.abs(acc) / limits.acceleration,
+                                        axis=1)
+    if limits.jerk is not None:
+        j = root[:, None] * (dq * slope[:, None] + 3 * ddq * aa[:, None]
+                             + jerk * bb[:, None])
+        ratios["jerk"] = np.max(np.abs(j) / limits.jerk, axis=1)
+    if terms.mass is not None:
+        Lm = L[:, None, None]
+        M = (1 - Lm) * terms.mass[kk] + Lm * terms.mass[kk + 1]
+        L1 = L[:, None]
+        bias = (1 - L1) * terms.bias[kk] + L1 * terms.bias[kk + 1]
+        g = (1 - L1) * terms.g[kk] + L1 * terms.g[kk + 1]
+        if limits.torque is not None:
+            tau = np.einsum("nij,nj->ni", M, acc) + bias * bb[:, None] + g
+            ratio = np.max(np.abs(tau) / limits.torque, axis=1)
+            close = np.flatnonzero(ratio > 1.0 - 2.0 * margin)
+            exact = close.size
+            if close.size:
+                m, c, g_, _, _ = evaluator.dynamics(sigma[close])
+                tau = m * aa[close, None] + c * bb[close, None] + g_
+                ratio[close] = np.max(np.abs(tau) / limits.torque, axis=1)
+            ratios["torque"] = ratio
+        if limits.torque_rate is not None:
+            h = ds.repeat(lam.size)[:, None]
+            dmass = (terms.mass[kk + 1] - terms.mass[kk]) / h[:, :, None]
+            dbias = (terms.bias[kk + 1] - terms.bias[kk]) / h
+            dg = (terms.g[kk + 1] - terms.g[kk]) / h
+            m = np.einsum("nij,nj->ni", M, dq)
+            c = np.einsum("nij,nj->ni", M, ddq) + bias
+            dm = np.einsum("nij,nj->ni", dmass, dq) + np.einsum(
+                "nij,nj->ni", M, ddq)
+            dc = np.einsum("nij,nj->ni", dmass, ddq) + np.einsum(
+                "nij,nj->ni", M, jerk) + dbias
+            rate = root[:, None] * (m * slope[:, None] + (dm + 2 * c)
+                                    * aa[:, None] + dc * bb[:, None] + dg)
+            ratios["torque_rate"] = np.max(np.abs(rate) / limits.torque_rate,
+                                           axis=1)
+    if windows:
+        idx, _ = contact_points(windows, sigma)
+        contact = np.zeros(sigma.size)
+        if idx.size:
+            zeta = evaluator.contact(sigma[idx])
+            contact[idx] = np.abs(zeta) * root[idx] / limits.contact_speed
+            ratios["contact_speed"] = contact
+    worst = np.max(np.stack(list(ratios.values())), axis=0)
+    for name, value in ratios.items():
+        out[name] = float(np.max(value))
+    level = 1.0 - 0.5 * margin
+    over = worst > level
+    if not over.any():
+        return SmoothCheck(out, np.zeros(0), True, exact)
+    # in each interval with a point over the level: its worst point
+    per = worst.reshape(ks.size, lam.size)
+    bad = np.flatnonzero(np.any(per > level, axis=1))
+    pick = np.argmax(per[bad], axis=1)
+    insert = sigma.reshape(ks.size, lam.size)[bad, pick]
+    return SmoothCheck(out, np.unique(insert), False, exact)
