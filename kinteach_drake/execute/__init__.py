@@ -11,7 +11,8 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "pdplus": (
         "DEFAULT_KP", "JointPdPlusController", "matched_damping"),
     "limits": (
-        "reference_limit_ratios",),
+        "QUANTITIES", "StreamCheck", "StreamContact", "check_command_stream",
+        "check_trajectory", "contacts_of"),
     "diagram": (
         "ExecutionDiagram", "MakeExecutionDiagram", "SimulateExecution",
         "tcp_velocities", "touchdowns", "tracking_error"),

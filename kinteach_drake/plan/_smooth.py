@@ -63,7 +63,7 @@ ROW_SLACK = 1e-7
 # The linearization point never goes below this fraction of the largest b̄.
 LINEARIZATION_FLOOR = 1e-9
 # Sample points on a rest interval (the constant-s⃛ ramp), u ∈ (0, 1].
-REST_SAMPLES = 12
+RAMP_SAMPLES = 12
 
 
 @dataclasses.dataclass
@@ -187,14 +187,14 @@ def _end_family(name, N, ks, ds, mu0, nu0, rho0, kappa0, mu1, nu1, rho1,
 def _rest_bound(data, limits, end, margin, path):
     """The largest b at the grid point next to a rest end (end 0: the
     first interval, 1: the last) for which every limit holds on the
-    constant-s⃛ ramp (sampled at REST_SAMPLES points, the dynamics linear
+    constant-s⃛ ramp (sampled at RAMP_SAMPLES points, the dynamics linear
     between the interval's ends)."""
     terms = data.terms
     K = terms.s.shape[0] - 1
     k = 0 if end == 0 else K - 1
     ds = data.ds[k]
     sign = 1.0 if end == 0 else -1.0
-    u = np.linspace(1.0 / REST_SAMPLES, 1.0, REST_SAMPLES)
+    u = np.linspace(1.0 / RAMP_SAMPLES, 1.0, RAMP_SAMPLES)
     # λ: position in the interval from s_k; u measured from the rest end
     lam = u if end == 0 else 1.0 - u
     sigma = terms.s[k] + lam * ds
