@@ -32,6 +32,9 @@ COMMANDS = {
                  "from a recording"),
     "execute": ("kinteach_drake.commands.execute",
                 "simulate the PD+ execution of a trajectory CSV"),
+    "check": ("kinteach_drake.commands.check",
+              "check a 1 kHz trajectory CSV against the FR3's limits as the "
+              "robot does (exit 1 on any violation)"),
 }
 
 # `kinteach experiment NAME`: name -> (module, one-line help).

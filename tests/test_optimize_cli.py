@@ -2,6 +2,7 @@
 and every bad setting as exit code 2 with one line (in-process through
 ``cli.main``)."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -62,10 +63,22 @@ def test_writes_reference_summary_and_plot(kinteach, recording, tmp_path):
         assert abs(contact["time_s"] - time) < 0.01
         np.testing.assert_allclose(contact["normal"], [0, 0, 1], atol=1e-6)
         assert contact["approach_speed_reference_mps"] <= 0.02 * 1.01
-    assert summary["max_joint_velocity_ratio"] <= 1.01
-    assert summary["max_torque_ratio"] <= 1.01
+    # the default fr3 limits, checked on the 1 kHz stream (kinteach check)
+    assert summary["limits"]["preset"] == "fr3"
+    assert summary["profile"] == "smooth"
+    assert summary["check"]["passed"] and summary["check"]["worst_ratio"] <= 1
+    for name in ("position", "velocity", "acceleration", "jerk", "torque",
+                 "torque_rate", "contact_speed"):
+        assert summary["check"][name]["worst_ratio"] <= 1.0, name
+    assert summary["max_joint_velocity_ratio"] <= 1.0
+    assert summary["max_torque_ratio"] <= 1.0
     assert summary["status"] == "optimal" and summary["solver"] == "clarabel"
-    assert np.max(np.abs(traj.dq) / robot.GetFr3Limits().velocity) <= 1.01
+    assert np.max(np.abs(traj.dq) / robot.GetFr3Limits().velocity) <= 1.0
+    # the stream's own finite differences (independent of the check)
+    acc = np.diff(traj.q, 2, axis=0) / 1e-6
+    assert np.max(np.abs(acc)) <= robot.GetFr3Limits().acceleration[0]
+    jerk = np.diff(traj.q, 3, axis=0) / 1e-9
+    assert np.max(np.abs(jerk)) <= robot.GetFr3Limits().jerk[0]
     assert (out / "topp.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "speed-up" in stdout
 
@@ -75,16 +88,41 @@ def test_annotated_contacts_win_and_limits_are_used(kinteach, tmp_path):
     recording = demo.save(tmp_path / "annotated.csv")
     velocity = [1.0, 1.0, 1.0, 1.0, 2.0, 2.0, 2.0]
     code, _, err = kinteach(recording, "--out", tmp_path / "o", "--points",
-                            300, "--velocity-limits", *velocity,
-                            "--objective", "time", "--contact-speed", 0.05)
+                            300, "--limits", "paper", "--velocity-limits",
+                            *velocity, "--objective", "time",
+                            "--contact-speed", 0.05)
     assert code == 0, err
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert summary["contacts_source"] == "annotated"
     assert [c["kind"] for c in summary["contacts"]] == ["touchdown"]
     assert summary["limits"]["velocity_rad_s"] == velocity
     assert summary["objective"] == "time"
+    assert summary["profile"] == "bang-bang"
+    assert summary["limits"]["jerk_rad_s3"] is None
     traj = load_trajectory_csv(tmp_path / "o" / "trajectory.csv")
-    assert np.max(np.abs(traj.dq) / velocity) <= 1.01
+    assert np.max(np.abs(traj.dq) / velocity) <= 1.0
+
+
+def test_a_plan_that_fails_the_check_leaves_no_files(kinteach, recording,
+                                                     tmp_path, monkeypatch):
+    """The check runs on the stream optimize would write; here it checks
+    against velocity limits half those planned with, so the real stream
+    violates them: exit 1, the violation named, nothing written."""
+    from kinteach_drake import execute
+
+    real = execute.check_trajectory
+
+    def stricter(trajectory, limits, **kwargs):
+        return real(trajectory, dataclasses.replace(
+            limits, velocity=0.5 * limits.velocity), **kwargs)
+
+    monkeypatch.setattr(execute, "check_trajectory", stricter)
+    code, _, err = kinteach(recording, "--out", tmp_path / "o", "--points",
+                            150)
+    assert code == 1
+    assert "velocity" in err and "nothing written" in err
+    assert not (tmp_path / "o").exists() or not any(
+        (tmp_path / "o").iterdir())
 
 
 @pytest.mark.parametrize("extra, match", [
@@ -94,7 +132,10 @@ def test_annotated_contacts_win_and_limits_are_used(kinteach, tmp_path):
      "--velocity-limits: limits must be finite and > 0"),
     (["--torque-limits", "87", "0.1", "87", "87", "12", "12", "12"],
      "torque: the limit of joint 2"),
-    (["--solver", "osqp", "--objective", "time"], "OSQP cannot solve"),
+    (["--solver", "osqp", "--objective", "time", "--limits", "paper"],
+     "OSQP cannot solve"),
+    (["--objective", "time"], "--objective: time"),
+    (["--tcp-speed", "0"], "--tcp-speed: must be > 0"),
     (["--points", "2"], "--points"),
     (["--contact-neighbors", "-1"], "--contact-neighbors"),
     (["--rate", "0"], "--rate"),

@@ -10,10 +10,13 @@ recording → contacts (annotated in the file, else detected) → path of
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 
-from kinteach_drake.errors import as_option_error
+from kinteach_drake.commands.check import (LIMIT_OPTION_OF,
+                                           add_limit_arguments,
+                                           limits_from_args)
 
 
 def configure_parser(parser):
@@ -26,28 +29,17 @@ def configure_parser(parser):
                         help="unit of a CSV's time column")
     parser.add_argument("--points", type=int, default=350, metavar="N",
                         help="knots of the path, which are the TOPP's grid")
-    parser.add_argument("--contact-speed", type=float, default=None,
-                        metavar="M_S",
-                        help="ζ̇_max: TCP speed along the surface normal "
-                             "allowed at each contact, m/s (default: no "
-                             "contact limit)")
     parser.add_argument("--contact-neighbors", type=int, default=1,
                         metavar="J",
                         help="the contact limit also holds at J knots on "
                              "each side of a contact")
-    parser.add_argument("--velocity-limits", type=float, nargs=7,
-                        default=None, metavar="RAD_S",
-                        help="q̇_max of joints 1..7, rad/s (default: the FR3 "
-                             "model's limits)")
-    parser.add_argument("--torque-limits", type=float, nargs=7,
-                        default=None, metavar="NM",
-                        help="τ_max of joints 1..7, N·m (default: the FR3 "
-                             "model's effort limits)")
+    add_limit_arguments(parser)
     parser.add_argument("--objective", choices=("lp", "time"),
                         default="lp",
                         help="lp: maximise Σ ṡ² (the time-optimal profile, "
                              "fast); time: the traversal time itself, as an "
-                             "SOCP (same optimum)")
+                             "SOCP (same optimum; bang-bang profile only, "
+                             "so not with the fr3 limits' jerk)")
     parser.add_argument("--solver", choices=("clarabel", "osqp"),
                         default="clarabel",
                         help="convex solver (osqp: lp only; slow where "
@@ -56,9 +48,6 @@ def configure_parser(parser):
                         help="sample rate of trajectory.csv, Hz")
 
 
-_OPTION_OF = {"velocity": "--velocity-limits", "torque": "--torque-limits",
-              "contact_speed": "--contact-speed",
-              "contact_neighbors": "--contact-neighbors"}
 
 
 def _contacts(demo):
@@ -139,17 +128,14 @@ def run(args):
     if args.contact_neighbors < 0:
         raise ValueError(f"--contact-neighbors: must be ≥ 0, got "
                          f"{args.contact_neighbors}")
-    fr3 = robot.GetFr3Limits()
-    try:
-        limits = plan.TOPPLimits(
-            velocity=fr3.velocity if args.velocity_limits is None
-            else args.velocity_limits,
-            torque=fr3.effort if args.torque_limits is None
-            else args.torque_limits,
-            contact_speed=args.contact_speed,
-            contact_neighbors=args.contact_neighbors)
-    except ValueError as error:
-        raise as_option_error(error, _OPTION_OF) from None
+    limits = limits_from_args(args, contact_neighbors=args.contact_neighbors)
+    profile = "smooth" if args.objective == "lp" else "bang-bang"
+    if profile == "bang-bang" and (limits.jerk is not None
+                                   or limits.torque_rate is not None):
+        raise ValueError("--objective: time (the SOCP) needs the bang-bang "
+                         "profile, which cannot hold the fr3 limits' jerk "
+                         "and torque rate; use --objective lp or --limits "
+                         "paper")
     if not (math.isfinite(args.rate) and args.rate > 0):
         raise ValueError(f"--rate: must be a finite rate > 0 Hz, got "
                          f"{args.rate}")
@@ -162,10 +148,21 @@ def run(args):
     plant = robot.SharedFr3Plant(with_tool=True)
     result = plan.solve_topp(path, limits=limits, grid="knots",
                              objective=args.objective, solver=args.solver,
-                             plant=plant)
+                             plant=plant, profile=profile)
     traj = resample(path, result, rate_hz=args.rate)
-    ratios = execute.reference_limit_ratios(plant, traj, limits)
     approach = _approach_speeds(plant, traj, path)
+    contacts = execute.contacts_of(path, result)
+    check = execute.check_trajectory(traj, limits, plant=plant,
+                                     contacts=contacts)
+    if not check.passed:
+        name, joint, ratio, time = check.violations()[0]
+        print(f"kinteach: error: the plan violates the {args.limits} "
+              f"limits on its 1 kHz stream (kinteach check): {name} "
+              f"{ratio:.4f} × the limit ({'contact' if name == 'contact_speed' else 'joint'} "
+              f"{joint}, t = {time:.3f} s); nothing written",
+              file=sys.stderr)
+        print(check.table(), file=sys.stderr)
+        return 1
 
     out = ensure_output_dir(args.out, argument="--out")
     files = {"trajectory": out / "trajectory.csv",
@@ -181,15 +178,26 @@ def run(args):
         "contacts_source": source,
         "contacts": [
             {"kind": c.kind, "time_s": c.time, "s": c.s, "knot": c.index,
-             "normal": c.normal,
+             "normal": c.normal, "trajectory_time_s": mark.time,
              "approach_speed_reference_mps": speed,
              "contact_speed_limit_mps": limits.contact_speed}
-            for c, speed in zip(path.contacts, approach)],
+            for c, speed, mark in zip(path.contacts, approach, contacts)],
         "path": {"knots": path.num_knots, "length_rad": path.length},
-        "limits": {"velocity_rad_s": limits.velocity,
+        "limits": {"preset": args.limits,
+                   "velocity_rad_s": limits.velocity,
+                   "velocity_position_dependent":
+                       limits.velocity_formula is not None,
                    "torque_nm": limits.torque,
+                   "acceleration_rad_s2": limits.acceleration,
+                   "jerk_rad_s3": limits.jerk,
+                   "torque_rate_nm_s": limits.torque_rate,
+                   "tcp_speed_mps": limits.tcp_speed,
                    "contact_speed_mps": limits.contact_speed,
-                   "contact_neighbors": limits.contact_neighbors},
+                   "contact_neighbors": limits.contact_neighbors,
+                   "contact_limit_at": limits.contact_limit_at},
+        "profile": result.profile,
+        "scp_iterations": result.iterations,
+        "lower_bound_time_s": result.lower_bound_time,
         "objective": result.objective,
         "solver": result.solver,
         "status": result.status,
@@ -200,7 +208,10 @@ def run(args):
         "slack": {name: {"minimum": slack.minimum,
                          "binding_knots": int(slack.binding.size)}
                   for name, slack in result.slack.items()},
-        **ratios,
+        "check": check.to_dict(),
+        "max_joint_velocity_ratio": float(np.max(check.ratio["velocity"])),
+        "max_torque_ratio": float(np.max(check.ratio["torque"]))
+        if "torque" in check.ratio else None,
         "rate_hz": args.rate,
         "samples": int(traj.t.size),
         "files": {k: v.name for k, v in files.items()},

@@ -702,9 +702,22 @@ def check_smooth_between(path, data, b, a, limits, sub_points, margin,
     over = worst > level
     if not over.any():
         return SmoothCheck(out, np.zeros(0), True, exact)
-    # in each interval with a point over the level: its worst point
+    # in each interval with a point over the level: its worst point, and,
+    # since between grid points the excess shrinks with the square of the
+    # spacing, the check points that split it into r equal parts with
+    # r² ≥ excess/(margin/2) (r = 2, 4, … while r divides sub_points + 1)
     per = worst.reshape(ks.size, lam.size)
     bad = np.flatnonzero(np.any(per > level, axis=1))
-    pick = np.argmax(per[bad], axis=1)
-    insert = sigma.reshape(ks.size, lam.size)[bad, pick]
+    chosen = np.zeros((bad.size, lam.size), dtype=bool)
+    chosen[np.arange(bad.size), np.argmax(per[bad], axis=1)] = True
+    excess = np.max(per[bad], axis=1) - level
+    unit = max(0.5 * margin, 1e-3)
+    n = lam.size
+    r = 2
+    while r <= n + 1 and (n + 1) % r == 0:
+        step = (n + 1) // r
+        need = excess > (r // 2) ** 2 * unit
+        chosen[np.ix_(need, np.arange(step - 1, n, step))] = True
+        r *= 2
+    insert = sigma.reshape(ks.size, lam.size)[bad][chosen]
     return SmoothCheck(out, np.unique(insert), False, exact)

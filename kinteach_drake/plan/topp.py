@@ -318,10 +318,11 @@ class Refinement:
         tolerance: bang-bang profile: each limit may be exceeded by this
             fraction of it at the check points (0.005: |value| ≤ 1.005 ·
             limit); > 0.
-        margin: smooth profile: the program holds every limit with this
-            margin (|value| ≤ (1 − margin) · limit at the grid points), and
+        margin: the program holds every limit with this margin: smooth
+            profile: |value| ≤ (1 − margin) · limit at the grid points, and
             a check point is inserted where a value exceeds
-            (1 − margin/2) · limit; in [0, 0.5).
+            (1 − margin/2) · limit; bang-bang profile: the limits ×
+            (1 − margin) with ``tolerance`` on top; in [0, 0.5).
         sub_points: check points inside every interval, equally spaced
             (s_k + i Δs_k/(sub_points + 1)); ≥ 1.
         max_rounds: re-solves with the violating check points inserted into
@@ -335,7 +336,7 @@ class Refinement:
 
     tolerance: float = 0.005
     sub_points: int = 7
-    max_rounds: int = 6
+    max_rounds: int = 10
     screen: bool = True
     margin: float = 0.01
 
@@ -666,6 +667,11 @@ def solve_topp(path: JointPath, *, limits: TOPPLimits | None = None,
             context = plant.CreateDefaultContext()
     s = make_grid(path, grid)
     _check_position(path, s, limits)
+    if profile == "bang-bang" and refinement is not None and \
+            refinement.margin > 0:
+        # the margin instead of a tolerance: the program and its check
+        # hold the limits × (1 − margin)
+        limits = _margined(limits, refinement.margin)
 
     start = time.perf_counter()
     evaluator = Evaluator(path, limits, plant, context,
@@ -851,3 +857,20 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
         refinement=report, profile="smooth", sdd=sdd,
         iterations=smooth.iterations, scp_converged=smooth.converged,
         lower_bound_time=lower_bound)
+
+
+def _margined(limits, margin):
+    """The limits × (1 − margin) (speeds, accelerations, torques)."""
+    f = 1.0 - margin
+    scaled = {}
+    for name in ("velocity", "torque", "acceleration", "contact_speed",
+                 "tcp_speed"):
+        value = getattr(limits, name)
+        if value is not None:
+            scaled[name] = f * value
+    out = dataclasses.replace(limits, **scaled)
+    if limits.velocity_formula is not None:
+        formula = limits.velocity_formula
+        out = dataclasses.replace(out, velocity_formula=dataclasses.replace(
+            formula, velocity=f * formula.velocity))
+    return out
