@@ -77,10 +77,20 @@ def tcp_positions(plant, context, q):
     return out
 
 
+def solve_bang_bang(path, **kwargs):
+    """solve_topp with the paper's bang-bang profile (s̈ constant on each
+    interval), whose program, presolve, pins, refinement and diagnosis these
+    tests check; with no margin unless a Refinement is given (the tolerance
+    alone, as the refinement was made)."""
+    kwargs.setdefault("profile", "bang-bang")
+    kwargs.setdefault("refinement", Refinement(margin=0.0))
+    return solve_topp(path, **kwargs)
+
+
 @pytest.mark.parametrize("objective, solver", COMBINATIONS)
 def test_dense_reference_respects_every_limit(path, plant, objective, solver):
     limits = TOPPLimits(contact_speed=0.03, contact_neighbors=2)
-    result = solve_topp(path, limits=limits, grid=200, objective=objective,
+    result = solve_bang_bang(path, limits=limits, grid=200, objective=objective,
                         solver=solver)
     traj = resample(path, result, rate_hz=1000.0)
     # velocity
@@ -113,7 +123,7 @@ def test_dense_reference_respects_every_limit(path, plant, objective, solver):
 
 def test_dense_reference_respects_acceleration_limits(path):
     limits = TOPPLimits(torque=None, acceleration=LIMITS.acceleration)
-    result = solve_topp(path, limits=limits, grid=300, objective="lp")
+    result = solve_bang_bang(path, limits=limits, grid=300, objective="lp")
     traj = resample(path, result)
     ddq_fd = (traj.dq[2:] - traj.dq[:-2]) / (2 * 1e-3)
     ratio = np.max(np.abs(ddq_fd) / limits.acceleration)
@@ -125,9 +135,9 @@ def test_dense_reference_respects_acceleration_limits(path):
 def test_objectives_agree_at_solver_tolerance(path, objective, solver):
     """Torque binds at some points (pins certified): the LP and the exact
     time objective give the same profile."""
-    reference = solve_topp(path, grid=200, objective="lp")
+    reference = solve_bang_bang(path, grid=200, objective="lp")
     assert reference.slack["torque"].binding.size > 5
-    other = solve_topp(path, grid=200, objective=objective, solver=solver)
+    other = solve_bang_bang(path, grid=200, objective=objective, solver=solver)
     assert other.traversal_time == pytest.approx(reference.traversal_time,
                                                  rel=1e-7)
     np.testing.assert_allclose(other.b, reference.b,
@@ -140,8 +150,8 @@ def test_objectives_agree_where_torque_binds_along_the_path(path):
     of some m_i a row bounds b_k and b_{k+1} both from above, so the
     feasible set has no exact pointwise maximum there."""
     limits = TOPPLimits(velocity=4 * LIMITS.velocity)
-    lp = solve_topp(path, limits=limits, grid=350, objective="lp")
-    time_ = solve_topp(path, limits=limits, grid=350, objective="time")
+    lp = solve_bang_bang(path, limits=limits, grid=350, objective="lp")
+    time_ = solve_bang_bang(path, limits=limits, grid=350, objective="time")
     assert lp.slack["torque"].binding.size > 0.5 * lp.s.size
     assert time_.traversal_time <= lp.traversal_time * (1 + 1e-7)
     assert time_.traversal_time == pytest.approx(lp.traversal_time,
@@ -163,7 +173,7 @@ def test_velocity_only_time_approaches_analytic_bound(path):
     bound = analytic_velocity_bound(path, limits.velocity)
     errors = []
     for n in (50, 200, 800):
-        result = solve_topp(path.without_contacts(), limits=limits, grid=n)
+        result = solve_bang_bang(path.without_contacts(), limits=limits, grid=n)
         errors.append(abs(result.traversal_time - bound) / bound)
     assert errors[0] > errors[1] > errors[2]
     assert errors[2] < 0.005
@@ -177,7 +187,7 @@ def test_constant_speed_on_a_straight_line():
     path = JointPath.from_knots(q)
     speed = np.min(LIMITS.velocity / np.abs(delta))
     limits = TOPPLimits(torque=None, sd_start=speed, sd_end=speed)
-    result = solve_topp(path, limits=limits, grid=50)
+    result = solve_bang_bang(path, limits=limits, grid=50)
     # to solver tolerance (Clarabel's 1e-8 gap leaves b ~1e-6 inside)
     np.testing.assert_allclose(result.b, speed ** 2, rtol=1e-5)
     expected = np.max(np.abs(delta) / LIMITS.velocity)
@@ -192,8 +202,8 @@ def test_constant_speed_on_a_straight_line():
 
 def test_contacts_make_the_path_slower(path):
     limits = TOPPLimits(contact_speed=0.02, contact_neighbors=1)
-    with_contacts = solve_topp(path, limits=limits)
-    without = solve_topp(path.without_contacts(), limits=limits)
+    with_contacts = solve_bang_bang(path, limits=limits)
+    without = solve_bang_bang(path.without_contacts(), limits=limits)
     assert with_contacts.slack["contact_speed"].binding.size > 0
     assert without.traversal_time < with_contacts.traversal_time * 0.99
     assert "contact_speed" not in without.slack
@@ -201,13 +211,13 @@ def test_contacts_make_the_path_slower(path):
 
 def test_contacts_map_to_nearest_grid_point(path):
     limits = TOPPLimits(contact_speed=0.05, contact_neighbors=1)
-    result = solve_topp(path, limits=limits, grid=101)
+    result = solve_bang_bang(path, limits=limits, grid=101)
     expected = set()
     for contact in path.contacts:
         k = int(np.argmin(np.abs(result.s - contact.s)))
         expected |= {k - 1, k, k + 1}
     assert set(result.contact_indices.tolist()) == expected
-    on_knots = solve_topp(path, limits=limits)
+    on_knots = solve_bang_bang(path, limits=limits)
     assert set(on_knots.contact_indices.tolist()) == {19, 20, 21, 39, 40, 41}
 
 
@@ -241,9 +251,9 @@ def test_contact_coefficient_matches_finite_difference(path, plant):
 
 def test_presolve_and_pins_leave_the_answer_unchanged(path):
     limits = TOPPLimits(contact_speed=0.03, contact_neighbors=2)
-    fast = solve_topp(path, limits=limits, grid=300)
+    fast = solve_bang_bang(path, limits=limits, grid=300)
     assert fast.pinned > 0 and fast.rows_kept < 0.2 * fast.rows_total
-    plain = solve_topp(path, limits=limits, grid=300, presolve=False,
+    plain = solve_bang_bang(path, limits=limits, grid=300, presolve=False,
                        pins=False)
     assert plain.pinned == 0 and plain.rows_kept == plain.rows_total
     np.testing.assert_allclose(fast.b, plain.b, atol=1e-7 * plain.b.max())
@@ -252,7 +262,7 @@ def test_presolve_and_pins_leave_the_answer_unchanged(path):
 
 
 def test_wrong_pins_are_rejected(path, monkeypatch):
-    reference = solve_topp(path, grid=200)
+    reference = solve_bang_bang(path, grid=200)
 
     def pin_everything(problem):
         pins = np.ones(problem.lo.shape, dtype=bool)
@@ -261,14 +271,14 @@ def test_wrong_pins_are_rejected(path, monkeypatch):
     # Fault injection into the program's internals (no option injects
     # wrong pins).
     monkeypatch.setattr(_program, "_pin_candidates", pin_everything)
-    result = solve_topp(path, grid=200)
+    result = solve_bang_bang(path, grid=200)
     assert result.solves == 2 and result.pinned == 0
     np.testing.assert_allclose(result.b, reference.b,
                                atol=1e-7 * reference.b.max())
 
 
 def test_result_reports_status_times_and_slack(path):
-    result = solve_topp(path, limits=TOPPLimits(contact_speed=0.05), grid=150)
+    result = solve_bang_bang(path, limits=TOPPLimits(contact_speed=0.05), grid=150)
     assert result.status == "optimal"
     assert result.dynamics_time > 0 and result.build_time > 0 and \
         result.solve_time > 0
@@ -345,11 +355,11 @@ def test_taught_path_reference_respects_every_limit(taught_path, plant):
     """The grid solution exceeds the torque limit 2.7× between grid points
     at the corners of the taught path; refined, the 1 kHz reference meets
     every limit within 1 %, and is not slower."""
-    plain = solve_topp(taught_path, limits=TAUGHT_LIMITS, refinement=None)
+    plain = solve_bang_bang(taught_path, limits=TAUGHT_LIMITS, refinement=None)
     assert plain.refinement is None and plain.check_time == 0.0
     before = reference_ratios(plant, taught_path, plain, TAUGHT_LIMITS)
     assert before[0] > 1.03 and before[1] > 2.0 and before[2] > 1.02
-    result = solve_topp(taught_path, limits=TAUGHT_LIMITS)
+    result = solve_bang_bang(taught_path, limits=TAUGHT_LIMITS)
     report = result.refinement
     assert report.converged and report.screened
     assert report.rounds >= 1 and report.inserted > 0
@@ -394,7 +404,7 @@ def test_report_bounds_the_limits_at_the_check_points(taught_path, plant):
     """The RefinementReport's bounds (from interval bounds, the torque
     model with its error estimate, and exact dynamics where needed) are
     upper bounds of the values at the check points."""
-    result = solve_topp(taught_path, limits=TAUGHT_LIMITS)
+    result = solve_bang_bang(taught_path, limits=TAUGHT_LIMITS)
     torque, velocity = check_point_ratios(plant, taught_path, result,
                                           TAUGHT_LIMITS)
     bound = result.refinement.bound
@@ -405,8 +415,8 @@ def test_report_bounds_the_limits_at_the_check_points(taught_path, plant):
 
 def test_refinement_does_nothing_on_a_smooth_path(path, plant):
     limits = TOPPLimits(contact_speed=0.03, contact_neighbors=2)
-    plain = solve_topp(path, limits=limits, grid=200, refinement=None)
-    result = solve_topp(path, limits=limits, grid=200)
+    plain = solve_bang_bang(path, limits=limits, grid=200, refinement=None)
+    result = solve_bang_bang(path, limits=limits, grid=200)
     report = result.refinement
     assert report.converged and report.rounds == 0 and report.inserted == 0
     assert result.solves == plain.solves
@@ -427,24 +437,24 @@ def test_coarse_grid_is_refined(path, plant):
     points where they are exceeded, and the 1 kHz reference then meets
     them."""
     limits = TOPPLimits()
-    unrefined = solve_topp(path, limits=limits, grid=30,
-                           refinement=Refinement(max_rounds=0))
+    unrefined = solve_bang_bang(path, limits=limits, grid=30,
+                           refinement=Refinement(max_rounds=0, margin=0.0))
     report = unrefined.refinement
     assert not report.converged and report.rounds == 0
     assert report.bound["velocity"] > 1.02 and report.bound["torque"] > 1.005
     assert "NOT within" in unrefined.message
     velocity, torque, _ = reference_ratios(plant, path, unrefined, limits)
     assert velocity > 1.02 and torque > 1.005
-    result = solve_topp(path, limits=limits, grid=30)
+    result = solve_bang_bang(path, limits=limits, grid=30)
     assert result.refinement.converged and result.refinement.inserted > 0
     velocity, torque, _ = reference_ratios(plant, path, result, limits)
     assert velocity <= 1.01 and torque <= 1.01
 
 
 def test_screen_changes_the_cost_not_the_answer(taught_path):
-    screened = solve_topp(taught_path, limits=TAUGHT_LIMITS)
-    exact = solve_topp(taught_path, limits=TAUGHT_LIMITS,
-                       refinement=Refinement(screen=False))
+    screened = solve_bang_bang(taught_path, limits=TAUGHT_LIMITS)
+    exact = solve_bang_bang(taught_path, limits=TAUGHT_LIMITS,
+                       refinement=Refinement(screen=False, margin=0.0))
     assert exact.refinement.converged and not exact.refinement.screened
     assert exact.refinement.exact_points > \
         5 * screened.refinement.exact_points
@@ -458,7 +468,7 @@ def test_a_failed_estimate_falls_back_to_exact_dynamics(taught_path, plant,
     every check point is evaluated exactly; the answer stays right."""
     monkeypatch.setattr(_check, "ESTIMATE_FACTOR", 0.0)
     monkeypatch.setattr(_check, "ESTIMATE_FLOOR", 1e-12)
-    result = solve_topp(taught_path, limits=TAUGHT_LIMITS)
+    result = solve_bang_bang(taught_path, limits=TAUGHT_LIMITS)
     report = result.refinement
     assert not report.screened and report.converged
     assert report.exact_points >= 7 * (result.s.size - 1)
@@ -485,7 +495,7 @@ def test_refinement_rejects_bad_values(kwargs, match):
 
 def test_contact_speed_zero_names_the_contact(path):
     with pytest.raises(TOPPError, match="contact_speed.*grid index 20") as e:
-        solve_topp(path, limits=TOPPLimits(contact_speed=0.0,
+        solve_bang_bang(path, limits=TOPPLimits(contact_speed=0.0,
                                            contact_neighbors=0))
     assert (e.value.index, e.value.constraint) == (20, "contact_speed")
 
@@ -500,7 +510,7 @@ def test_torque_below_gravity_names_first_index_and_joint(path, plant):
     first = int(np.flatnonzero(np.abs(gravity[:, joint]) > torque[joint])[0])
     with pytest.raises(TOPPError, match=f"joint {joint + 1}.*gravity.*"
                        f"grid index {first}") as e:
-        solve_topp(path, limits=TOPPLimits(torque=torque))
+        solve_bang_bang(path, limits=TOPPLimits(torque=torque))
     assert (e.value.index, e.value.constraint, e.value.joint) == (
         first, "torque", joint + 1)
 
@@ -508,7 +518,7 @@ def test_torque_below_gravity_names_first_index_and_joint(path, plant):
 def test_start_speed_above_velocity_limit(path):
     with pytest.raises(TOPPError, match="sd_start.*grid index 0.*velocity") \
             as e:
-        solve_topp(path, limits=TOPPLimits(sd_start=10.0), grid=100)
+        solve_bang_bang(path, limits=TOPPLimits(sd_start=10.0), grid=100)
     assert (e.value.index, e.value.constraint) == (0, "velocity")
 
 
@@ -540,7 +550,7 @@ def test_contact_speed_the_path_cannot_slow_down_to():
                         sd_start=np.sqrt(b0))
     with pytest.raises(TOPPError, match="contact_speed.*grid index 5.*"
                        "acceleration limit of joint 7.*slow") as e:
-        solve_topp(path, limits=limits)
+        solve_bang_bang(path, limits=limits)
     assert (e.value.index, e.value.constraint) == (5, "contact_speed")
 
 
@@ -552,14 +562,14 @@ def test_end_speed_the_path_cannot_reach():
                         sd_end=np.sqrt(b_end))
     with pytest.raises(TOPPError, match="end_speed.*grid index 10.*"
                        "acceleration limit of joint 7") as e:
-        solve_topp(straight_line(), limits=limits)
+        solve_bang_bang(straight_line(), limits=limits)
     assert (e.value.index, e.value.constraint, e.value.joint) == (
         10, "end_speed", 7)
     # just inside the reachable speed it solves, in the closed-form time
     # of constant acceleration A from rest: T = √(2 / A)
     limits = TOPPLimits(torque=None, acceleration=ACCELERATION,
                         sd_end=np.sqrt(2 * A_FIRST))
-    result = solve_topp(straight_line(), limits=limits)
+    result = solve_bang_bang(straight_line(), limits=limits)
     assert result.traversal_time == pytest.approx(np.sqrt(2 / A_FIRST),
                                                   rel=1e-6)
 
@@ -598,15 +608,15 @@ def test_limits_reject_bad_values(kwargs, match):
 ])
 def test_solve_rejects_bad_arguments(path, kwargs, match):
     with pytest.raises(ValueError, match=match):
-        solve_topp(path, **kwargs)
+        solve_bang_bang(path, **kwargs)
 
 
 def test_solve_rejects_a_plant_without_the_tool_for_contacts(path):
     with pytest.raises(ValueError, match="wiping tool"):
-        solve_topp(path, limits=TOPPLimits(contact_speed=0.05),
+        solve_bang_bang(path, limits=TOPPLimits(contact_speed=0.05),
                    plant=robot.MakeFr3Plant(with_tool=False))
 
 
 def test_solve_rejects_non_path():
     with pytest.raises(ValueError, match="path: expected"):
-        solve_topp(np.zeros((10, 7)))
+        solve_bang_bang(np.zeros((10, 7)))
