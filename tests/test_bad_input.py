@@ -205,6 +205,17 @@ def _solve(path_with_contact=False, **kwargs):
     return call
 
 
+def _check(q, limits=None, **kwargs):
+    from kinteach_drake import execute
+    return execute.check_command_stream(
+        q, TOPPLimits.preset("fr3") if limits is None else limits, **kwargs)
+
+
+def _stream_contact(*args):
+    from kinteach_drake import execute
+    return execute.StreamContact(*args)
+
+
 # -- the Python API -----------------------------------------------------------
 
 API_CASES = [
@@ -498,6 +509,72 @@ API_CASES = [
     ApiCase("limits-negative-acceleration", "topp",
             lambda i, o: TOPPLimits(acceleration=-np.ones(7)),
             r"^acceleration: limits must be finite and > 0 rad/s²"),
+    ApiCase("limits-zero-jerk", "topp",
+            lambda i, o: TOPPLimits(jerk=np.zeros(7)),
+            r"^jerk: limits must be finite and > 0 rad/s³"),
+    ApiCase("limits-six-torque-rates", "topp",
+            lambda i, o: TOPPLimits(torque_rate=np.ones(6)),
+            r"^torque_rate: expected shape \(7,\) in N·m/s"),
+    ApiCase("limits-zero-tcp-speed", "topp",
+            lambda i, o: TOPPLimits(tcp_speed=0.0),
+            r"^tcp_speed: must be > 0 m/s"),
+    ApiCase("limits-position-lower-above-upper", "topp",
+            lambda i, o: TOPPLimits(position=np.stack([np.ones(7),
+                                                       np.zeros(7)])),
+            r"^position: expected \(lower, upper\)"),
+    ApiCase("limits-formula-not-a-formula", "topp",
+            lambda i, o: TOPPLimits(velocity_formula="fr3"),
+            r"^velocity_formula: expected a robot.Fr3VelocityFormula"),
+    ApiCase("limits-contact-limit-at-liftoffs", "topp",
+            lambda i, o: TOPPLimits(contact_limit_at="liftoffs"),
+            r"^contact_limit_at: expected one of"),
+    ApiCase("limits-unknown-preset", "topp",
+            lambda i, o: TOPPLimits.preset("panda"),
+            r"^limits: expected a preset in \('paper', 'fr3'\)"),
+    ApiCase("limits-preset-unknown-field", "topp",
+            lambda i, o: TOPPLimits.preset("fr3", snap=1.0),
+            r"^snap: not a field of TOPPLimits"),
+    ApiCase("solve-unknown-profile", "topp",
+            _solve(profile="smoothest"), r"^profile: expected one of"),
+    ApiCase("solve-bang-bang-with-jerk", "topp",
+            _solve(profile="bang-bang",
+                   limits=lambda: TOPPLimits.preset("fr3")),
+            r"^profile: the bang-bang profile's s̈ jumps"),
+    ApiCase("solve-smooth-time-objective", "topp",
+            _solve(objective="time"), r"^objective: the smooth profile"),
+    ApiCase("solve-zero-scp-tolerance", "topp",
+            _solve(scp_tolerance=0.0), r"^scp_tolerance: must be > 0"),
+    ApiCase("solve-zero-iterations", "topp",
+            _solve(max_iterations=0),
+            r"^max_iterations: must be an integer ≥ 1"),
+    ApiCase("solve-path-outside-position-limits", "topp",
+            lambda i, o: plan.solve_topp(JointPath.from_knots(
+                Q0 + np.linspace(0, 1, 8)[:, None] * np.array(
+                    [0, 0, 0, 3.5, 0, 0, 0])),
+                limits=TOPPLimits.preset("fr3")),
+            r"^position: the path leaves the upper position limit of joint "
+            r"4", TOPPError),
+    ApiCase("refinement-negative-margin", "topp",
+            lambda i, o: plan.Refinement(margin=-0.01),
+            r"^margin: must be in \[0, 0.5\)"),
+    # the 1 kHz check
+    ApiCase("check-limits-not-limits", "check",
+            lambda i, o: _check(np.tile(Q0, (5, 1)), limits="fr3"),
+            r"^limits: expected a plan.TOPPLimits"),
+    ApiCase("check-one-command", "check",
+            lambda i, o: _check(Q0[None]), r"^q: expected \(N ≥ 2, 7\)"),
+    ApiCase("check-nan-command", "check",
+            lambda i, o: _check(_set(np.tile(Q0, (5, 1)), (2, 3), NAN)),
+            r"^q: joint positions must be finite"),
+    ApiCase("check-zero-period", "check",
+            lambda i, o: _check(np.tile(Q0, (5, 1)), period=0.0),
+            r"^period: must be a finite time > 0 s"),
+    ApiCase("check-contact-bad-kind", "check",
+            lambda i, o: _stream_contact(0.1, (0, 0, 1), "slide"),
+            r"^contacts: kind must be 'touchdown' or 'liftoff'"),
+    ApiCase("check-contact-zero-normal", "check",
+            lambda i, o: _stream_contact(0.1, (0, 0, 0)),
+            r"^contacts: normal"),
     ApiCase("refinement-zero-tolerance", "topp",
             lambda i, o: plan.Refinement(tolerance=0.0),
             r"^tolerance: must be > 0"),
@@ -766,7 +843,10 @@ def cli_files(tmp_path_factory):
         "traj_no_ddq7": folder / "traj_no_ddq7.csv",
         "traj": folder / "traj.csv",
         "a_file": folder / "a-file.txt",
+        "bad_summary": folder / "summary-no-times.json",
     }
+    files["bad_summary"].write_text(
+        '{"contacts": [{"kind": "touchdown", "normal": [0, 0, 1]}]}')
     files["nan_recording"].write_text(
         _csv_text(rows=_edit(_rows(), 5, 3, "nan")))
     files["no_q7"].write_text(
@@ -786,7 +866,47 @@ def _optimize(*extra):
 
 
 CLI_CASES = [
+    # check
+    CliCase("cli-check-missing-trajectory", "check",
+            lambda f, out: ["check", out.parent / "none.csv"],
+            r"none.csv: no such file"),
+    CliCase("cli-check-trajectory-no-ddq7", "check",
+            lambda f, out: ["check", f["traj_no_ddq7"]],
+            r"missing column 'ddq7'"),
+    CliCase("cli-check-unknown-limits", "check",
+            lambda f, out: ["check", f["traj"], "--limits", "panda"],
+            r"^kinteach check: error: argument --limits: invalid choice"),
+    CliCase("cli-check-negative-velocity-limit", "check",
+            lambda f, out: ["check", f["traj"], "--velocity-limits", "1",
+                            "1", "-1", "1", "1", "1", "1"],
+            r"--velocity-limits: limits must be finite and > 0 rad/s"),
+    CliCase("cli-check-missing-summary", "check",
+            lambda f, out: ["check", f["traj"], "--summary",
+                            out.parent / "none.json"],
+            r"--summary: .*none.json: no such file"),
+    CliCase("cli-check-summary-not-json", "check",
+            lambda f, out: ["check", f["traj"], "--summary", f["a_file"]],
+            r"--summary: .* is not JSON"),
+    CliCase("cli-check-summary-without-contact-times", "check",
+            lambda f, out: ["check", f["traj"], "--summary",
+                            f["bad_summary"]],
+            r"--summary: .* is not a summary.json of kinteach optimize"),
+    CliCase("cli-check-zero-tcp-speed", "check",
+            lambda f, out: ["check", f["traj"], "--tcp-speed", "0"],
+            r"--tcp-speed: must be > 0 m/s"),
     # optimize
+    CliCase("cli-optimize-unknown-limits", "optimize",
+            _optimize("--limits", "panda"),
+            r"^kinteach optimize: error: argument --limits: invalid choice"),
+    CliCase("cli-optimize-unknown-contact-limit-at", "optimize",
+            _optimize("--contact-limit-at", "liftoffs"),
+            r"^kinteach optimize: error: argument --contact-limit-at: "
+            r"invalid choice"),
+    CliCase("cli-optimize-time-with-fr3-limits", "optimize",
+            _optimize("--objective", "time"),
+            r"--objective: time \(the SOCP\) needs the bang-bang profile"),
+    CliCase("cli-optimize-zero-tcp-speed", "optimize",
+            _optimize("--tcp-speed", "0"), r"--tcp-speed: must be > 0 m/s"),
     CliCase("cli-optimize-negative-velocity-limit", "optimize",
             _optimize("--velocity-limits", "1", "1", "-1", "1", "1", "1",
                       "1"),

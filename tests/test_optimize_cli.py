@@ -163,3 +163,39 @@ def test_help_shows_units_and_defaults(kinteach):
                    "(default: lp)", "(default: clarabel)",
                    "(default: 1000.0)", "Hz"):
         assert needle in text
+
+
+def test_check_passes_optimize_output_and_fails_a_spoiled_one(
+        recording, tmp_path, run_kinteach_in_process):
+    """``kinteach check`` on what optimize wrote: exit 0, every quantity
+    and both contacts (from the summary beside it) listed; the same stream
+    with one command moved by 1 mrad: exit 1, its acceleration and jerk
+    flagged and the worst violation named at that time."""
+    out = tmp_path / "out"
+    code, _, err = run_kinteach_in_process(
+        "optimize", recording, "--out", out, "--points", 150,
+        "--contact-speed", 0.02)
+    assert code == 0, err
+    code, stdout, err = run_kinteach_in_process("check",
+                                                out / "trajectory.csv")
+    assert code == 0, err
+    for name in ("position", "velocity", "acceleration", "jerk", "torque",
+                 "torque_rate", "contact_speed"):
+        assert name in stdout
+    assert "contacts: 2 from" in stdout and "every ratio ≤ 1" in stdout
+    text = (out / "trajectory.csv").read_text().splitlines()
+    row = text[501].split(",")
+    row[3] = repr(float(row[3]) + 1e-3)  # q3 at t = 0.5 s
+    text[501] = ",".join(row)
+    spoiled = tmp_path / "spoiled.csv"
+    spoiled.write_text("\n".join(text) + "\n")
+    code, stdout, _ = run_kinteach_in_process(
+        "check", spoiled, "--summary", out / "summary.json")
+    assert code == 1
+    flagged = [line.split()[0] for line in stdout.splitlines()
+               if line.endswith("VIOLATED")]
+    assert "acceleration" in flagged and "jerk" in flagged
+    assert "joint 3" in stdout.split("VIOLATED:")[1]
+    assert "t = 0.50" in stdout.split("VIOLATED:")[1]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["check"]["passed"]

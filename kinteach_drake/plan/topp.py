@@ -835,6 +835,8 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
             else np.zeros(0), bound=check.bound, exact_points=exact,
             screened=True, converged=check.converged)
     slack = smooth_slack(data, limits, b, sdd, rest0, rest1)
+    with np.errstate(divide="ignore"):
+        b_velocity = np.min((data.velocity / np.abs(terms.dq)) ** 2, axis=1)
     message = (f"smooth profile, {solver}: {t[-1]:.6g} s over {s.shape[0]} "
                f"grid points ({lower_bound:.6g} s without jerk and torque-"
                f"rate limits and continuity), {smooth.iterations} SCP "
@@ -848,8 +850,8 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
     return TOPPResult(
         status="optimal", message=message, solver=solver, objective="lp",
         s=s, b=b, a=a, t=t, traversal_time=float(t[-1]),
-        b_upper=np.minimum(data.b_bound / (1 - margin) ** 2, np.inf),
-        b_velocity=np.min((data.velocity / np.abs(terms.dq)) ** 2, axis=1),
+        b_upper=data.b_bound / (1 - margin) ** 2,
+        b_velocity=b_velocity,
         contact_indices=terms.contact_idx, slack=slack,
         rows_total=smooth.rows_total, rows_kept=smooth.rows_kept,
         solves=solves, pinned=0, dynamics_time=dynamics_time,
