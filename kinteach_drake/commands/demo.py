@@ -28,7 +28,10 @@ def table(summary) -> str:
          f"{1000 * (summary['topp_build_s'] + summary['topp_solve_s']):.1f}"
          f" ms (total with dynamics and the between-grid check: "
          f"{1000 * summary['topp_total_s']:.0f} ms, "
+         f"{summary['topp_iterations']} SCP iterations, "
          f"{summary['topp_refinement']['rounds']} refinement rounds)"),
+        ("lower bound (no jerk, torque rate, continuity)",
+         f"{summary['lower_bound_time_s']:.2f} s"),
         ("contacts found",
          f"{summary['contacts_detected']} touch-downs "
          f"(true: {summary['contacts_true']})"),
@@ -45,9 +48,15 @@ def table(summary) -> str:
     rows.append(("tracking error",
                  f"RMS {1000 * summary['tracking_rms_rad']:.2f} mrad, max "
                  f"{1000 * summary['tracking_max_rad']:.2f} mrad"))
-    rows.append(("limits on the 1 kHz reference",
-                 f"velocity {summary['max_joint_velocity_ratio']:.3f}, "
-                 f"torque {summary['max_torque_ratio']:.3f} of the limit"))
+    check = summary["check"]
+    ratios = ", ".join(f"{name.replace('_', ' ')} {check[name]['worst_ratio']:.3f}"
+                       for name in ("position", "velocity", "acceleration",
+                                    "jerk", "torque", "torque_rate",
+                                    "contact_speed") if name in check)
+    rows.append((f"limits on the 1 kHz stream ({summary['setup']['limit_set']})",
+                 f"{ratios} of the limit ("
+                 + ("every ratio ≤ 1" if check["passed"] else "VIOLATED")
+                 + ", kinteach check)"))
     width = max(len(name) for name, _ in rows)
     return "\n".join(f"  {name:<{width}}  {value}" for name, value in rows)
 

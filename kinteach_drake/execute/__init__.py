@@ -12,7 +12,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
         "DEFAULT_KP", "JointPdPlusController", "matched_damping"),
     "limits": (
         "QUANTITIES", "StreamCheck", "StreamContact", "check_command_stream",
-        "check_trajectory", "contacts_of"),
+        "check_trajectory", "contacts_of", "stream_torques"),
     "diagram": (
         "ExecutionDiagram", "MakeExecutionDiagram", "SimulateExecution",
         "tcp_velocities", "touchdowns", "tracking_error"),

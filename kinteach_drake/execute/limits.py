@@ -224,10 +224,7 @@ def check_command_stream(q, limits, *, period: float = 0.001, plant=None,
         jerk = np.diff(acc, axis=0) / h
         store("jerk", _ratio(jerk, limits.jerk), tx[2:-1], jerk, limits.jerk)
     if limits.torque is not None or limits.torque_rate is not None:
-        # central differences at the samples x[1:-1]
-        vc = (x[2:] - x[:-2]) / (2 * h)
-        tau = _inverse_dynamics(plant, x[1:-1], vc, acc)
-        tt = tx[1:-1]
+        tt, tau = stream_torques(q, period=h, plant=plant, t0=t0)
         if limits.torque is not None:
             store("torque", _ratio(tau, limits.torque), tt, tau,
                   limits.torque)
@@ -246,6 +243,24 @@ def check_command_stream(q, limits, *, period: float = 0.001, plant=None,
             value["contact_speed"] = speeds
             limit["contact_speed"] = np.full(r.shape, limits.contact_speed)
     return StreamCheck(ratio, when, value, limit, n, h)
+
+
+def stream_torques(q, *, period: float = 0.001, plant=None,
+                   t0: float = 0.0):
+    """The joint torques (N·m) a position command stream ``q`` (N, 7) asks
+    for, as ``check_command_stream`` forms them: Drake's inverse dynamics
+    at each command with the central differences of the positions, the
+    robot at rest before and after the stream. Returns (times (N + 2·rest,)
+    s, torques (…, 7)); times are ``t0`` + k·period."""
+    if plant is None:
+        plant = robot.SharedFr3Plant(with_tool=True)
+    h = float(period)
+    pad = REST_COMMANDS
+    x = np.vstack([np.repeat(q[:1], pad, 0), q, np.repeat(q[-1:], pad, 0)])
+    tx = t0 + h * (np.arange(x.shape[0]) - pad)
+    vc = (x[2:] - x[:-2]) / (2 * h)
+    acc = (x[2:] - 2 * x[1:-1] + x[:-2]) / (h * h)
+    return tx[1:-1], _inverse_dynamics(plant, x[1:-1], vc, acc)
 
 
 def _inverse_dynamics(plant, q, v, a):

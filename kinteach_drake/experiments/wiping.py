@@ -8,11 +8,14 @@ contact transitions, then execute it time-optimally.
 2. Contacts: detected from the derivative of the TCP contact force
    (``record.detect_contacts``), surface normal +z.
 3. Path: 350 knots (``plan.extract_path``).
-4. TOPP: q̇_max = (2, 1, 1.5, 1.25, 3, 1.5, 3) rad/s and τ_max = (87, 87,
-   87, 87, 12, 12, 12) N·m as in the paper (Franka's suggested rectangular
-   velocity limits, the FR3 efforts), the contact-approach limit ζ̇_max
-   (default 0.01 m/s = 5·|v_ths|: the approach speed allowed at touch-down)
-   at each touch-down knot and its j = 3 neighbours on each side.
+4. TOPP: the ``fr3`` limit set by default (everything the FR3 model
+   holds: position, position-dependent velocity, acceleration, jerk,
+   torque, torque rate; the smooth profile), or the paper's q̇_max = (2, 1,
+   1.5, 1.25, 3, 1.5, 3) rad/s and τ_max = (87, 87, 87, 87, 12, 12, 12) N·m
+   (``limits="paper"``); the contact-approach limit ζ̇_max (default
+   0.01 m/s = 5·|v_ths|) at each contact transition (or at touch-downs
+   only) and its j = 3 neighbours on each side. The 1 kHz stream is checked
+   as the robot checks it (``execute.check_trajectory``).
 5. Execution: 1 kHz reference, PD+ on the simulated FR3 with the pipe.
 
 The operator of this experiment is a fixed, documented participant (not a
@@ -33,8 +36,6 @@ import numpy as np
 from kinteach_drake.errors import as_option_error
 from kinteach_drake.fileio import ensure_output_dir, save_figure, write_json
 
-PAPER_VELOCITY_LIMITS = (2.0, 1.0, 1.5, 1.25, 3.0, 1.5, 3.0)  # rad/s
-PAPER_TORQUE_LIMITS = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)  # N·m
 NORMAL = (0.0, 0.0, 1.0)
 START = (0.5, -0.25, 0.40)  # m, TCP
 STROKES = (((0.5, -0.20, 0.26), (0.5, -0.10, 0.26)),
@@ -55,16 +56,24 @@ class WipingSetup:
     objective: str = "lp"
     lift_height: float = 0.08  # m
     press_time: float = 0.3  # s
+    limit_set: str = "fr3"  # plan.PRESETS
+    contact_limit_at: str = "all"  # plan.CONTACT_LIMIT_AT
 
     def limits(self):
-        """The TOPP limits of the experiment: the paper's q̇_max and τ_max
-        and this setup's contact-approach limit (ζ̇_max, j)."""
+        """The TOPP limits of the experiment: the preset ``limit_set`` and
+        this setup's contact-approach limit (ζ̇_max, j, where)."""
         from kinteach_drake import plan
 
-        return plan.TOPPLimits(velocity=np.array(PAPER_VELOCITY_LIMITS),
-                               torque=np.array(PAPER_TORQUE_LIMITS),
-                               contact_speed=self.contact_speed,
-                               contact_neighbors=self.contact_neighbors)
+        return plan.TOPPLimits.preset(
+            self.limit_set, contact_speed=self.contact_speed,
+            contact_neighbors=self.contact_neighbors,
+            contact_limit_at=self.contact_limit_at)
+
+    @property
+    def topp_profile(self) -> str:
+        """The TOPP profile: smooth, or the bang-bang one for the SOCP
+        time objective."""
+        return "smooth" if self.objective == "lp" else "bang-bang"
 
 
 def check_setup(setup: WipingSetup) -> None:
@@ -83,7 +92,11 @@ def check_setup(setup: WipingSetup) -> None:
     if setup.objective not in plan.OBJECTIVES:
         raise ValueError(f"objective: expected one of {plan.OBJECTIVES}, got "
                          f"{setup.objective!r}")
-    setup.limits()
+    limits = setup.limits()
+    if setup.topp_profile == "bang-bang" and limits.jerk is not None:
+        raise ValueError("objective: 'time' needs the bang-bang profile, "
+                         "which cannot hold the fr3 limits' jerk; use "
+                         "objective 'lp' or limit_set 'paper'")
     ImpactAwareParams(p_ths=setup.p_ths, v_ths=setup.v_ths,
                       profile=setup.profile).validated()
     three_strokes_script(experiment_participant(), setup)  # lift, press time
@@ -164,8 +177,8 @@ def run_wiping(out_dir, *, setup: WipingSetup = WipingSetup(),
     keeps the intermediate objects under the key "_objects"). With
     ``meshcat``, the teaching and then the execution are recorded (times
     in sequence) and published as one animation."""
-    from kinteach_drake import execute, plan
-    from kinteach_drake.plan import extract_path, resample
+    from kinteach_drake import execute
+    from kinteach_drake.plan import extract_path
     from kinteach_drake.record import detect_contacts
 
     check_setup(setup)
@@ -185,15 +198,17 @@ def run_wiping(out_dir, *, setup: WipingSetup = WipingSetup(),
     touchdowns_found = [c for c in found if c.kind == "touchdown"]
 
     path = extract_path(demo, n_points=setup.n_points)
-    limits = setup.limits()
     progress(f"  {len(found)} transitions; path of {path.num_knots} knots; "
              "time-optimal parameterization ...")
-    result = plan.solve_topp(path, limits=limits, objective=setup.objective)
-    trajectory = resample(path, result)
+    moving = path.sample_index
+    teaching_duration = float(demo.t[moving[-1]] - demo.t[moving[0]])
+    plan_ = plan_and_check(path, setup, teaching_duration)
+    result, trajectory = plan_["_result"], plan_["_trajectory"]
     trajectory.save_csv(out_dir / "trajectory.csv")
     progress(f"  {result.traversal_time:.2f} s (TOPP "
-             f"{1000 * (result.build_time + result.solve_time):.1f} ms); "
-             "executing with PD+ ...")
+             f"{1000 * result.total_time:.0f} ms, {result.iterations} SCP "
+             f"iterations; check {'passed' if plan_['check']['passed'] else 'FAILED'}"
+             f"); executing with PD+ ...")
     logs = execute.SimulateExecution(
         trajectory, environment="pipe", meshcat=meshcat, record=False,
         meshcat_period=meshcat_period, start_time=demo.t[-1] + 0.5)
@@ -202,29 +217,20 @@ def run_wiping(out_dir, *, setup: WipingSetup = WipingSetup(),
     executed = execute.touchdowns(logs, logs["plant"], NORMAL)
     taught = execute.touchdowns(teaching_logs, plant, NORMAL)
     tracking = execute.tracking_error(logs)
-    ratios = execute.reference_limit_ratios(logs["plant"], trajectory,
-                                            limits)
 
-    moving = path.sample_index
-    teaching_duration = float(demo.t[moving[-1]] - demo.t[moving[0]])
+    limits = setup.limits()
     summary = {
         "setup": {**dataclasses.asdict(setup),
-                  "velocity_limits": PAPER_VELOCITY_LIMITS,
-                  "torque_limits": PAPER_TORQUE_LIMITS,
+                  "velocity_limits": limits.velocity,
+                  "torque_limits": limits.torque,
+                  "acceleration_limits": limits.acceleration,
+                  "jerk_limits": limits.jerk,
+                  "torque_rate_limits": limits.torque_rate,
+                  "velocity_position_dependent":
+                      limits.velocity_formula is not None,
                   "participant": dataclasses.asdict(experiment_participant())},
         "recording_duration_s": demo.duration,
-        "teaching_duration_s": teaching_duration,
-        "executed_duration_s": float(result.traversal_time),
-        "speedup": teaching_duration / float(result.traversal_time),
-        "topp_build_s": float(result.build_time),
-        "topp_solve_s": float(result.solve_time),
-        "topp_dynamics_s": float(result.dynamics_time),
-        "topp_check_s": float(result.check_time),
-        "topp_total_s": float(result.total_time),
-        "topp_refinement": {
-            "rounds": result.refinement.rounds,
-            "inserted_points": int(len(result.refinement.inserted_s)),
-            "grid_points": int(len(result.s))},
+        **{k: v for k, v in plan_.items() if not k.startswith("_")},
         "contacts_true": int(len(true_touch)),
         "contacts_detected": int(len(touchdowns_found)),
         "transitions_detected": [{"time_s": c.time, "kind": c.kind}
@@ -240,30 +246,112 @@ def run_wiping(out_dir, *, setup: WipingSetup = WipingSetup(),
             for a, b in zip(taught, executed + [None] * (
                 len(taught) - len(executed)))],
         "touchdowns_in_execution": len(executed),
-        **ratios,
         "tracking_rms_rad": tracking["rms_rad"],
         "tracking_max_rad": tracking["max_rad"],
         "wall_time_s": time.perf_counter() - started,
     }
     write_json(out_dir / "summary.json", summary)
-    plot_fig6(demo, trajectory, out_dir / "fig6.png")
+    plot_fig6(demo, trajectory, out_dir / "fig6.png", limits)
     summary["_objects"] = {"demo": demo, "path": path, "result": result,
                            "trajectory": trajectory, "execution_logs": logs,
                            "teaching_logs": teaching_logs}
     return summary
 
 
-def plot_fig6(demo, trajectory, path):
+def plan_and_check(path, setup: WipingSetup, teaching_duration: float,
+                   plant=None) -> dict:
+    """The TOPP of ``path`` under the setup's limits, its 1 kHz stream and
+    the stream's check (``execute.check_trajectory``, contacts at the
+    times the plan reaches them): the summary entries, and under "_result"
+    and "_trajectory" the TOPPResult and the Trajectory."""
+    from kinteach_drake import execute, plan
+    from kinteach_drake.plan import resample
+
+    limits = setup.limits()
+    result = plan.solve_topp(path, limits=limits, objective=setup.objective,
+                             profile=setup.topp_profile, plant=plant)
+    trajectory = resample(path, result)
+    check = execute.check_trajectory(
+        trajectory, limits, plant=plant,
+        contacts=execute.contacts_of(path, result))
+    report = check.to_dict()
+    return {
+        "teaching_duration_s": teaching_duration,
+        "executed_duration_s": float(result.traversal_time),
+        "speedup": teaching_duration / float(result.traversal_time),
+        "lower_bound_time_s": result.lower_bound_time,
+        "topp_profile": result.profile,
+        "topp_iterations": result.iterations,
+        "topp_build_s": float(result.build_time),
+        "topp_solve_s": float(result.solve_time),
+        "topp_dynamics_s": float(result.dynamics_time),
+        "topp_check_s": float(result.check_time),
+        "topp_total_s": float(result.total_time),
+        "topp_refinement": {
+            "rounds": result.refinement.rounds,
+            "inserted_points": int(len(result.refinement.inserted_s)),
+            "grid_points": int(len(result.s))},
+        "check": report,
+        "max_joint_velocity_ratio": report["velocity"]["worst_ratio"],
+        "max_torque_ratio": report["torque"]["worst_ratio"],
+        "_result": result, "_trajectory": trajectory}
+
+
+VARIANTS = (("paper", "all"), ("paper", "touchdowns"), ("fr3", "all"),
+            ("fr3", "touchdowns"))
+
+
+def run_variants(out_dir, *, setup: WipingSetup = WipingSetup(),
+                 progress=print) -> dict:
+    """Experiment C's table: one teaching, then the plan, its check and its
+    PD+ execution for each limit set (paper, fr3) and each reading of
+    eq. 15 (at all contact transitions, at touch-downs). Writes
+    ``variants.json``; returns {"paper/all": {...}, ...}."""
+    from kinteach_drake import execute
+    from kinteach_drake.plan import extract_path
+    from kinteach_drake.record import detect_contacts
+
+    check_setup(setup)
+    out_dir = ensure_output_dir(out_dir)
+    progress("teaching the wiping task (simulated operator) ...")
+    demo, _, _ = teach_wiping(setup)
+    demo = demo.with_contacts(detect_contacts(demo, normal=NORMAL))
+    path = extract_path(demo, n_points=setup.n_points)
+    moving = path.sample_index
+    teaching = float(demo.t[moving[-1]] - demo.t[moving[0]])
+    out = {}
+    for limit_set, where in VARIANTS:
+        variant = dataclasses.replace(setup, limit_set=limit_set,
+                                      contact_limit_at=where)
+        progress(f"  {limit_set} limits, contact limit at {where} ...")
+        entry = plan_and_check(path, variant, teaching)
+        logs = execute.SimulateExecution(entry.pop("_trajectory"),
+                                         environment="pipe")
+        entry.pop("_result")
+        entry["touchdown_speeds_execution_mps"] = [
+            e["approach_speed_mps"] for e in
+            execute.touchdowns(logs, logs["plant"], NORMAL)]
+        entry["tracking_max_rad"] = execute.tracking_error(logs)["max_rad"]
+        out[f"{limit_set}/{where}"] = entry
+    write_json(out_dir / "variants.json", out)
+    return out
+
+
+def plot_fig6(demo, trajectory, path, limits=None):
     """Fig. 6: (a) recorded q, (b) force derivative with the detected
-    contact lines, (c) the time-optimised q_ref."""
+    contact lines, (c) the time-optimised q_ref, (d) its q̈ and (e) the
+    joint torques it asks for (``execute.stream_torques``: Drake's inverse
+    dynamics of the 1 kHz positions), with the limits of ``limits``
+    (dashed, ± the limit of each joint)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from kinteach_drake import execute
     from kinteach_drake.record import detection_signals
 
     signals = detection_signals(demo)
-    fig, (a, b, c) = plt.subplots(3, 1, figsize=(8, 8.5))
+    fig, (a, b, c, d, e) = plt.subplots(5, 1, figsize=(8, 13))
     a.plot(demo.t, demo.q, lw=1)
     a.set_ylabel("q (rad)")
     a.set_title("(a) recorded joint positions (teaching)")
@@ -282,6 +370,27 @@ def plot_fig6(demo, trajectory, path):
     c.set_xlabel("t (s)")
     c.set_title(f"(c) time-optimal reference ({trajectory.duration:.2f} s)")
     c.set_xlim(demo.t[0], demo.t[-1])
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    d.plot(trajectory.t, trajectory.ddq, lw=0.8)
+    t_tau, tau = execute.stream_torques(trajectory.q, period=float(
+        trajectory.t[1] - trajectory.t[0]), t0=float(trajectory.t[0]))
+    e.plot(t_tau, tau, lw=0.8)
+    for ax, values in ((d, None if limits is None else limits.acceleration),
+                       (e, None if limits is None else limits.torque)):
+        if values is not None:
+            for j, limit in enumerate(values):
+                for sign in (1, -1):
+                    ax.axhline(sign * limit, color=colors[j % len(colors)],
+                               lw=0.6, ls="--")
+        ax.set_xlim(demo.t[0], demo.t[-1])
+    d.set_ylabel("q̈_ref (rad/s²)")
+    d.set_title("(d) reference acceleration" + (
+        "" if limits is None or limits.acceleration is None
+        else ", dashed: ± the limit"))
+    e.set_ylabel("τ (N·m)")
+    e.set_xlabel("t (s)")
+    e.set_title("(e) joint torques of the 1 kHz reference (inverse "
+                "dynamics), dashed: ± the limit of each joint")
     fig.tight_layout()
     save_figure(fig, path)
 
@@ -299,11 +408,23 @@ def configure_parser(parser: argparse.ArgumentParser):
                              "contact-speed limit also holds at")
     parser.add_argument("--points", type=int, default=defaults.n_points,
                         help="path knots")
+    parser.add_argument("--limits", choices=("fr3", "paper"),
+                        default=defaults.limit_set,
+                        help="TOPP limit set (fr3: everything the FR3 "
+                             "model holds; paper: q̇_max, τ_max of §VI-C)")
+    parser.add_argument("--contact-limit-at", choices=("all", "touchdowns"),
+                        default=defaults.contact_limit_at,
+                        help="where eq. 15 binds")
+    parser.add_argument("--variants", action="store_true",
+                        help="plan, check and execute every limit set and "
+                             "contact-limit option on one teaching "
+                             "(variants.json)")
     parser.add_argument("--meshcat", action="store_true",
                         help="show the teaching in Meshcat")
 
 
 _OPTION_OF = {"n_points": "--points", "contact_speed": "--contact-speed",
+              "limit_set": "--limits", "objective": "--objective",
               "contact_neighbors": "--contact-neighbors"}
 
 
@@ -312,12 +433,22 @@ def run(args) -> int:
         raise ValueError("--contact-speed: must be ≥ 0 m/s")
     setup = WipingSetup(contact_speed=args.contact_speed,
                         contact_neighbors=args.contact_neighbors,
-                        n_points=args.points)
+                        n_points=args.points, limit_set=args.limits,
+                        contact_limit_at=args.contact_limit_at)
     try:
         check_setup(setup)
     except ValueError as error:
         raise as_option_error(error, _OPTION_OF) from None
     out = ensure_output_dir(args.out, argument="--out")
+    if args.variants:
+        table = run_variants(out, setup=setup, progress=lambda m: print(
+            m, file=sys.stderr, flush=True))
+        for name, entry in table.items():
+            print(f"{name}: teaching {entry['teaching_duration_s']:.2f} s → "
+                  f"{entry['executed_duration_s']:.2f} s (speed-up "
+                  f"{entry['speedup']:.2f}); worst ratio "
+                  f"{entry['check']['worst_ratio']:.4f}")
+        return 0
     meshcat = None
     if args.meshcat:
         from kinteach_drake.teach import StartMeshcatWithCamera

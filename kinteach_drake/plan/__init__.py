@@ -9,11 +9,14 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
         "JointPath", "PathContact", "extract_path"),
     "trajectory": (
         "CSV_COLUMNS", "Trajectory", "load_trajectory_csv",
-        "reconstruct_time", "resample", "sample_path_parameter"),
+        "reconstruct_time", "resample", "sample_path_parameter",
+        "smooth_motion"),
     "_program": (
         "CLARABEL_OPTIONS", "OSQP_OPTIONS", "ConstraintSlack", "TOPPError"),
     "topp": (
-        "OBJECTIVES", "SOLVERS", "Refinement", "RefinementReport",
-        "TOPPLimits", "TOPPResult", "contact_speed_coefficients", "make_grid",
+        "CONTACT_LIMIT_AT", "OBJECTIVES", "PAPER_TORQUE_LIMITS",
+        "PAPER_VELOCITY_LIMITS", "PRESETS", "SOLVERS", "TOPP_PROFILES",
+        "Refinement", "RefinementReport", "TOPPLimits", "TOPPResult",
+        "contact_speed_coefficients", "make_grid",
         "path_torque_coefficients", "solve_topp"),
 })

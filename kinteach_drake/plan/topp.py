@@ -128,7 +128,7 @@ from kinteach_drake.robot import NUM_JOINTS
 
 OBJECTIVES = ("time", "lp")
 SOLVERS = ("clarabel", "osqp")
-PROFILES = ("smooth", "bang-bang")
+TOPP_PROFILES = ("smooth", "bang-bang")
 PRESETS = ("paper", "fr3")
 CONTACT_LIMIT_AT = ("all", "touchdowns")
 # The paper's limits (§VI-C): q̇_max (Franka's suggested rectangular
@@ -628,8 +628,8 @@ def solve_topp(path: JointPath, *, limits: TOPPLimits | None = None,
         raise ValueError(
             "solver: OSQP cannot solve the SOCP time objective; use "
             "objective='lp' (same optimum) or solver='clarabel'")
-    if profile not in PROFILES:
-        raise ValueError(f"profile: expected one of {PROFILES}, got "
+    if profile not in TOPP_PROFILES:
+        raise ValueError(f"profile: expected one of {TOPP_PROFILES}, got "
                          f"{profile!r}")
     if profile == "bang-bang" and (limits.jerk is not None
                                    or limits.torque_rate is not None):
