@@ -105,13 +105,15 @@ def case_limits(case) -> plan.TOPPLimits:
 
 
 def run_ours(path, grid, limits, objective, plant, context,
-             refinement=plan.Refinement()):
+             refinement=plan.Refinement(margin=0.0)):
     """The TOPPResult's b is on its grid (``r.s``: ``grid`` and what the
-    refinement inserted)."""
+    refinement inserted). The bang-bang profile of issue 7, with its
+    tolerance and no margin."""
     path_ = path if limits.contact_speed is not None else \
         path.without_contacts()
     r = plan.solve_topp(path_, limits=limits, grid=grid, objective=objective,
-                        plant=plant, context=context, refinement=refinement)
+                        plant=plant, context=context, refinement=refinement,
+                        profile="bang-bang")
     return r.b, r.dynamics_time, r.build_time, r.solve_time, r
 
 
@@ -329,8 +331,21 @@ def main(argv=None):
                         help="grid sizes K (default: %(default)s)")
     parser.add_argument("--no-write", action="store_true",
                         help="print only, do not update RESULTS.md")
+    parser.add_argument("--section", choices=("all", "issue7", "fr3"),
+                        default="all",
+                        help="issue7: ours vs toppra vs Drake's Toppra; "
+                        "fr3: the complete FR3 limit set at 1 kHz (issue "
+                        "16) (default: %(default)s)")
+    parser.add_argument("--fr3-sizes", type=int, nargs="+",
+                        default=FR3_SIZES,
+                        help="grid sizes K of the fr3 section (default: "
+                        "%(default)s)")
     args = parser.parse_args(argv)
     logging.getLogger("toppra").setLevel(logging.ERROR)
+    if args.section in ("all", "fr3"):
+        fr3_section(args)
+    if args.section == "fr3":
+        return 0
     path = seeded_path()
     plant = robot.MakeFr3Plant(with_tool=True)
     context = plant.CreateDefaultContext()
@@ -359,7 +374,8 @@ def main(argv=None):
                 if not row.get("failed"):
                     bars_data[(case, K, name)] = row
     taught = taught_path()
-    limits = WipingSetup().limits()  # Experiment C (the paper's limits)
+    # Experiment C with the paper's limits
+    limits = WipingSetup(limit_set="paper").limits()
     grid = plan.make_grid(taught, "knots")
     checker = Checker(taught, grid, limits, plant, context)
     methods = {
@@ -371,7 +387,7 @@ def main(argv=None):
                                       context),
         "ours LP, exact check": lambda: run_ours(
             taught, grid, limits, "lp", plant, context,
-            refinement=plan.Refinement(screen=False)),
+            refinement=plan.Refinement(screen=False, margin=0.0)),
     }
     for name, fn in methods.items():
         row = measure("e", grid.size, name, fn, args.repeats, grid, checker,
@@ -594,6 +610,298 @@ def bars(data, args):
         "table: first order, it needs tens of thousands of iterations where "
         "torque binds along the path.")
     return out
+
+
+# --------------------------------------------------------------------------
+# Issue 16: the complete FR3 limit set, checked at 1 kHz as the robot checks
+
+FR3_SIZES = (100, 350, 1000, 3000)
+FR3_CONTACT = {"seeded": (0.03, 2), "taught": (0.01, 3)}  # ζ̇_max, j
+RUCKIG_TAIL = 5.0  # s: Ruckig may lag the reference by at most this
+
+
+def fr3_limits(which):
+    speed, j = FR3_CONTACT[which]
+    return plan.TOPPLimits.preset("fr3", contact_speed=speed,
+                                  contact_neighbors=j)
+
+
+class TcpCurve:
+    """The TCP positions of a path, densely sampled (for the deviation of
+    a stream from it, and each contact's TCP point)."""
+
+    def __init__(self, path, plant, n=20000):
+        from scipy.spatial import cKDTree
+        self.plant, self.context = plant, plant.CreateDefaultContext()
+        self.s = np.linspace(0.0, 1.0, n)
+        self.points = self.tcp(path.position(self.s))
+        self.tree = cKDTree(self.points)
+        self.contacts = [(c, self.tcp(path.position(np.array([c.s])))[0])
+                         for c in path.contacts]
+
+    def tcp(self, q):
+        frame = robot.GetTcpFrame(self.plant)
+        out = np.empty((q.shape[0], 3))
+        for k, q_k in enumerate(q):
+            self.plant.SetPositions(self.context, q_k)
+            out[k] = frame.CalcPoseInWorld(self.context).translation()
+        return out
+
+    def deviation(self, q):
+        """Largest distance of the stream's TCP from the path's, m."""
+        p = self.tcp(q)
+        return float(np.max(self.tree.query(p)[0])), p
+
+    def stream_contacts(self, p, period):
+        """A StreamContact at the sample nearest to each contact's TCP
+        point (the stream's TCP positions ``p``)."""
+        from kinteach_drake import execute
+        return [execute.StreamContact(
+            float(np.argmin(np.linalg.norm(p - point, axis=1)) * period),
+            c.normal, c.kind) for c, point in self.contacts]
+
+
+def fr3_ours(path, K, limits, plant, context, *, lower_bound=False):
+    """Ours: the TOPP (dynamics, build, all SCP iterations, the check
+    between grid points), the 1 kHz stream and its check. lower_bound:
+    without jerk and torque rate, the bang-bang profile (no continuity)."""
+    from kinteach_drake import execute
+    tic = time.perf_counter()
+    if lower_bound:
+        r = plan.solve_topp(path, limits=limits.without("jerk",
+                                                        "torque_rate"),
+                            grid=K, plant=plant, context=context,
+                            profile="bang-bang",
+                            refinement=plan.Refinement(margin=0.0))
+    else:
+        r = plan.solve_topp(path, limits=limits, grid=K, plant=plant,
+                            context=context)
+    topp = time.perf_counter() - tic
+    traj = plan.resample(path, r)
+    check = execute.check_trajectory(traj, limits, plant=plant,
+                                     contacts=execute.contacts_of(path, r))
+    total = time.perf_counter() - tic
+    return {"q": traj.q, "T": r.traversal_time, "topp": topp,
+            "total": total, "check": check, "result": r}
+
+
+def fr3_toppra(path, K, limits, plant, *, ruckig=False):
+    """toppra with velocity, acceleration and torque (it cannot take jerk,
+    the torque rate or the position-dependent velocity: the constant
+    q̇_max), resampled at 1 kHz (its s̈ is constant on each interval);
+    with ``ruckig``, then Ruckig as an online jerk-limited filter that
+    tracks each 1 kHz sample (q, q̇, q̈ as its target, the FR3's velocity,
+    acceleration and jerk limits), until it reaches the end."""
+    tic = time.perf_counter()
+    grid = np.linspace(0.0, 1.0, K)
+    b, *_ = run_toppra(path, grid, limits, plant)
+
+    class Profile:
+        s = grid
+    Profile.b = np.maximum(b, 0.0)
+    traj = plan.resample(path, Profile)
+    q = traj.q
+    if ruckig:
+        from ruckig import InputParameter, OutputParameter, Result, Ruckig
+        otg = Ruckig(7, 1e-3)
+        inp, out = InputParameter(7), OutputParameter(7)
+        inp.current_position = list(traj.q[0])
+        inp.current_velocity = [0.0] * 7
+        inp.current_acceleration = [0.0] * 7
+        inp.max_velocity = list(limits.velocity)
+        inp.max_acceleration = list(limits.acceleration)
+        inp.max_jerk = list(limits.jerk)
+        stream = [traj.q[0]]
+        n = traj.t.size
+        for k in range(1, n + int(RUCKIG_TAIL * 1000)):
+            i = min(k, n - 1)
+            # toppra's interpolation scheme lets the reference exceed a
+            # limit between grid points by a little; Ruckig refuses such
+            # targets, so they are clipped to its limits
+            inp.target_position = list(traj.q[i])
+            inp.target_velocity = list(np.clip(
+                traj.dq[i], -limits.velocity, limits.velocity))
+            inp.target_acceleration = list(np.clip(
+                traj.ddq[i], -limits.acceleration, limits.acceleration))
+            result = otg.update(inp, out)
+            if result not in (Result.Working, Result.Finished):
+                raise RuntimeError(f"Ruckig: {result}")
+            stream.append(np.array(out.new_position))
+            out.pass_to_input(inp)
+            if k >= n - 1 and np.max(np.abs(stream[-1] - traj.q[-1])) \
+                    < 1e-9 and np.max(np.abs(out.new_velocity)) < 1e-9:
+                break
+        q = np.array(stream)
+    total = time.perf_counter() - tic
+    return {"q": q, "T": (q.shape[0] - 1) * 1e-3, "topp": total,
+            "total": total}
+
+
+def fr3_measure(name, fn, repeats, curve, limits, plant):
+    """The best of ``repeats`` runs (smallest total time), with the
+    stream's deviation from the path, its contact speeds and its check
+    (for ours already inside the timed run)."""
+    from kinteach_drake import execute
+    best = None
+    for _ in range(repeats):
+        try:
+            out = fn()
+        except RuntimeError as error:
+            print(f"    {name} failed: {error}", flush=True)
+            return {"method": name, "failed": str(error)}
+        if best is None or out["total"] < best["total"]:
+            best = out
+    deviation, p = curve.deviation(best["q"])
+    contacts = curve.stream_contacts(p, 1e-3)
+    check = execute.check_command_stream(best["q"], limits, plant=plant,
+                                         contacts=contacts)
+    best.update(method=name, deviation=deviation, stream_check=check)
+    return best
+
+
+def fr3_section(args):
+    plant = robot.MakeFr3Plant(with_tool=True)
+    context = plant.CreateDefaultContext()
+    rows = []
+    for which, path in (("seeded", seeded_path()), ("taught", taught_path())):
+        limits = fr3_limits(which)
+        curve = TcpCurve(path, plant)
+        for K in args.fr3_sizes:
+            repeats = args.repeats if K < 3000 else args.repeats_large
+            print(f"fr3 {which} K = {K}", flush=True)
+            methods = {
+                "ours (fr3)": lambda: fr3_ours(path, K, limits, plant,
+                                               context),
+                "ours without jerk, torque rate (lower bound)":
+                    lambda: fr3_ours(path, K, limits, plant, context,
+                                     lower_bound=True),
+                "toppra (v, a, τ)": lambda: fr3_toppra(
+                    path, K, limits, plant),
+                "toppra + Ruckig": lambda: fr3_toppra(
+                    path, K, limits, plant, ruckig=True),
+            }
+            for name, fn in methods.items():
+                row = fr3_measure(name, fn, 1 if "toppra" in name
+                                  else repeats, curve, limits, plant)
+                row.update(path=which, K=K)
+                rows.append(row)
+                if not row.get("failed"):
+                    print(f"  {name}: {row['T']:.4f} s, "
+                          f"{1e3 * row['total']:.1f} ms, worst "
+                          f"{row['stream_check'].worst:.3f}", flush=True)
+    markdown = fr3_report(rows, args)
+    print(markdown)
+    if not args.no_write:
+        print("wrote", update_section("topp-fr3", markdown))
+
+
+def _worst_of(check, name):
+    ratio = check.ratio.get(name)
+    return "—" if ratio is None or not np.size(ratio) else \
+        f"{float(np.max(ratio)):.3f}"
+
+
+def fr3_report(rows, args):
+    names = ("position", "velocity", "acceleration", "jerk", "torque",
+             "torque_rate", "contact_speed")
+    lines = [
+        "## TOPP under the FR3's complete limit set, checked at 1 kHz "
+        "(issue 16)",
+        "",
+        f"Measured {machine()}; `benchmarks/topp.py --section fr3 --repeats "
+        f"{args.repeats} --repeats-large {args.repeats_large}` (ours: best "
+        f"of {args.repeats} runs, {args.repeats_large} at K ≥ 3000; toppra "
+        f"and Ruckig: one run). {_load_note()} The machine's 2 cores are "
+        "shared with other work: absolute times are noisy.",
+        "",
+        "Paths: the seeded FR3 path (60 knots; contacts at knots 20 and 40, "
+        "ζ̇_max = 0.03 m/s, j = 2) and the taught wiping path of Experiment "
+        "C (350 knots, 6 contact transitions, ζ̇_max = 0.01 m/s, j = 3), on "
+        "uniform grids of K points. Limits: the `fr3` preset (position, "
+        "velocity with the position-dependent formula, acceleration 10 "
+        "rad/s², jerk 5000 rad/s³, torque 87/12 N·m, torque rate 1000 "
+        "N·m/s) and the contact speed. Every stream is checked by "
+        "`execute.check_command_stream` (what `kinteach check` runs): "
+        "backward differences of the 1 kHz positions with the robot at "
+        "rest before and after, torques from Drake's inverse dynamics; "
+        "each contact's speed at the stream sample nearest to its TCP "
+        "point. Columns are the worst ratio |value|/limit over all joints "
+        "(> 1: violated). Deviation: the largest distance of the stream's "
+        "TCP from the taught path's TCP curve (20,000 samples). Time: ours "
+        "= the TOPP (dynamics, build, every SCP iteration, the check "
+        "between grid points) + resampling + the 1 kHz check; toppra: its "
+        "setup and solve + resampling; + Ruckig: and the 1 kHz Ruckig "
+        "loop. toppra takes the constant q̇_max (it has no position-"
+        "dependent limit), acceleration and torque; it cannot take jerk "
+        "or the torque rate.",
+        "",
+        "| path | K | method | grid points | SCP iterations | time ms | "
+        "traversal s | deviation mm | contact speeds mm/s | "
+        + " | ".join(n.replace("_", " ") for n in names) + " |",
+        "|---|---:|---|---:|---:|---:|---:|---:|---|"
+        + "---:|" * len(names)]
+    for r in rows:
+        if r.get("failed"):
+            lines.append(f"| {r['path']} | {r['K']} | {r['method']} | "
+                         f"failed: {r['failed']} |" + " |" * (5 + len(names)))
+            continue
+        result = r.get("result")
+        points = result.s.size if result is not None else r["K"]
+        its = result.iterations if result is not None and \
+            result.profile == "smooth" else "—"
+        check = r["stream_check"]
+        speeds = check.value.get("contact_speed", np.zeros(0))
+        lines.append(
+            f"| {r['path']} | {r['K']} | {r['method']} | {points} | {its} | "
+            f"{1e3 * r['total']:.1f} | {r['T']:.4f} | "
+            f"{1e3 * r['deviation']:.3f} | "
+            + ", ".join(f"{1e3 * abs(v):.1f}" for v in speeds) + " | "
+            + " | ".join(_worst_of(check, n) for n in names) + " |")
+    lines += ["", "### Bars", "", "| bar | measured | result |",
+              "|---|---|---|"]
+
+    def get(path, K, method):
+        for r in rows:
+            if (r["path"], r["K"], r["method"]) == (path, K, method) and \
+                    not r.get("failed"):
+                return r
+        return None
+
+    def bar(text, measured, ok):
+        lines.append(f"| {text} | {measured} | "
+                     f"{'PASS' if ok else 'FAIL'} |")
+
+    for path in ("seeded", "taught"):
+        for K, limit in ((350, 0.030), (3000, 0.300)):
+            r = get(path, K, "ours (fr3)")
+            if r:
+                bar(f"{path} path, K = {K}, full fr3 set: TOPP + all "
+                    f"iterations + 1 kHz check ≤ {1e3 * limit:.0f} ms",
+                    f"{1e3 * r['total']:.1f} ms (TOPP {1e3 * r['topp']:.1f}"
+                    f" ms)", r["total"] <= limit)
+    worst, where = 0.0, ""
+    for K in args.fr3_sizes:
+        ours = get("seeded", K, "ours (fr3)")
+        low = get("seeded", K, "ours without jerk, torque rate (lower "
+                  "bound)")
+        if ours and low:
+            ratio = ours["T"] / low["T"]
+            if ratio > worst:
+                worst, where = ratio, f"K = {K}"
+    if where:
+        bar("seeded path: traversal ≤ 1.10 × the lower bound (every K)",
+            f"largest {worst:.4f} × ({where})", worst <= 1.10)
+    ours = [r for r in rows if r["method"] == "ours (fr3)"
+            and not r.get("failed")]
+    bad = [r for r in ours if not r["stream_check"].passed]
+    bar("zero violations for ours (every path and K, every quantity at "
+        "1 kHz)", f"{len(bad)} of {len(ours)} streams violate"
+        + ("" if not bad else " (" + ", ".join(
+            f"{r['path']} K = {r['K']}: worst "
+            f"{r['stream_check'].worst:.4f}" for r in bad) + ")"),
+        not bad and len(ours) > 0)
+    lines.append("")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

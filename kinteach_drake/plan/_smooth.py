@@ -62,6 +62,8 @@ ACTIVE_RATIO = 0.6
 ROW_SLACK = 1e-7
 # The linearization point never goes below this fraction of the largest b̄.
 LINEARIZATION_FLOOR = 1e-9
+# The acceleration rows also hold at these fractions of every interval.
+INNER_FRACTIONS = (0.25, 0.5, 0.75)
 # Sample points on a rest interval (the constant-s⃛ ramp), u ∈ (0, 1].
 RAMP_SAMPLES = 12
 
@@ -79,6 +81,8 @@ class SmoothData:
     velocity: np.ndarray  # (N, 7) the velocity limit in the direction of q′
     b_bound: np.ndarray  # (N,) velocity, contact, TCP bounds on b (margined)
     mid_bound: np.ndarray  # (K,) bound on b_k + a_k Δs_k
+    dq_in: np.ndarray  # (len(INNER_FRACTIONS), K, 7) q′ inside intervals
+    ddq_in: np.ndarray  # the same for q″
     dm0: np.ndarray | None = None
     dm1: np.ndarray | None = None
     dc0: np.ndarray | None = None
@@ -151,6 +155,32 @@ def _point_family(name, N, points, alpha_a, beta_b, gamma, limit):
                                 shape=(n * NUM_JOINTS, 2 * N))
     return _Family(name, A, (gamma * scale).ravel(), None,
                    np.tile(np.arange(NUM_JOINTS), n), p)
+
+
+def _inner_acceleration_family(N, ks, data, limit):
+    """Rows q̈/limit at the fractions INNER_FRACTIONS λ of the intervals
+    ``ks``: q′_λ a(λ) + q″_λ b(λ) with a(λ) = (1 − λ) a_k + λ a_{k+1} and
+    b(λ) = b_k + Δs ((2λ − λ²) a_k + λ² a_{k+1}) (linear in b_k, a_k,
+    a_{k+1})."""
+    ds = data.ds[ks][:, None]
+    n = ks.size
+    k = np.repeat(ks, NUM_JOINTS)
+    rows = np.arange(n * NUM_JOINTS)
+    blocks = []
+    for j, lam in enumerate(INNER_FRACTIONS):
+        dq, ddq = data.dq_in[j][ks] / limit, data.ddq_in[j][ks] / limit
+        values = np.concatenate([
+            ddq.ravel(), ((1 - lam) * dq + (2 * lam - lam * lam) * ds
+                          * ddq).ravel(),
+            (lam * dq + lam * lam * ds * ddq).ravel()])
+        cols = np.concatenate([k, N + k, N + k + 1])
+        blocks.append(scipy.sparse.csr_matrix(
+            (values, (np.concatenate([rows] * 3), cols)),
+            shape=(n * NUM_JOINTS, 2 * N)))
+    m = len(INNER_FRACTIONS)
+    return _Family("acceleration", scipy.sparse.vstack(blocks).tocsr(),
+                   np.zeros(m * n * NUM_JOINTS), None,
+                   np.tile(np.arange(NUM_JOINTS), m * n), np.tile(k, m))
 
 
 def _end_family(name, N, ks, ds, mu0, nu0, rho0, kappa0, mu1, nu1, rho1,
@@ -278,6 +308,9 @@ def build_data(path, terms, limits, margin, tcp_speed_coeff=None):
                                / tcp_speed_coeff ** 2)
     mid = 0.5 * (s[:-1] + s[1:])
     dq_mid = path.velocity(mid)
+    inner = s[:-1, None] + ds[:, None] * np.array(INNER_FRACTIONS)
+    dq_in = path.velocity(inner).transpose(1, 0, 2)
+    ddq_in = path.acceleration(inner).transpose(1, 0, 2)
     v_mid = velocity_in_direction(limits, path.position(mid), dq_mid)
     with np.errstate(divide="ignore"):
         mid_bound = np.min((f * v_mid / np.abs(dq_mid)) ** 2, axis=1)
@@ -285,7 +318,8 @@ def build_data(path, terms, limits, margin, tcp_speed_coeff=None):
     # this: with both ends below their bounds, b stays below the larger
     # (convex hull)
     mid_bound = np.minimum(mid_bound, np.minimum(bound[:-1], bound[1:]))
-    data = SmoothData(terms, ds, jerk0, jerk1, velocity, bound, mid_bound)
+    data = SmoothData(terms, ds, jerk0, jerk1, velocity, bound, mid_bound,
+                      dq_in, ddq_in)
     if terms.mass is not None:
         (data.dm0, data.dm1, data.dc0, data.dc1,
          data.dg) = dynamics_slopes(terms, jerk0, jerk1)
@@ -308,6 +342,10 @@ def _families(data, limits, margin, interior, ends):
         linear.append(_point_family("torque", N, p, terms.m[p], terms.c[p],
                                     terms.g[p], f * limits.torque))
     ks = ends
+    if ks.size and limits.acceleration is not None:
+        # and inside every interval (q̈ is a cubic in between)
+        linear.append(_inner_acceleration_family(
+            N, ks, data, f * limits.acceleration))
     if ks.size and limits.jerk is not None:
         zero = np.zeros((ks.size, NUM_JOINTS))
         rooted.append(_end_family(
@@ -566,6 +604,37 @@ class SmoothCheck:
     exact_points: int = 0
 
 
+def _acceleration_peaks(terms, data, b, a, ks):
+    """max |q̈| over each interval ``ks`` (n, 7): q̈ = q′a + q″b is the
+    cubic c0 + c1 σ + c2 σ² + c3 σ³ with c0 = q′a + q″b, c1 = q′a′ + 3q″a
+    + q‴b, c2 = 2q″a′ + 5/2 q‴a, c3 = 3/2 q‴a′ (at s_k), largest at an end
+    or where its derivative vanishes."""
+    ds = data.ds[ks][:, None]
+    dq, ddq, jerk = terms.dq[ks], terms.ddq[ks], data.jerk0[ks]
+    ak, bk = a[ks][:, None], b[ks][:, None]
+    slope = ((a[ks + 1] - a[ks]) / data.ds[ks])[:, None]
+    c0 = dq * ak + ddq * bk
+    c1 = dq * slope + 3 * ddq * ak + jerk * bk
+    c2 = 2 * ddq * slope + 2.5 * jerk * ak
+    c3 = 1.5 * jerk * slope
+
+    def value(x):
+        return np.abs(c0 + x * (c1 + x * (c2 + x * c3)))
+
+    out = np.maximum(value(np.zeros_like(ds)), value(ds))
+    # roots of c1 + 2 c2 x + 3 c3 x²
+    A, B, C = 3 * c3, 2 * c2, c1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        disc = np.sqrt(np.maximum(B * B - 4 * A * C, 0.0))
+        roots = [np.where(A != 0, (-B + disc) / (2 * A), -C / B),
+                 np.where(A != 0, (-B - disc) / (2 * A), np.nan)]
+        real = B * B - 4 * A * C >= 0
+    for x in roots:
+        ok = real & np.isfinite(x) & (x > 0) & (x < ds)
+        out = np.where(ok, np.maximum(out, value(np.where(ok, x, 0.0))), out)
+    return out
+
+
 def profile_values(s, b, a, x, rest0, rest1):
     """b = ṡ² of the smooth profile at the points ``x`` (the constant-s⃛
     ramps on rest intervals, quadratic elsewhere)."""
@@ -635,7 +704,8 @@ def check_smooth_between(path, data, b, a, limits, sub_points, margin,
     exact = 0
     if not ks.size:
         return SmoothCheck(out, np.zeros(0), True)
-    lam = np.arange(1, sub_points + 1) / (sub_points + 1)
+    n_sub = 2 * sub_points + 1
+    lam = np.arange(1, n_sub + 1) / (n_sub + 1)
     ds = data.ds[ks]
     sigma = (s[ks, None] + ds[:, None] * lam).ravel()
     kk = np.repeat(ks, lam.size)
@@ -653,6 +723,13 @@ def check_smooth_between(path, data, b, a, limits, sub_points, margin,
     if limits.acceleration is not None:
         ratios["acceleration"] = np.max(np.abs(acc) / limits.acceleration,
                                         axis=1)
+        # exact on the whole interval: q̈ is a cubic in σ = s − s_k (q‴
+        # constant between grid points, which include the knots)
+        peak = _acceleration_peaks(terms, data, b, a, ks) / \
+            limits.acceleration
+        ratios["acceleration"] = np.maximum(
+            ratios["acceleration"],
+            np.repeat(np.max(peak, axis=1), lam.size))
     if limits.jerk is not None:
         j = root[:, None] * (dq * slope[:, None] + 3 * ddq * aa[:, None]
                              + jerk * bb[:, None])

@@ -571,7 +571,8 @@ def solve_topp(path: JointPath, *, limits: TOPPLimits | None = None,
         limits: TOPPLimits (default: the FR3 velocity and torque limits).
         grid: "knots" (the path's knots), a number of uniform grid points, or
             an increasing array of s values from 0 to 1. Contacts map to their
-            knot, or to the nearest point of another grid.
+            knot, or to the nearest point of another grid. The smooth
+            profile adds the path's knots to any grid.
         objective: "lp" (maximise Σ w_k b_k: the same optimum, and 2–5
             times faster) or "time" (the paper's traversal time, an SOCP).
         solver: "clarabel" or "osqp" (OSQP: "lp" only).
@@ -666,6 +667,10 @@ def solve_topp(path: JointPath, *, limits: TOPPLimits | None = None,
         if context is None:
             context = plant.CreateDefaultContext()
     s = make_grid(path, grid)
+    if profile == "smooth":
+        # q‴ must be constant between grid points (the jerk rows, the
+        # exact acceleration check): the grid holds the path's knots
+        s = np.union1d(s, path.s)
     _check_position(path, s, limits)
     if profile == "bang-bang" and refinement is not None and \
             refinement.margin > 0:
@@ -794,10 +799,13 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
         tic = time.perf_counter()
         data = build_data(path, terms, limits, margin, terms.tcp_coeff)
         build_time += time.perf_counter() - tic
+        # after a refinement round the warm start is the converged profile
+        # of the previous grid: one iteration (an inner approximation, so
+        # feasible) suffices
         smooth = solve_smooth(path, data, limits, pair, warm_b=warm_b,
                               margin=margin, tolerance=scp_tolerance,
-                              max_iterations=max_iterations,
-                              solver_name=solver)
+                              max_iterations=max_iterations if rounds == 0
+                              else 1, solver_name=solver)
         build_time += smooth.build_time
         solve_time += smooth.solve_time
         solves += smooth.solves
