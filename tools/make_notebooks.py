@@ -156,15 +156,21 @@ NOTEBOOKS = {
             "                                 solve_topp)\n"
             "demo = load_demonstration(OUT / 'recording.npz')\n"
             "path = extract_path(demo, n_points=350)\n"
-            "limits = TOPPLimits(velocity=np.array(wiping."
-            "PAPER_VELOCITY_LIMITS), torque=np.array(wiping."
-            "PAPER_TORQUE_LIMITS), contact_speed=0.01, "
+            "# the FR3's complete limit set (fr3) and the paper's (paper)\n"
+            "from kinteach_drake.execute import check_trajectory, "
+            "contacts_of\n"
+            "for preset in ('fr3', 'paper'):\n"
+            "    limits = TOPPLimits.preset(preset, contact_speed=0.01, "
             "contact_neighbors=3)\n"
-            "result = solve_topp(path, limits=limits)\n"
-            "trajectory = resample(path, result)\n"
-            "print(f'{len(demo.contacts)} transitions, traversal "
-            "{result.traversal_time:.2f} s, build+solve "
-            "{1000 * (result.build_time + result.solve_time):.1f} ms')"),
+            "    result = solve_topp(path, limits=limits)\n"
+            "    trajectory = resample(path, result)\n"
+            "    check = check_trajectory(trajectory, limits, "
+            "contacts=contacts_of(path, result))\n"
+            "    print(f'{preset}: {len(demo.contacts)} transitions, "
+            "traversal {result.traversal_time:.2f} s, TOPP "
+            "{1000 * result.total_time:.0f} ms; 1 kHz check: worst "
+            "ratio {check.worst:.3f}')\n"
+            "    print(check.table())"),
     ],
 }
 

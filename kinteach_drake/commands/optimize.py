@@ -14,7 +14,7 @@ import sys
 
 import numpy as np
 
-from kinteach_drake.commands.check import (LIMIT_OPTION_OF,
+from kinteach_drake.commands.check import (
                                            add_limit_arguments,
                                            limits_from_args)
 

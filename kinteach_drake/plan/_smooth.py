@@ -58,6 +58,9 @@ from kinteach_drake.robot import NUM_JOINTS
 # A row enters the program when its value at the current iterate is above
 # this fraction of its (margined) limit.
 ACTIVE_RATIO = 0.6
+# With a violated row, the rows of its family this many grid points around
+# it join the program.
+ACTIVE_REACH = 4
 # Rows are checked at the solution to this (units of the limit).
 ROW_SLACK = 1e-7
 # The linearization point never goes below this fraction of the largest b̄.
@@ -533,15 +536,16 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
                 _fail(result, linear, rooted, data)
             x_new = result.GetSolution(x)
             added = False
-            for fam, act in zip(linear, lin_active):
+            for fam, act in zip(linear + rooted, lin_active + root_active):
                 over = (fam.value(x_new) > 1.0 + ROW_SLACK) & ~act
                 if over.any():
-                    act |= over
-                    added = True
-            for fam, act in zip(rooted, root_active):
-                over = (fam.value(x_new) > 1.0 + ROW_SLACK) & ~act
-                if over.any():
-                    act |= over
+                    # violations cluster: the rows of the family within
+                    # ACTIVE_REACH grid points of each one join
+                    near = np.zeros(N + 2 * ACTIVE_REACH + 1)
+                    np.add.at(near, fam.where[over], 1.0)
+                    near = np.convolve(near, np.ones(2 * ACTIVE_REACH + 1),
+                                       "same")[:N]
+                    act |= over | (near[fam.where] > 0)
                     added = True
             build_time += time.perf_counter() - tic
             if not added:
