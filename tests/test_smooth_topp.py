@@ -226,7 +226,7 @@ def test_scp_objective_never_decreases(path):
                             grid=150, max_iterations=5, scp_tolerance=1e-9)
     finally:
         topp.solve_smooth = original
-    assert result.iterations == seen[-1].iterations
+    assert result.iterations == sum(s.iterations for s in seen)
     for solution in seen:
         assert np.all(np.diff(solution.objectives) >= -1e-9 * abs(
             solution.objectives[0]))

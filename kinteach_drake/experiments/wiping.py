@@ -243,9 +243,11 @@ def run_wiping(out_dir, *, setup: WipingSetup = WipingSetup(),
              "peak_force_execution_N": (b["peak_force_N"] if b is not None
                                         else None),
              "contact_speed_limit_mps": setup.contact_speed}
-            for a, b in zip(taught, executed + [None] * (
-                len(taught) - len(executed)))],
+            for a, b in zip(taught, match_touchdowns(
+                executed, path, result, demo.t[-1] + 0.5))],
         "touchdowns_in_execution": len(executed),
+        "max_touchdown_speed_execution_mps": max(
+            (e["approach_speed_mps"] for e in executed), default=None),
         "tracking_rms_rad": tracking["rms_rad"],
         "tracking_max_rad": tracking["max_rad"],
         "wall_time_s": time.perf_counter() - started,
@@ -297,6 +299,25 @@ def plan_and_check(path, setup: WipingSetup, teaching_duration: float,
         "_result": result, "_trajectory": trajectory}
 
 
+def match_touchdowns(executed, path, result, start_time, window=0.5):
+    """For each touch-down of the path, the executed touch-down (of
+    ``executed``, times in simulation time, the stream started at
+    ``start_time``) nearest to the time the plan reaches it, within
+    ``window`` s; None where there is none. (A touch-down in execution can
+    be followed by short re-contacts while the tool presses.)"""
+    from kinteach_drake import execute
+
+    out = []
+    for mark in execute.contacts_of(path, result):
+        if mark.kind != "touchdown":
+            continue
+        near = [e for e in executed
+                if abs(e["time_s"] - start_time - mark.time) <= window]
+        out.append(min(near, key=lambda e: abs(
+            e["time_s"] - start_time - mark.time)) if near else None)
+    return out
+
+
 VARIANTS = (("paper", "all"), ("paper", "touchdowns"), ("fr3", "all"),
             ("fr3", "touchdowns"))
 
@@ -327,10 +348,13 @@ def run_variants(out_dir, *, setup: WipingSetup = WipingSetup(),
         entry = plan_and_check(path, variant, teaching)
         logs = execute.SimulateExecution(entry.pop("_trajectory"),
                                          environment="pipe")
-        entry.pop("_result")
+        executed = execute.touchdowns(logs, logs["plant"], NORMAL)
         entry["touchdown_speeds_execution_mps"] = [
-            e["approach_speed_mps"] for e in
-            execute.touchdowns(logs, logs["plant"], NORMAL)]
+            None if e is None else e["approach_speed_mps"] for e in
+            match_touchdowns(executed, path, entry.pop("_result"), 0.0)]
+        entry["max_touchdown_speed_execution_mps"] = max(
+            (e["approach_speed_mps"] for e in executed), default=None)
+        entry["touchdowns_in_execution"] = len(executed)
         entry["tracking_max_rad"] = execute.tracking_error(logs)["max_rad"]
         out[f"{limit_set}/{where}"] = entry
     write_json(out_dir / "variants.json", out)

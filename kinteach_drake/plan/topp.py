@@ -441,8 +441,9 @@ class TOPPResult:
         profile: "smooth" or "bang-bang".
         sdd: smooth profile: s̈ at the grid points, (K+1,), 1/s² (s̈ is
             linear in s between them, continuous); None for bang-bang.
-        iterations: smooth profile: SCP iterations on the final grid (all
-            rounds in ``solves``); 0 for bang-bang.
+        iterations: smooth profile: SCP iterations, all rounds (the first
+            grid until the relative improvement is below the tolerance, one
+            on each refined grid); 0 for bang-bang.
         scp_converged: the last relative improvement was below the
             tolerance (False: stopped at max_iterations).
         lower_bound_time: smooth profile: the traversal time of the
@@ -793,7 +794,7 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
     pair = solver_and_options(solver)
     rest0, rest1 = limits.sd_start == 0.0, limits.sd_end == 0.0
     warm_b = warm.b
-    rounds, inserted, check_time, exact = 0, [], 0.0, 0
+    rounds, inserted, check_time, exact, iterations = 0, [], 0.0, 0, 0
     check = None
     while True:
         tic = time.perf_counter()
@@ -809,6 +810,7 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
         build_time += smooth.build_time
         solve_time += smooth.solve_time
         solves += smooth.solves
+        iterations += smooth.iterations
         if refinement is None:
             break
         tic = time.perf_counter()
@@ -847,7 +849,7 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
         b_velocity = np.min((data.velocity / np.abs(terms.dq)) ** 2, axis=1)
     message = (f"smooth profile, {solver}: {t[-1]:.6g} s over {s.shape[0]} "
                f"grid points ({lower_bound:.6g} s without jerk and torque-"
-               f"rate limits and continuity), {smooth.iterations} SCP "
+               f"rate limits and continuity), {iterations} SCP "
                f"iteration(s), {solves} solve(s), {smooth.rows_kept} of "
                f"{smooth.rows_total} limit sides in the program")
     if report is not None:
@@ -865,7 +867,7 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
         solves=solves, pinned=0, dynamics_time=dynamics_time,
         build_time=build_time, solve_time=solve_time, check_time=check_time,
         refinement=report, profile="smooth", sdd=sdd,
-        iterations=smooth.iterations, scp_converged=smooth.converged,
+        iterations=iterations, scp_converged=smooth.converged,
         lower_bound_time=lower_bound)
 
 
