@@ -668,9 +668,11 @@ def fr3_ours(path, K, limits, plant, context, *, lower_bound=False):
     from kinteach_drake import execute
     tic = time.perf_counter()
     if lower_bound:
+        # on the grid of the smooth profile (the same contact windows)
+        grid = plan.smooth_grid(path, plan.make_grid(path, K))
         r = plan.solve_topp(path, limits=limits.without("jerk",
                                                         "torque_rate"),
-                            grid=K, plant=plant, context=context,
+                            grid=grid, plant=plant, context=context,
                             profile="bang-bang",
                             refinement=plan.Refinement(margin=0.0))
     else:
@@ -772,7 +774,7 @@ def fr3_section(args):
             methods = {
                 "ours (fr3)": lambda: fr3_ours(path, K, limits, plant,
                                                context),
-                "ours without jerk, torque rate (lower bound)":
+                "ours without jerk, torque rate, continuity (lower bound)":
                     lambda: fr3_ours(path, K, limits, plant, context,
                                      lower_bound=True),
                 "toppra (v, a, τ)": lambda: fr3_toppra(
@@ -816,8 +818,14 @@ def fr3_report(rows, args):
         "",
         "Paths: the seeded FR3 path (60 knots; contacts at knots 20 and 40, "
         "ζ̇_max = 0.03 m/s, j = 2) and the taught wiping path of Experiment "
-        "C (350 knots, 6 contact transitions, ζ̇_max = 0.01 m/s, j = 3), on "
-        "uniform grids of K points. Limits: the `fr3` preset (position, "
+        "C (350 knots, 6 contact transitions, ζ̇_max = 0.01 m/s, j = 3). "
+        "Grids: K uniform points; ours and its lower bound add the path's "
+        "knots (`plan.smooth_grid`: the smooth profile needs q‴ constant "
+        "between grid points), and the refinement inserts points where a "
+        "limit comes within half the margin (column \"grid points\": the "
+        "final grid). The lower bound: the bang-bang profile of issue 7 "
+        "(s̈ constant per interval, no jerk or torque-rate limit, no "
+        "continuity) with its 0.5 % tolerance. Limits: the `fr3` preset (position, "
         "velocity with the position-dependent formula, acceleration 10 "
         "rad/s², jerk 5000 rad/s³, torque 87/12 N·m, torque rate 1000 "
         "N·m/s) and the contact speed. Every stream is checked by "
@@ -882,8 +890,8 @@ def fr3_report(rows, args):
     worst, where = 0.0, ""
     for K in args.fr3_sizes:
         ours = get("seeded", K, "ours (fr3)")
-        low = get("seeded", K, "ours without jerk, torque rate (lower "
-                  "bound)")
+        low = get("seeded", K, "ours without jerk, torque rate, continuity "
+                  "(lower bound)")
         if ours and low:
             ratio = ours["T"] / low["T"]
             if ratio > worst:

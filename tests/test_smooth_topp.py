@@ -8,38 +8,21 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from kinteach_drake import execute, plan, robot
-from kinteach_drake.plan import (JointPath, PathContact, TOPPError,
-                                 TOPPLimits, resample, solve_topp)
+from kinteach_drake import execute, robot
+from kinteach_drake.plan import (JointPath, TOPPError, TOPPLimits, resample,
+                                 solve_topp)
 from kinteach_drake.plan.trajectory import smooth_motion
+from test_topp import contact_path
 
 LIMITS = robot.GetFr3Limits()
 UP = np.array([0.0, 0.0, 1.0])
 H = 1e-3
 
 
-def seeded_knots(n=60):
-    """Three sinusoids per joint around the ready pose (seed 1), inside the
-    position limits (as in test_topp)."""
-    rng = np.random.default_rng(1)
-    ready = robot.FR3_READY_Q
-    margin = np.minimum(ready - LIMITS.position_lower,
-                        LIMITS.position_upper - ready)
-    u = np.linspace(0.0, 1.0, n)[:, None]
-    q = np.tile(ready, (n, 1))
-    for f in (0.25, 0.5, 0.75):
-        amplitude = rng.uniform(-1, 1, 7) * np.minimum(0.5, 0.15 * margin)
-        phase = rng.uniform(0, 2 * np.pi, 7)
-        q = q + amplitude * (np.sin(2 * np.pi * f * u + phase)
-                             - np.sin(phase))
-    return q
-
-
 @pytest.fixture(scope="module")
 def path():
-    return JointPath.from_knots(seeded_knots(), contacts=[
-        PathContact(index=20, s=0.0, kind="touchdown", normal=UP),
-        PathContact(index=40, s=0.0, kind="liftoff", normal=-UP)])
+    """The seeded path of the TOPP tests, with its two contacts."""
+    return contact_path()
 
 
 @pytest.fixture(scope="module")

@@ -42,11 +42,16 @@ def random_knots(seed=1, n=60):
     return q
 
 
-@pytest.fixture(scope="module")
-def path():
+def contact_path():
+    """The seeded path with a touch-down at knot 20 and a lift-off at 40."""
     return JointPath.from_knots(random_knots(), contacts=[
         PathContact(index=20, s=0.0, kind="touchdown", normal=UP),
         PathContact(index=40, s=0.0, kind="liftoff", normal=-UP)])
+
+
+@pytest.fixture(scope="module")
+def path():
+    return contact_path()
 
 
 @pytest.fixture(scope="module")

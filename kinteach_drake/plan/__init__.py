@@ -18,5 +18,5 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
         "PAPER_VELOCITY_LIMITS", "PRESETS", "SOLVERS", "TOPP_PROFILES",
         "Refinement", "RefinementReport", "TOPPLimits", "TOPPResult",
         "contact_speed_coefficients", "make_grid",
-        "path_torque_coefficients", "solve_topp"),
+        "path_torque_coefficients", "smooth_grid", "solve_topp"),
 })

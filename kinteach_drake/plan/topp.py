@@ -554,6 +554,25 @@ def make_grid(path: JointPath, grid="knots") -> np.ndarray:
     return s
 
 
+def smooth_grid(path: JointPath, s) -> np.ndarray:
+    """The grid of the smooth profile for a requested grid ``s``: the
+    path's knots (q‴ must be constant between grid points: the jerk rows,
+    the exact acceleration check) and the points of ``s`` farther than a
+    quarter of their spacing from every knot (closer ones would make
+    needlessly short intervals)."""
+    s = np.asarray(s, dtype=float)
+    knots = path.s
+    if s.shape == knots.shape and np.array_equal(s, knots):
+        return knots.copy()
+    spacing = np.diff(s)
+    local = np.minimum(np.concatenate([[np.inf], spacing]),
+                       np.concatenate([spacing, [np.inf]]))
+    right = np.clip(np.searchsorted(knots, s), 1, knots.size - 1)
+    distance = np.minimum(np.abs(s - knots[right - 1]),
+                          np.abs(knots[right] - s))
+    return np.union1d(knots, s[distance >= 0.25 * local])
+
+
 # ---------------------------------------------------------------------------
 # Entry point
 
@@ -573,7 +592,7 @@ def solve_topp(path: JointPath, *, limits: TOPPLimits | None = None,
         grid: "knots" (the path's knots), a number of uniform grid points, or
             an increasing array of s values from 0 to 1. Contacts map to their
             knot, or to the nearest point of another grid. The smooth
-            profile adds the path's knots to any grid.
+            profile adds the path's knots to any grid (:func:`smooth_grid`).
         objective: "lp" (maximise Σ w_k b_k: the same optimum, and 2–5
             times faster) or "time" (the paper's traversal time, an SOCP).
         solver: "clarabel" or "osqp" (OSQP: "lp" only).
@@ -669,9 +688,7 @@ def solve_topp(path: JointPath, *, limits: TOPPLimits | None = None,
             context = plant.CreateDefaultContext()
     s = make_grid(path, grid)
     if profile == "smooth":
-        # q‴ must be constant between grid points (the jerk rows, the
-        # exact acceleration check): the grid holds the path's knots
-        s = np.union1d(s, path.s)
+        s = smooth_grid(path, s)
     _check_position(path, s, limits)
     if profile == "bang-bang" and refinement is not None and \
             refinement.margin > 0:
