@@ -42,8 +42,8 @@ def configure_parser(parser):
                              "so not with the fr3 limits' jerk)")
     parser.add_argument("--solver", choices=("clarabel", "osqp"),
                         default="clarabel",
-                        help="convex solver (osqp: lp only; slow where "
-                             "torque binds along much of the path)")
+                        help="convex solver (osqp: first order; it does "
+                             "not converge on the smooth profile's LP)")
     parser.add_argument("--rate", type=float, default=1000.0, metavar="HZ",
                         help="sample rate of trajectory.csv, Hz")
 

@@ -524,7 +524,10 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
                     Ar, np.full(Ar.shape[0], -np.inf), np.concatenate(his))
             toc = time.perf_counter()
             build_time += toc - tic
-            result = solver.Solve(prog, None, options)
+            # the current iterate as the initial guess (OSQP warm-starts
+            # from it; Clarabel, an interior-point method, ignores it)
+            guess = x_cur if x_cur is not None else xw
+            result = solver.Solve(prog, np.nan_to_num(guess), options)
             solve_time += time.perf_counter() - toc
             solves += 1
             tic = time.perf_counter()
@@ -533,7 +536,7 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
                 if x_cur is not None:
                     # keep the last feasible iterate
                     break
-                _fail(result, linear, rooted, data)
+                _fail(result, solver_name)
             x_new = result.GetSolution(x)
             added = False
             for fam, act in zip(linear + rooted, lin_active + root_active):
@@ -578,13 +581,17 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
                           rows_kept, build_time, solve_time, converged)
 
 
-def _fail(result, linear, rooted, data):
+def _fail(result, solver_name):
     status = result.get_solution_result()
+    if solver_name == "osqp":
+        raise TOPPError(
+            f"solver: OSQP (first order) did not solve the smooth "
+            f"profile's LP ({status.name}); use solver='clarabel' (or the "
+            f"bang-bang profile with OSQP)", index=None, constraint="solver")
     raise TOPPError(
-        f"solver: the smooth profile's program failed ({status.name}); the "
-        f"limits leave no smooth motion (jerk/torque_rate with the other "
-        f"limits), or try the other solver", index=None,
-        constraint="solver")
+        f"solver: the smooth profile's program failed ({status.name}) "
+        f"although the limits without jerk and torque rate are feasible; "
+        f"try other limits or grid", index=None, constraint="solver")
 
 
 # ---------------------------------------------------------------------------
