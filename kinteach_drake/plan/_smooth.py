@@ -136,6 +136,15 @@ class _Family:
     p: np.ndarray | None
     joint: np.ndarray
     where: np.ndarray  # grid index each row is reported at
+    tag: np.ndarray | None = None  # which kind of row at that point
+
+    def keys(self, s):
+        """An int64 key per row — its point's s, joint and kind — that
+        names the same row on a refined grid."""
+        tag = np.zeros(self.joint.size, dtype=np.int64) if self.tag is None \
+            else self.tag
+        return (np.round(s[self.where] * 2.0 ** 40).astype(np.int64) * 64
+                + self.joint.astype(np.int64) * 8 + tag)
 
     def value(self, x):
         """|value|/limit of every row at x (the true one for √b rows)."""
@@ -183,7 +192,8 @@ def _inner_acceleration_family(N, ks, data, limit):
     m = len(INNER_FRACTIONS)
     return _Family("acceleration", scipy.sparse.vstack(blocks).tocsr(),
                    np.zeros(m * n * NUM_JOINTS), None,
-                   np.tile(np.arange(NUM_JOINTS), m * n), np.tile(k, m))
+                   np.tile(np.arange(NUM_JOINTS), m * n), np.tile(k, m),
+                   np.repeat(np.arange(1, m + 1), n * NUM_JOINTS))
 
 
 def _end_family(name, N, ks, ds, mu0, nu0, rho0, kappa0, mu1, nu1, rho1,
@@ -214,7 +224,8 @@ def _end_family(name, N, ks, ds, mu0, nu0, rho0, kappa0, mu1, nu1, rho1,
                    np.concatenate([b[1] for b in blocks]),
                    np.concatenate([b[2] for b in blocks]),
                    np.concatenate([b[3] for b in blocks]),
-                   np.concatenate([b[2] for b in blocks]))
+                   np.concatenate([b[2] for b in blocks]),
+                   np.repeat([0, 1], blocks[0][2].size))
 
 
 def _rest_bound(data, limits, end, margin, path):
@@ -378,10 +389,12 @@ class SmoothSolution:
     build_time: float
     solve_time: float
     converged: bool
+    active_keys: dict  # family name → keys of the rows in the program
 
 
 def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
-                 tolerance, max_iterations, solver_name="clarabel"):
+                 tolerance, max_iterations, solver_name="clarabel",
+                 active_keys=None):
     """The SCP on one grid, linearized first around ``warm_b`` (N,);
     returns a SmoothSolution. Stops when the relative improvement of the
     objective Σ w_k b_k is below ``tolerance`` or after
@@ -479,6 +492,11 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
             act |= fam.value(xw) > ACTIVE_RATIO
         for fam, act in zip(rooted, root_active):
             act |= fam.value(xw) > ACTIVE_RATIO
+    if active_keys is not None:  # the rows active on the previous grid
+        for fam, act in zip(linear + rooted, lin_active + root_active):
+            known = active_keys.get(fam.name)
+            if known is not None and known.size:
+                act |= np.isin(fam.keys(s), known)
     objectives = []
     build_time = time.perf_counter() - started
     solve_time = 0.0
@@ -577,8 +595,12 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
         a[0] = 0.0
     if rest1:
         a[-1] = 0.0
+    keys = {}
+    for fam, act in zip(linear + rooted, lin_active + root_active):
+        keys[fam.name] = np.concatenate([keys.get(fam.name, np.zeros(
+            0, dtype=np.int64)), fam.keys(s)[act]])
     return SmoothSolution(b, a, iterations, solves, objectives, rows_total,
-                          rows_kept, build_time, solve_time, converged)
+                          rows_kept, build_time, solve_time, converged, keys)
 
 
 def _fail(result, solver_name):

@@ -823,7 +823,9 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
         smooth = solve_smooth(path, data, limits, pair, warm_b=warm_b,
                               margin=margin, tolerance=scp_tolerance,
                               max_iterations=max_iterations if rounds == 0
-                              else 1, solver_name=solver)
+                              else 1, solver_name=solver,
+                              active_keys=None if rounds == 0
+                              else smooth.active_keys)
         build_time += smooth.build_time
         solve_time += smooth.solve_time
         solves += smooth.solves
