@@ -8,7 +8,6 @@ import pytest
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import SpatialInertia
 
 from kinteach_drake import robot
 

@@ -1,7 +1,6 @@
 """Every notebook runs (in test mode, with shortened simulations) and is
 committed with its outputs cleared."""
 
-import os
 import pathlib
 
 import nbformat

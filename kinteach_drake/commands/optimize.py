@@ -14,8 +14,7 @@ import sys
 
 import numpy as np
 
-from kinteach_drake.commands.check import (
-                                           add_limit_arguments,
+from kinteach_drake.commands.check import (add_limit_arguments,
                                            limits_from_args)
 
 
@@ -46,8 +45,6 @@ def configure_parser(parser):
                              "not converge on the smooth profile's LP)")
     parser.add_argument("--rate", type=float, default=1000.0, metavar="HZ",
                         help="sample rate of trajectory.csv, Hz")
-
-
 
 
 def _contacts(demo):
@@ -156,11 +153,11 @@ def run(args):
                                      contacts=contacts)
     if not check.passed:
         name, joint, ratio, time = check.violations()[0]
+        who = "contact" if name == "contact_speed" else "joint"
         print(f"kinteach: error: the plan violates the {args.limits} "
               f"limits on its 1 kHz stream (kinteach check): {name} "
-              f"{ratio:.4f} × the limit ({'contact' if name == 'contact_speed' else 'joint'} "
-              f"{joint}, t = {time:.3f} s); nothing written",
-              file=sys.stderr)
+              f"{ratio:.4f} × the limit ({who} {joint}, t = {time:.3f} s); "
+              f"nothing written", file=sys.stderr)
         print(check.table(), file=sys.stderr)
         return 1
 

@@ -483,15 +483,14 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
     x_cur = None
     lin_active = [np.zeros(f.A.shape[0], dtype=bool) for f in linear]
     root_active = [np.zeros(f.A.shape[0], dtype=bool) for f in rooted]
-    if True:
-        a0 = np.zeros(N)
-        slope = np.diff(b_bar) / (2 * ds)
-        a0[1:-1] = 0.5 * (slope[:-1] + slope[1:])
-        xw = np.concatenate([b_bar, a0])
-        for fam, act in zip(linear, lin_active):
-            act |= fam.value(xw) > ACTIVE_RATIO
-        for fam, act in zip(rooted, root_active):
-            act |= fam.value(xw) > ACTIVE_RATIO
+    # the rows near their limit at the warm start (s̈ at a grid point: the
+    # mean of the warm start's two intervals) join first
+    a0 = np.zeros(N)
+    slope = np.diff(b_bar) / (2 * ds)
+    a0[1:-1] = 0.5 * (slope[:-1] + slope[1:])
+    xw = np.concatenate([b_bar, a0])
+    for fam, act in zip(linear + rooted, lin_active + root_active):
+        act |= fam.value(xw) > ACTIVE_RATIO
     if active_keys is not None:  # the rows active on the previous grid
         for fam, act in zip(linear + rooted, lin_active + root_active):
             known = active_keys.get(fam.name)

@@ -812,6 +812,7 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
     rest0, rest1 = limits.sd_start == 0.0, limits.sd_end == 0.0
     warm_b = warm.b
     rounds, inserted, check_time, exact, iterations = 0, [], 0.0, 0, 0
+    active_keys = None  # the rows of the previous grid's program
     check = None
     while True:
         tic = time.perf_counter()
@@ -824,8 +825,8 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
                               margin=margin, tolerance=scp_tolerance,
                               max_iterations=max_iterations if rounds == 0
                               else 1, solver_name=solver,
-                              active_keys=None if rounds == 0
-                              else smooth.active_keys)
+                              active_keys=active_keys)
+        active_keys = smooth.active_keys
         build_time += smooth.build_time
         solve_time += smooth.solve_time
         solves += smooth.solves
