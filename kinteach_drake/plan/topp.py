@@ -1,6 +1,19 @@
 """Time-optimal, contact-aware path parameterization (paper §V-C).
 
-The convex TOPP of Verscheure et al. (2009) on Drake's MathematicalProgram.
+Two profiles share the limits (``TOPPLimits``: position, velocity —
+constant or the FR3's position-dependent limit —, acceleration, jerk,
+torque, torque rate, the contact-approach speed of eq. 15 and a TCP speed
+cap, each optional and per joint; presets "paper" and "fr3"):
+
+- "smooth" (the default, :mod:`kinteach_drake.plan._smooth`): s̈ linear in
+  s and continuous between grid points, jerk and torque-rate limits by
+  sequential convex programming, warm-started from the bang-bang profile
+  without them; every limit held with a margin (``Refinement.margin``);
+- "bang-bang" (the paper's, below): s̈ constant on each interval, no jerk
+  or torque-rate limits.
+
+The bang-bang profile is the convex TOPP of Verscheure et al. (2009) on
+Drake's MathematicalProgram.
 On a grid 0 = s_0 < … < s_K = 1 the unknowns are b_k = ṡ²(s_k) ≥ 0; the path
 acceleration a_k = s̈ is constant on [s_k, s_{k+1}], so that
 b_{k+1} − b_k = 2 a_k Δs_k, and a is eliminated: b is the only variable.
