@@ -105,7 +105,7 @@ class StreamCheck:
 
     def to_dict(self) -> dict:
         """JSON-ready: per quantity the worst ratio, its joint (or contact)
-        and time, and the per-joint ratios."""
+        and time, and the worst ratio of each joint with its time."""
         out = {"passed": self.passed, "worst_ratio": self.worst,
                "samples": self.samples, "period_s": self.period}
         for name, ratio in self.ratio.items():
@@ -119,7 +119,10 @@ class StreamCheck:
                          "limit": float(self.limit[name][i]),
                          "unit": UNITS[name],
                          "per_joint" if name != "contact_speed" else
-                         "per_contact": [float(r) for r in ratio]}
+                         "per_contact": [float(r) for r in ratio],
+                         "per_joint_time_s" if name != "contact_speed" else
+                         "per_contact_time_s": [float(x) for x in
+                                                self.time[name]]}
         return out
 
     def table(self) -> str:
