@@ -13,9 +13,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 
 import numpy as np
 
+from kinteach_drake.commands.check import (add_limit_arguments,
+                                           limits_from_args)
 from kinteach_drake.commands.recording_options import (
     add_detection_arguments, add_recording_arguments)
 from kinteach_drake.errors import as_option_error
@@ -48,40 +51,24 @@ def configure_parser(parser):
                              "Nyquist frequency))")
     parser.add_argument("--points", type=int, default=350, metavar="N",
                         help="knots of the path, which are the TOPP's grid")
-    parser.add_argument("--contact-speed", type=float, default=None,
-                        metavar="M_S",
-                        help="ζ̇_max: TCP speed along the surface normal "
-                             "allowed at each contact, m/s (default: no "
-                             "contact limit)")
     parser.add_argument("--contact-neighbors", type=int, default=1,
                         metavar="J",
                         help="the contact limit also holds at J knots on "
                              "each side of a contact")
-    parser.add_argument("--velocity-limits", type=float, nargs=7,
-                        default=None, metavar="RAD_S",
-                        help="q̇_max of joints 1..7, rad/s (default: the FR3 "
-                             "model's limits)")
-    parser.add_argument("--torque-limits", type=float, nargs=7,
-                        default=None, metavar="NM",
-                        help="τ_max of joints 1..7, N·m (default: the FR3 "
-                             "model's effort limits)")
+    add_limit_arguments(parser)
     parser.add_argument("--objective", choices=("lp", "time"),
                         default="lp",
                         help="lp: maximise Σ ṡ² (the time-optimal profile, "
                              "fast); time: the traversal time itself, as an "
-                             "SOCP (same optimum)")
+                             "SOCP (same optimum; bang-bang profile only, "
+                             "so not with the fr3 limits' jerk)")
     parser.add_argument("--solver", choices=("clarabel", "osqp"),
                         default="clarabel",
-                        help="convex solver (osqp: lp only; slow where "
-                             "torque binds along much of the path)")
+                        help="convex solver (osqp: first order; it does "
+                             "not converge on the smooth profile's LP)")
     parser.add_argument("--rate", type=float, default=1000.0, metavar="HZ",
                         help="sample rate of trajectory.csv, Hz")
     add_detection_arguments(parser)
-
-
-_OPTION_OF = {"velocity": "--velocity-limits", "torque": "--torque-limits",
-              "contact_speed": "--contact-speed",
-              "contact_neighbors": "--contact-neighbors"}
 
 
 def _contacts(demo, args, options):
@@ -136,6 +123,22 @@ def _approach_speeds(plant, traj, path):
             plant, traj.q[k:k + 1], traj.dq[k:k + 1], [contact.normal])[0]
         approach.append(abs(float(speed)))
     return approach
+
+
+def _stream_contacts(path, results, traj):
+    """The path's contacts as marks of the 1 kHz stream (for the check):
+    at the time the TOPP reaches each contact's s; with --keep-dwell (the
+    path cut into pieces with holds between them) at the first sample of
+    the joined stream that reaches it."""
+    from kinteach_drake import execute
+
+    if len(results) == 1 and traj.t.size and np.all(np.diff(traj.s) > 0):
+        return execute.contacts_of(path, results[0])
+    last = traj.t.size - 1
+    return [execute.StreamContact(
+                float(traj.t[min(int(np.searchsorted(traj.s, c.s)), last)]),
+                c.normal, c.kind)
+            for c in path.contacts]
 
 
 def _plot(results, spans, traj, path, filename):
@@ -225,17 +228,14 @@ def run(args):
             math.isfinite(args.keep_dwell) and args.keep_dwell > 0):
         raise ValueError(f"--keep-dwell: must be a duration > 0 s, got "
                          f"{args.keep_dwell}")
-    fr3 = robot.GetFr3Limits()
-    try:
-        limits = plan.TOPPLimits(
-            velocity=fr3.velocity if args.velocity_limits is None
-            else args.velocity_limits,
-            torque=fr3.effort if args.torque_limits is None
-            else args.torque_limits,
-            contact_speed=args.contact_speed,
-            contact_neighbors=args.contact_neighbors)
-    except ValueError as error:
-        raise as_option_error(error, _OPTION_OF) from None
+    limits = limits_from_args(args, contact_neighbors=args.contact_neighbors)
+    profile = "smooth" if args.objective == "lp" else "bang-bang"
+    if profile == "bang-bang" and (limits.jerk is not None
+                                   or limits.torque_rate is not None):
+        raise ValueError("--objective: time (the SOCP) needs the bang-bang "
+                         "profile, which cannot hold the fr3 limits' jerk "
+                         "and torque rate; use --objective lp or --limits "
+                         "paper")
     if not (math.isfinite(args.rate) and args.rate > 0):
         raise ValueError(f"--rate: must be a finite rate > 0 Hz, got "
                          f"{args.rate}")
@@ -260,7 +260,8 @@ def run(args):
     for piece in pieces:
         result = plan.solve_topp(piece, limits=limits, grid="knots",
                                  objective=args.objective,
-                                 solver=args.solver, plant=plant)
+                                 solver=args.solver, plant=plant,
+                                 profile=profile)
         results.append(result)
         trajectories.append(resample(piece, result, rate_hz=args.rate))
     if len(pieces) == 1 and not holds:
@@ -271,8 +272,19 @@ def run(args):
                                       - path.s[a]))
              for p, a in zip(pieces, np.cumsum(
                  [0] + [p.num_knots - 1 for p in pieces[:-1]]))]
-    ratios = execute.reference_limit_ratios(plant, traj, limits)
     approach = _approach_speeds(plant, traj, path)
+    marks = _stream_contacts(path, results, traj)
+    check = execute.check_trajectory(traj, limits, plant=plant,
+                                     contacts=marks)
+    if not check.passed:
+        name, joint, ratio, time = check.violations()[0]
+        who = "contact" if name == "contact_speed" else "joint"
+        print(f"kinteach: error: the plan violates the {args.limits} "
+              f"limits on its 1 kHz stream (kinteach check): {name} "
+              f"{ratio:.4f} × the limit ({who} {joint}, t = {time:.3f} s); "
+              f"nothing written", file=sys.stderr)
+        print(check.table(), file=sys.stderr)
+        return 1
     traversal = sum(r.traversal_time for r in results) + \
         sum(duration for _, duration in holds)
     result = results[0]
@@ -292,10 +304,10 @@ def run(args):
         "contacts_source": source,
         "contacts": [
             {"kind": c.kind, "time_s": c.time, "s": c.s, "knot": c.index,
-             "normal": c.normal,
+             "normal": c.normal, "trajectory_time_s": mark.time,
              "approach_speed_reference_mps": speed,
              "contact_speed_limit_mps": limits.contact_speed}
-            for c, speed in zip(path.contacts, approach)],
+            for c, speed, mark in zip(path.contacts, approach, marks)],
         "dwell": {"keep_dwell_s": args.keep_dwell,
                   "holds": [{"knot": k, "duration_s": d} for k, d in holds],
                   "stationary_in_contact": [
@@ -304,10 +316,24 @@ def run(args):
         "path": {"knots": path.num_knots, "length_rad": path.length,
                  "filter_cutoff_hz": _path_cutoff(args, demo),
                  "pieces": len(pieces)},
-        "limits": {"velocity_rad_s": limits.velocity,
+        "limits": {"preset": args.limits,
+                   "velocity_rad_s": limits.velocity,
+                   "velocity_position_dependent":
+                       limits.velocity_formula is not None,
                    "torque_nm": limits.torque,
+                   "acceleration_rad_s2": limits.acceleration,
+                   "jerk_rad_s3": limits.jerk,
+                   "torque_rate_nm_s": limits.torque_rate,
+                   "tcp_speed_mps": limits.tcp_speed,
                    "contact_speed_mps": limits.contact_speed,
-                   "contact_neighbors": limits.contact_neighbors},
+                   "contact_neighbors": limits.contact_neighbors,
+                   "contact_limit_at": limits.contact_limit_at},
+        "profile": result.profile,
+        "scp_iterations": sum(r.iterations for r in results),
+        "lower_bound_time_s": None if any(
+            r.lower_bound_time is None for r in results) else sum(
+            r.lower_bound_time for r in results) + sum(
+            duration for _, duration in holds),
         "objective": result.objective,
         "solver": result.solver,
         "status": result.status if len(results) == 1 else
@@ -324,7 +350,10 @@ def run(args):
                                                   if name in r.slack))}
                   for name in dict.fromkeys(n for r in results
                                             for n in r.slack)},
-        **ratios,
+        "check": check.to_dict(),
+        "max_joint_velocity_ratio": float(np.max(check.ratio["velocity"])),
+        "max_torque_ratio": float(np.max(check.ratio["torque"]))
+        if "torque" in check.ratio else None,
         "rate_hz": args.rate,
         "samples": int(traj.t.size),
         "files": {k: v.name for k, v in files.items()},
