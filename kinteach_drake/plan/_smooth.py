@@ -65,6 +65,8 @@ ACTIVE_REACH = 4
 ROW_SLACK = 1e-7
 # The linearization point never goes below this fraction of the largest b̄.
 LINEARIZATION_FLOOR = 1e-9
+# b_k / max b below this counts as this in the objective's weights.
+WEIGHT_FLOOR = 1e-6
 # The acceleration rows also hold at these fractions of every interval.
 INNER_FRACTIONS = (0.25, 0.5, 0.75)
 # Sample points on a rest interval (the constant-s⃛ ramp), u ∈ (0, 1].
@@ -392,6 +394,16 @@ class SmoothSolution:
     active_keys: dict  # family name → keys of the rows in the program
 
 
+def b_warm_weights(warm_b, lo_b, hi_b):
+    """The warm start inside the box of b, for the objective's weights; at
+    the rest ends (b fixed) its neighbour's value."""
+    ref = np.clip(np.asarray(warm_b, dtype=float), lo_b, hi_b)
+    if ref.size > 2:
+        ref[0] = max(ref[0], ref[1])
+        ref[-1] = max(ref[-1], ref[-2])
+    return ref
+
+
 def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
                  tolerance, max_iterations, solver_name="clarabel",
                  active_keys=None):
@@ -468,6 +480,19 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
     w = np.zeros(N)
     w[:-1] += 0.5 * ds
     w[1:] += 0.5 * ds
+    # Σ w_k b_k with w_k ∝ Δs alone is blind to a near-stop at a point of
+    # short intervals: lowering such a b_k to ≈ 0 costs the sum almost
+    # nothing and relaxes its neighbours' jerk rows, but ṡ² then has a
+    # double root there and the traversal takes (almost) forever; and the
+    # linearization of the √b rows at b̄ ≈ 0 cannot climb back out. The
+    # weights are therefore the traversal time's sensitivity −∂T/∂b_k ∝
+    # Δs b_k^{−3/2} at the warm start (fixed during the SCP, so each
+    # iteration still improves one objective), its ratio floored at
+    # WEIGHT_FLOOR of the largest b.
+    ref = np.maximum(b_warm_weights(warm_b, lo_b, hi_b), 0.0)
+    top = max(float(np.max(ref)), 1e-300)
+    w *= np.maximum(ref / top, WEIGHT_FLOOR) ** -1.5
+    w /= np.max(w)
     prog.AddLinearCost(np.concatenate([-w, np.zeros(N)]), 0.0, x)
     if solver_name == "osqp":
         prog.AddQuadraticCost(np.zeros((1, 1)), np.zeros(1), x[:1])

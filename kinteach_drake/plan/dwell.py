@@ -143,7 +143,9 @@ def join_with_holds(path: JointPath, holds, pieces, trajectories
     and at rest at both ends) with the ``holds`` ([(knot, duration s)])
     where they belong: before the first piece (knot 0), between pieces, or
     after the last. A hold is q constant, q̇ = q̈ = 0, lasting its duration
-    rounded to whole samples. s, ṡ and s̈ are the whole path's."""
+    rounded to whole samples: between two pieces the time from the first
+    piece's last sample to the next one's first (both at rest at the same
+    q), so it has one sample fewer. s, ṡ and s̈ are the whole path's."""
     if len(pieces) != len(trajectories) or not pieces:
         raise ValueError("trajectories: expected one per piece")
     step = float(trajectories[0].t[1] - trajectories[0].t[0])
@@ -162,8 +164,8 @@ def join_with_holds(path: JointPath, holds, pieces, trajectories
     starts = np.cumsum([0] + [p.num_knots - 1 for p in pieces])
     parts = []
 
-    def add_hold(q, s_value, duration):
-        n = int(round(duration / step))
+    def add_hold(q, s_value, duration, between=False):
+        n = int(round(duration / step)) - (1 if between else 0)
         if n > 0:
             parts.append((np.tile(q, (n, 1)), np.zeros((n, q.size)),
                           np.zeros((n, q.size)), np.full(n, s_value),
@@ -176,7 +178,7 @@ def join_with_holds(path: JointPath, holds, pieces, trajectories
             raise ValueError("trajectories: expected resampled trajectories "
                              "(with s)")
         if a in hold_at:
-            add_hold(traj.q[0], s0, hold_at.pop(a))
+            add_hold(traj.q[0], s0, hold_at.pop(a), between=i > 0)
         scale = s1 - s0
         parts.append((traj.q, traj.dq, traj.ddq, s0 + scale * traj.s,
                       scale * traj.sd, scale * traj.sdd))

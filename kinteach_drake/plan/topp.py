@@ -572,10 +572,17 @@ def smooth_grid(path: JointPath, s) -> np.ndarray:
     path's knots (q‴ must be constant between grid points: the jerk rows,
     the exact acceleration check) and the points of ``s`` farther than a
     quarter of their spacing from every knot (closer ones would make
-    needlessly short intervals)."""
+    needlessly short intervals).
+
+    A knot across which the spline's q‴ does not jump (the second and the
+    second-to-last knot of scipy's default not-a-knot spline) is no
+    breakpoint and is left out unless a contact is there: it would only
+    add a short interval next to the rest end (the last knots of a
+    recording that slows down are close together), whose tiny weight in
+    the objective once let the profile nearly stop there."""
     s = np.asarray(s, dtype=float)
-    knots = path.s
-    if s.shape == knots.shape and np.array_equal(s, knots):
+    knots = _breakpoints(path)
+    if s.shape == path.s.shape and np.array_equal(s, path.s):
         return knots.copy()
     spacing = np.diff(s)
     local = np.minimum(np.concatenate([[np.inf], spacing]),
@@ -584,6 +591,22 @@ def smooth_grid(path: JointPath, s) -> np.ndarray:
     distance = np.minimum(np.abs(s - knots[right - 1]),
                           np.abs(knots[right] - s))
     return np.union1d(knots, s[distance >= 0.25 * local])
+
+
+def _breakpoints(path):
+    """The path's knots without those where q‴ is continuous (not-a-knot
+    ends), but the first and last and every contact's knot."""
+    third = path.spline.c[0]  # q‴/6 on each piece, (K, 7)
+    n = third.shape[0]
+    keep = np.ones(n + 1, dtype=bool)
+    if n >= 3:
+        same = np.all(third[1:] == third[:-1], axis=1) | np.all(
+            np.abs(third[1:] - third[:-1]) <= 1e-9 * np.maximum(
+                np.abs(third[1:]), np.abs(third[:-1])), axis=1)
+        keep[1:-1] = ~same
+    for contact in path.contacts:
+        keep[contact.index] = True
+    return path.s[keep]
 
 
 # ---------------------------------------------------------------------------

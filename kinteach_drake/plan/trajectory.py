@@ -107,7 +107,58 @@ def smooth_motion(root_b, a, slope, dt):
     return sigma, speed, acc, slope * speed
 
 
+def _interval_time_bound(root0, root1, a, slope, ds):
+    """An upper bound T̄ ≥ T of each interval's duration T = ∫ dσ/√B(σ),
+    B(σ) = b_k + 2 a σ + a′ σ² (ṡ² on the interval), with T̄ ≤ 2T where
+    that matters for the bracket (see _smooth_grid_times); inf where B
+    reaches 0 inside the interval (it is never traversed)."""
+    b0, b1 = root0 * root0, root1 * root1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # concave (a′ ≤ 0): B lies above the polygon through its ends and
+        # its maximum, each piece traversed in 2 Δσ/(√B_i + √B_j); on each
+        # piece that is at most twice the time at the piece's largest speed
+        vertex = np.where(slope < 0, -a / slope, 0.0)
+        m = np.clip(vertex, 0.0, ds)
+        peak = np.maximum(b0 + 2 * a * m + slope * m * m, np.maximum(b0, b1))
+        root_peak = np.sqrt(peak)
+        concave = 2 * m / (root0 + root_peak) + 2 * (ds - m) / (
+            root_peak + root1)
+        concave = np.where(m > 0, concave, 2 * ds / (root0 + root1))
+        # convex (a′ > 0): the smallest B on the interval, and the tangents
+        # at the ends (below a convex B) where one end is at rest
+        m = np.clip(np.where(slope > 0, -a / slope, 0.0), 0.0, ds)
+        low = b0 + 2 * a * m + slope * m * m
+        inside = (m > 0) & (m < ds)
+        convex = np.where(low > 0, ds / np.sqrt(np.maximum(low, 0.0)),
+                          np.inf)
+        # tangent at s_k: b_k + 2 a σ (a > 0), at s_{k+1}: b_{k+1} − 2 a₁ (Δs −
+        # σ) (a₁ = a + a′Δs < 0)
+        a1 = a + slope * ds
+        tan0 = np.where(a > 0, 2 * ds / (root0 + np.sqrt(b0 + 2 * a * ds)),
+                        np.inf)
+        tan1 = np.where(a1 < 0, 2 * ds / (root1 + np.sqrt(b1 - 2 * a1 * ds)),
+                        np.inf)
+        convex = np.where(inside, convex,
+                          np.minimum(convex, np.minimum(tan0, tan1)))
+    bound = np.where(slope > 0, convex, concave)
+    return np.where(np.isnan(bound), np.inf, bound)
+
+
+# √(a′) T above this: the interval takes e^{300} × its natural time scale
+# (ṡ² has a double root at its end); cosh would overflow beyond ≈ 710.
+_HYPERBOLIC_LIMIT = 300.0
+
+
 def _smooth_grid_times(s, b, sdd):
+    """Grid times of the smooth profile: on each interval, T with σ(T) =
+    Δs (smooth_motion), by Newton's method kept inside a bracket [lo, hi]
+    of T (bisection where a step leaves it). σ̇² = B(σ) along the motion,
+    so σ increases until it passes Δs at T, and "σ(t) ≥ Δs or σ̇(t) ≤ 0"
+    is false before T and true from T to at least 2T (for a′ ≤ 0, the
+    next time σ̇ turns positive; for a′ > 0 σ̇ cannot turn again), which
+    holds at the upper bound of _interval_time_bound. Raises ValueError
+    for an interval that ṡ = 0 blocks (both ends at rest, or B = 0
+    inside) or whose duration would be astronomically long."""
     K = s.shape[0] - 1
     ds = np.diff(s)
     root = np.sqrt(b)
@@ -127,15 +178,40 @@ def _smooth_grid_times(s, b, sdd):
             raise ValueError(f"b: ṡ = 0 at both ends of interval {k}; the "
                              f"path is never traversed there")
         slope = (sdd[ks + 1] - sdd[ks]) / ds[ks]
-        T = 2.0 * ds[ks] / (root[ks] + root[ks + 1])
-        for _ in range(50):  # Newton on σ(T) = Δs (σ̇ > 0)
-            sigma, speed, _, _ = smooth_motion(root[ks], sdd[ks], slope, T)
-            step = (sigma - ds[ks]) / np.maximum(speed, 1e-12 * (
-                root[ks] + root[ks + 1]))
-            T = np.maximum(T - step, 0.5 * T)
-            if np.all(np.abs(step) <= 1e-15 * (1.0 + T)):
+        a, d = sdd[ks], ds[ks]
+        hi = _interval_time_bound(root[ks], root[ks + 1], a, slope, d)
+        blocked = ~np.isfinite(hi) | (np.sqrt(np.maximum(slope, 0.0)) * hi
+                                      > _HYPERBOLIC_LIMIT)
+        if blocked.any():
+            j = int(np.flatnonzero(blocked)[0])
+            k = int(ks[j])
+            raise ValueError(
+                f"b, sdd: ṡ² = b + 2 s̈ σ + s⃛/ṡ σ² reaches ≈ 0 inside "
+                f"interval {k} (s = {s[k]:.6g} to {s[k + 1]:.6g}, b = "
+                f"{b[k]:.3g} to {b[k + 1]:.3g}, s̈ = {sdd[k]:.3g} to "
+                f"{sdd[k + 1]:.3g}); the path is never traversed there")
+        lo = np.zeros_like(hi)
+        T = np.minimum(2.0 * d / (root[ks] + root[ks + 1]), hi)
+        T = np.where(T > 0, T, 0.5 * hi)
+        for _ in range(200):
+            sigma, speed, _, _ = smooth_motion(root[ks], a, slope, T)
+            past = (sigma >= d) | (speed <= 0.0)
+            lo = np.where(past, lo, T)
+            hi = np.where(past, T, hi)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                newton = T - (sigma - d) / speed
+            ok = (speed > 0) & (newton > lo) & (newton < hi)
+            T_new = np.where(ok, newton, 0.5 * (lo + hi))
+            done = (np.abs(sigma - d) <= 4e-16 * d) | (
+                hi - lo <= 4e-16 * hi)
+            T = np.where(done, T, T_new)
+            if done.all():
                 break
         durations[ks] = T
+    if not np.all(np.isfinite(durations)):
+        k = int(np.flatnonzero(~np.isfinite(durations))[0])
+        raise ValueError(f"b, sdd: the duration of interval {k} is not "
+                         f"finite; the path is never traversed there")
     return np.concatenate([[0.0], np.cumsum(durations)])
 
 
