@@ -541,3 +541,67 @@ def test_hold_reaction_is_nothing_when_nothing_is_held(plant, q_start):
     Lambda_inv = J @ np.linalg.solve(plant.CalcMassMatrix(context), J.T)
     np.testing.assert_allclose(results[1][1], effective_inertia(
         Lambda_inv, plane.normal), rtol=1e-9)
+
+
+def _simulate_in(teaching, context, duration=0.15):
+    """Logs of ``teaching`` simulated in ``context`` for ``duration`` s from
+    the TCP at (0.45, 0, 0.3) m moving down at 0.3 m/s."""
+    from pydrake.systems.analysis import Simulator
+
+    q0 = robot.solve_tcp_pose(teaching.plant, [0.45, 0.0, 0.3])
+    v0 = robot.joint_velocity_for_tcp_velocity(teaching.plant, q0,
+                                               [0.05, 0.0, -0.3])
+    simulator = Simulator(teaching.diagram, context)
+    teaching.SetInitialState(context, q0, v0)
+    simulator.Initialize()
+    simulator.AdvanceTo(duration)
+    return teaching.logs(context)
+
+
+def test_per_context_parameters_equal_a_controller_built_with_them():
+    """One diagram, a new context per simulation (what a sweep's worker
+    does): the surface, profile, p_ths and v_ths set with SetParams give
+    the simulation, bit for bit, of a diagram built with them; a later
+    context with the constructor's parameters repeats the first run."""
+    from kinteach_drake import teach
+
+    first = ImpactAwareParams(surfaces=(PLANE,), p_ths=0.25,
+                              torque_rate_limit=1000.0)
+    tilted = np.array([0.0, 0.6, 0.8])
+    other = dataclasses.replace(
+        first, profile="h3", p_ths=0.22, v_ths=-0.004,
+        surfaces=(Hyperplane(tilted, [0.45, 0.0, 0.3] - 0.2 * tilted),))
+    shared = teach.MakeTeachingDiagram(params=first)
+    before = _simulate_in(shared, shared.diagram.CreateDefaultContext())
+    context = shared.diagram.CreateDefaultContext()
+    shared.controller.SetParams(
+        shared.controller.GetMyMutableContextFromRoot(context), other)
+    reused = _simulate_in(shared, context)
+    fresh = teach.MakeTeachingDiagram(params=other)
+    built = _simulate_in(fresh, fresh.diagram.CreateDefaultContext())
+    again = _simulate_in(shared, shared.diagram.CreateDefaultContext())
+    assert np.max(reused["d_star"][1]) > 0  # the damping acted
+    for name in ("state", "torque", "diagnostics"):
+        np.testing.assert_array_equal(reused[name][1], built[name][1])
+        np.testing.assert_array_equal(again[name][1], before[name][1])
+    assert not np.array_equal(reused["torque"][1], before["torque"][1])
+
+
+def test_set_params_refuses_what_needs_another_controller(plant):
+    controller = ImpactAwareComplianceController(
+        plant, ImpactAwareParams(surfaces=(PLANE,)))
+    context = controller.CreateDefaultContext()
+    cases = [
+        (dict(method="constant"), "method"),
+        (dict(normal_decoupling=False, hold_reaction=False),
+         "normal_decoupling"),
+        (dict(torque_rate_limit=1000.0), "torque_rate_limit"),
+        (dict(surfaces=(PLANE, PLANE)), "surfaces"),
+        (dict(p_ths=-0.1), "p_ths"),
+    ]
+    for change, name in cases:
+        params = ImpactAwareParams(**{"surfaces": (PLANE,), **change})
+        with pytest.raises(ValueError, match=f"^{name}"):
+            controller.SetParams(context, params)
+    with pytest.raises(ValueError, match="^params"):
+        controller.SetParams(context, {"p_ths": 0.1})

@@ -13,7 +13,8 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
         "Hyperplane", "Surface", "pipe_surface", "table_surface",
         "tangent_plane_above_cylinder"),
     "controller": (
-        "DIAGNOSTICS", "INERTIA_MODELS", "METHODS", "TASK_INERTIA_DAMPING",
+        "DIAGNOSTICS", "INERTIA_MODELS", "METHODS", "PER_CONTEXT_PARAMS",
+        "TASK_INERTIA_DAMPING",
         "TCP_STATE_SIZE", "Diagnostics", "ImpactAwareComplianceController",
         "ImpactAwareParams", "effective_inertia"),
     "hand": (

@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 from pydrake.common.containers import namedview
+from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
@@ -28,6 +29,12 @@ from kinteach_drake.teach.surfaces import Surface
 
 METHODS = ("free", "constant", "potential_field", "state_dependent")
 INERTIA_MODELS = ("paper", "constrained")
+# The fields of ImpactAwareParams a context may change without a new
+# controller (``ImpactAwareComplianceController.SetParams``): the surface
+# term's. The others shape the system (ports, events, held directions).
+PER_CONTEXT_PARAMS = ("surfaces", "profile", "p_ths", "v_ths", "eps",
+                      "d_max", "constant_damping", "potential_gain",
+                      "potential_force_max")
 
 # Layout of the diagnostics vector held in discrete state.
 DIAGNOSTICS = ("zeta", "zeta_dot", "d_star", "f_imp", "rho", "fault",
@@ -414,6 +421,7 @@ def _rotation_error(X, R_d):
 
 
 _EYE6 = np.eye(6)
+_CACHED_NORMALS = 64  # ϱ products kept per controller (one per normal)
 _HALF6 = np.full(6, 0.5)
 # tcp_state = (p_WT, v_WT, ω_WT, R_WT row-major) gathered from
 # (X_WT = [R_WT | p_WT] flattened column by column, ẋ = (ω_WT, v_WT)).
@@ -608,6 +616,10 @@ class ImpactAwareComplianceController(LeafSystem):
         self._rhs_column = self._rhs[:, 6]  # a view
         self._zero3 = np.zeros(3)
 
+        # The surface term's parameters (PER_CONTEXT_PARAMS), per context:
+        # one diagram serves many simulations (``SetParams``).
+        self._law_params = self.DeclareAbstractParameter(
+            AbstractValue.Make(params))
         self._state = self.DeclareVectorInputPort("fr3.state", 2 * NUM_JOINTS)
         # Optional: how far (m) each surface has moved along its normal
         # since the parameters were set (e.g. a surface moved during
@@ -648,6 +660,37 @@ class ImpactAwareComplianceController(LeafSystem):
             X_WT.translation(), X_WT.rotation().matrix().ravel(),
             q_posture]))
 
+    def SetParams(self, context, params: ImpactAwareParams):
+        """Sets, in this system's ``context``, the parameters of the law's
+        surface term: the fields PER_CONTEXT_PARAMS of ``params`` (the
+        surfaces, as many as the constructor's; the profile; p_ths, m;
+        v_ths, m/s; eps, d_max and the baselines' constants). One
+        controller, and so one diagram, then serves simulations with
+        different surfaces and thresholds: a new context per simulation,
+        not a new diagram. The other fields shape the system (ports, events,
+        held directions) and must equal the constructor's. A new context
+        holds the constructor's parameters. Raises ValueError naming the
+        field that is invalid or would need another controller."""
+        if not isinstance(params, ImpactAwareParams):
+            raise ValueError("params: must be an ImpactAwareParams")
+        params = params.validated()
+        for field in dataclasses.fields(ImpactAwareParams):
+            name = field.name
+            if name not in PER_CONTEXT_PARAMS and \
+                    getattr(params, name) != getattr(self.params, name):
+                raise ValueError(
+                    f"{name}: {getattr(params, name)!r} differs from this "
+                    f"controller's {getattr(self.params, name)!r}; only "
+                    f"{', '.join(PER_CONTEXT_PARAMS)} can change per "
+                    "context (build another controller for the rest)")
+        if len(params.surfaces) != len(self.params.surfaces):
+            raise ValueError(
+                f"surfaces: this controller was built for "
+                f"{len(self.params.surfaces)} surface(s), got "
+                f"{len(params.surfaces)}")
+        context.get_mutable_abstract_parameter(self._law_params).set_value(
+            params)
+
     # -- events -----------------------------------------------------------
 
     def _initialize(self, context, discrete_state):
@@ -661,7 +704,8 @@ class ImpactAwareComplianceController(LeafSystem):
         hold = np.concatenate([X_WT.translation(),
                                X_WT.rotation().matrix().ravel(), q])
         discrete_state.set_value(self._hold, hold)
-        self._store(discrete_state, None, *self._law(q, x[NUM_JOINTS:], hold))
+        self._store(discrete_state, None, *self._law(
+            q, x[NUM_JOINTS:], hold, self._surface_params(context)))
 
     def _update(self, context, discrete_state):
         x = self._state.Eval(context)
@@ -676,7 +720,7 @@ class ImpactAwareComplianceController(LeafSystem):
                        and self._offset_port.HasValue(context) else None)
             self._store(discrete_state, tau_prev,
                         *self._law(x[:NUM_JOINTS], x[NUM_JOINTS:], hold,
-                                   offsets))
+                                   self._surface_params(context), offsets))
         else:
             self._store_fault(context, discrete_state, tau_prev, x)
 
@@ -701,9 +745,17 @@ class ImpactAwareComplianceController(LeafSystem):
 
     # -- the law ------------------------------------------------------------
 
-    def _law(self, q, v, hold, offsets=None):
-        """Eq. 3 at (q, v); returns (τ (N·m, before clipping), diagnostics
-        (list), TCP state (18), τ_g(q) = −g(q)).
+    def _surface_params(self, context):
+        """The context's ImpactAwareParams for the surface term (None when
+        the law has no surfaces: nothing reads them)."""
+        if not self._surfaces:
+            return None
+        return context.get_abstract_parameter(self._law_params).get_value()
+
+    def _law(self, q, v, hold, params, offsets=None):
+        """Eq. 3 at (q, v) with the surface term of ``params`` (the
+        context's, see ``SetParams``); returns (τ (N·m, before clipping),
+        diagnostics (list), TCP state (18), τ_g(q) = −g(q)).
 
         Task vectors here are in Drake's spatial order (ω; v), a row
         permutation of the paper's (v; ω) that eq. 3 does not depend on:
@@ -756,7 +808,7 @@ class ImpactAwareComplianceController(LeafSystem):
             # −diag(D_IMP, 0)·ẋ (eq. 13), or a baseline's surface force; τ
             # so far is the command without it (for the decoupling).
             wrench = self._surface_force(
-                X_WT[:, 3], xdot[3:], Lambda_inv, Lambda, diag,
+                params, X_WT[:, 3], xdot[3:], Lambda_inv, Lambda, diag,
                 (tau, M_inv_Jt, v) if self._decouple else None, offsets)
             if wrench is not None:
                 tau += np.dot(wrench, J)
@@ -807,7 +859,7 @@ class ImpactAwareComplianceController(LeafSystem):
             ctx, _KV, tcp, zero3, world, world).get_coeffs()
         return b1, A1
 
-    def _surface_force(self, p_WT, v_WT, Lambda_inv, Lambda, diag,
+    def _surface_force(self, params, p_WT, v_WT, Lambda_inv, Lambda, diag,
                        unforced=None, offsets=None):
         """F_IMP = −D_IMP·ẋ = −d*·n nᵀẋ (eq. 13), or the baseline's force,
         summed over the surfaces, as a task wrench (6 values, Drake order:
@@ -816,7 +868,6 @@ class ImpactAwareComplianceController(LeafSystem):
         pushes; fills the diagnostics of the nearest surface. ``unforced``
         (normal decoupling) holds the arguments of
         ``_unforced_acceleration``."""
-        params = self.params
         method = params.method
         F = None
         acceleration = None
@@ -827,7 +878,7 @@ class ImpactAwareComplianceController(LeafSystem):
             d_star = f = 0.0
             rho, reaction = self._effective_inertia(Lambda_inv, Lambda, n)
             if method == "potential_field":
-                f = self._potential_field(zeta)
+                f = self._potential_field(params, zeta)
             elif method != "free":
                 if method == "state_dependent":
                     d_star = closed_loop_damping(
@@ -869,9 +920,8 @@ class ImpactAwareComplianceController(LeafSystem):
                 diag[_SURFACE_DIAG] = zeta, zeta_dot, d_star, f, rho
         return F
 
-    def _potential_field(self, zeta):
+    def _potential_field(self, params, zeta):
         """Khatib's FIRAS repulsion η(1/ζ − 1/p_ths)/ζ², capped (N)."""
-        params = self.params
         if zeta > params.p_ths:
             return 0.0
         zeta = max(zeta, params.eps)
@@ -900,6 +950,10 @@ class ImpactAwareComplianceController(LeafSystem):
         key = n.tobytes()
         basis = self._inertia_basis.get(key)
         if basis is None:
+            if len(self._inertia_basis) >= _CACHED_NORMALS:
+                # Normals change per simulation (SetParams) or along a
+                # curved surface: keep the cache bounded.
+                self._inertia_basis.clear()
             n6 = np.concatenate([np.zeros(3), n])  # (0, n): Drake's order
             if self._use_constrained:
                 Q = _free_basis(self._held.S, n)[_PAPER_ORDER]
