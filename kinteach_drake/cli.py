@@ -50,6 +50,9 @@ EXPERIMENTS: dict[str, tuple[str, str]] = {
     "safety": ("kinteach_drake.experiments.safety",
                "safe-stop campaign over the workspace (and with a "
                "pushing operator)"),
+    "sweep": ("kinteach_drake.experiments.sweep",
+              "sweep of the safe-stop law's parameters over the "
+              "campaign's trials (heat maps)"),
 }
 
 

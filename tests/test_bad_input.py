@@ -438,6 +438,13 @@ API_CASES = [
             lambda i, o: ImpactAwareComplianceController(
                 _plant(), ImpactAwareParams(p_ths=-0.1)),
             r"^p_ths: must be finite and > 0"),
+    ApiCase("controller-context-params-other-method", "thresholds",
+            lambda i, o: _set_params(ImpactAwareParams(method="constant")),
+            r"^method: 'constant' differs from this controller's"),
+    ApiCase("controller-context-params-two-surfaces", "thresholds",
+            lambda i, o: _set_params(ImpactAwareParams(
+                surfaces=(teach.table_surface(), teach.table_surface()))),
+            r"^surfaces: this controller was built for 1 surface"),
     # surfaces
     ApiCase("plane-zero-normal", "surface",
             lambda i, o: teach.Hyperplane((0, 0, 0), (0, 0, 0)),
@@ -672,6 +679,61 @@ API_CASES = [
             lambda i, o: _experiments().comparison.run_comparison(
                 o / "c", methods=("magic",)),
             r"^methods: must be distinct names"),
+    ApiCase("safety-resume-without-journal", "experiment",
+            lambda i, o: _experiments().safety.run_safety(o / "s", n=1,
+                                                          resume=True),
+            r"^resume: there is no .*trials\.jsonl to resume"),
+    ApiCase("safety-unknown-law", "experiment",
+            lambda i, o: _experiments().safety.run_safety(
+                o / "s", n=1, laws=("magic",)),
+            r"^laws: must be distinct names"),
+    ApiCase("free-motion-unknown-executor", "experiment",
+            lambda i, o: _experiments().free_motion.run_free_motion(
+                o / "fm", executor="spark"),
+            r"^executor: must be one of local, dask, got 'spark'"),
+    ApiCase("comparison-scheduler-without-dask", "experiment",
+            lambda i, o: _experiments().comparison.run_comparison(
+                o / "c", scheduler="tcp://127.0.0.1:8786"),
+            r"^scheduler: a scheduler address is for the Dask executor"),
+    ApiCase("runner-zero-jobs", "experiment",
+            lambda i, o: _experiments().runner.Runner("dask", jobs=0),
+            r"^jobs: must be a positive integer, got 0"),
+    ApiCase("runner-scheduler-without-port", "experiment",
+            lambda i, o: _experiments().runner.Runner(
+                "dask", scheduler="tcp://127.0.0.1"),
+            r"^scheduler: expected a Dask scheduler address tcp://HOST:PORT"),
+    ApiCase("runner-duplicate-keys", "experiment",
+            lambda i, o: _experiments().runner.Runner().run(
+                [_experiments().runner.Task("a", print)] * 2),
+            r"^tasks: keys must be unique"),
+    ApiCase("sweep-unknown-axis", "experiment",
+            lambda i, o: _experiments().sweep.check_grid({"speed": [1.0]}),
+            r"^grid: unknown axis 'speed'"),
+    ApiCase("sweep-positive-v-ths", "experiment",
+            lambda i, o: _experiments().sweep.check_grid({"v_ths": [0.002]}),
+            r"^v_ths: each value must be a negative speed"),
+    ApiCase("sweep-unknown-profile", "experiment",
+            lambda i, o: _experiments().sweep.check_grid({"profile": ["h9"]}),
+            r"^profile: each value must be a profile name"),
+    ApiCase("sweep-empty-axis", "experiment",
+            lambda i, o: _experiments().sweep.check_grid({"p_ths": []}),
+            r"^p_ths: give at least one value"),
+    ApiCase("sweep-repeated-values", "experiment",
+            lambda i, o: _experiments().sweep.check_grid(
+                {"p_ths": [0.1, 0.1]}),
+            r"^p_ths: values must be distinct"),
+    ApiCase("sweep-additions-not-bool", "experiment",
+            lambda i, o: _experiments().sweep.check_grid(
+                {"additions": ["yes"]}),
+            r"^additions: each value must be true or false"),
+    ApiCase("sweep-grid-file-not-json", "experiment",
+            lambda i, o: _experiments().sweep.load_grid(
+                _write(i / "grid.json", "{profile: h5}")),
+            r"grid\.json: not JSON"),
+    ApiCase("sweep-grid-file-a-list", "experiment",
+            lambda i, o: _experiments().sweep.load_grid(
+                _write(i / "grid.json", "[0.1, 0.2]")),
+            r"grid\.json: the grid must be a JSON object"),
     ApiCase("damping-law-negative-speeds", "experiment",
             lambda i, o: _experiments().damping_law.DampingLawParameters(
                 approach_speeds=(-1.0,)),
@@ -694,10 +756,24 @@ def _experiments():
     import types
 
     from kinteach_drake.experiments import (comparison, damping_law,
-                                            free_motion, safety, wiping)
+                                            free_motion, runner, safety,
+                                            sweep, wiping)
     return types.SimpleNamespace(
         comparison=comparison, damping_law=damping_law,
-        free_motion=free_motion, safety=safety, wiping=wiping)
+        free_motion=free_motion, runner=runner, safety=safety, sweep=sweep,
+        wiping=wiping)
+
+
+def _write(path: pathlib.Path, text: str) -> pathlib.Path:
+    path.write_text(text)
+    return path
+
+
+def _set_params(params):
+    """SetParams of a controller built for one table surface."""
+    controller = ImpactAwareComplianceController(
+        _plant(), ImpactAwareParams(surfaces=(teach.table_surface(),)))
+    controller.SetParams(controller.CreateDefaultContext(), params)
 
 
 # numpy ≥ 2 scalar reprs ("np.float64(0.5)") do not belong in a message.
@@ -766,6 +842,7 @@ def cli_files(tmp_path_factory):
         "traj_no_ddq7": folder / "traj_no_ddq7.csv",
         "traj": folder / "traj.csv",
         "a_file": folder / "a-file.txt",
+        "grid_unknown_axis": folder / "grid.json",
     }
     files["nan_recording"].write_text(
         _csv_text(rows=_edit(_rows(), 5, 3, "nan")))
@@ -777,6 +854,7 @@ def cli_files(tmp_path_factory):
     files["traj_no_ddq7"].write_text(_traj_text(TRAJ_HEADER[:-1]))
     files["traj"].write_text(_traj_text())
     files["a_file"].write_text("not a folder\n")
+    files["grid_unknown_axis"].write_text('{"speed": [1.0]}\n')
     return files
 
 
@@ -888,6 +966,54 @@ CLI_CASES = [
     CliCase("cli-safety-zero-trials", "experiment",
             lambda f, out: ["experiment", "safety", "--out", out / "run", "--n", "0"],
             r"--n: must be a positive number of trials"),
+    CliCase("cli-safety-zero-jobs", "experiment",
+            lambda f, out: ["experiment", "safety", "--out", out / "run",
+                            "--jobs", "0"],
+            r"--jobs: must be a positive integer, got 0"),
+    CliCase("cli-safety-scheduler-without-dask", "experiment",
+            lambda f, out: ["experiment", "safety", "--out", out / "run",
+                            "--scheduler", "tcp://127.0.0.1:8786"],
+            r"--scheduler: a scheduler address is for the Dask executor; "
+            r"add --executor dask"),
+    CliCase("cli-sweep-scheduler-not-an-address", "experiment",
+            lambda f, out: ["experiment", "sweep", "--out", out / "run",
+                            "--executor", "dask", "--scheduler", "localhost"],
+            r"--scheduler: expected a Dask scheduler address "
+            r"tcp://HOST:PORT, got 'localhost'"),
+    CliCase("cli-sweep-nothing-listens", "experiment",
+            lambda f, out: ["experiment", "sweep", "--out", out / "run",
+                            "--executor", "dask", "--scheduler",
+                            f"tcp://127.0.0.1:{_closed_port()}"],
+            r"--scheduler: nothing listens at tcp://127\.0\.0\.1:\d+ "
+            r"\(connection refused\)"),
+    CliCase("cli-free-motion-unknown-executor", "experiment",
+            lambda f, out: ["experiment", "free-motion", "--out", out / "run",
+                            "--executor", "spark"],
+            r"argument --executor: invalid choice: 'spark'"),
+    CliCase("cli-comparison-resume-without-journal", "experiment",
+            lambda f, out: ["experiment", "comparison", "--out", out / "run",
+                            "--resume"],
+            r"--resume: there is no .*run/trials\.jsonl to resume"),
+    CliCase("cli-comparison-meshcat-on-dask", "experiment",
+            lambda f, out: ["experiment", "comparison", "--out", out / "run",
+                            "--meshcat", "--executor", "dask"],
+            r"--meshcat: shows the trials in this process"),
+    CliCase("cli-sweep-positive-v-ths", "experiment",
+            lambda f, out: ["experiment", "sweep", "--out", out / "run",
+                            "--v-ths", "0.002"],
+            r"--v-ths: each value must be a negative speed"),
+    CliCase("cli-sweep-zero-p-ths", "experiment",
+            lambda f, out: ["experiment", "sweep", "--out", out / "run",
+                            "--p-ths", "0.1", "0"],
+            r"--p-ths: each value must be a distance > 0 m, got 0\.0"),
+    CliCase("cli-sweep-grid-unknown-axis", "experiment",
+            lambda f, out: ["experiment", "sweep", "--out", out / "run",
+                            "--grid", f["grid_unknown_axis"]],
+            r"grid\.json: unknown axis 'speed'"),
+    CliCase("cli-sweep-grid-missing", "experiment",
+            lambda f, out: ["experiment", "sweep", "--out", out / "run",
+                            "--grid", out / "missing.json"],
+            r"missing\.json: cannot read the grid \(No such file"),
     CliCase("cli-wiping-too-few-points", "experiment",
             lambda f, out: ["experiment", "wiping", "--out", out / "run",
                             "--points", "2"],
@@ -908,6 +1034,15 @@ CLI_CASES = [
             lambda f, out: ["demo", "--out", out / "run", "--replay-fps", "0"],
             r"--replay-fps: must be > 0"),
 ]
+
+def _closed_port() -> int:
+    """A port of 127.0.0.1 where nothing listens (just released)."""
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
 
 # `kinteach: error: ...` (ours) or `kinteach [COMMAND ...]: error: ...`
 # (argparse, one line through cli._OneLineParser).

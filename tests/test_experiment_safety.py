@@ -29,7 +29,7 @@ def test_a_small_campaign_writes_its_files(tmp_path):
     assert len(rows) == 2 * len(safety.LAWS)
     default = [r for r in rows if r["method"] == "state_dependent"]
     for row in default:
-        if not safety._limited(row) and row["touchdown_speed_1d"] <= \
+        if not safety.is_limited(row) and row["touchdown_speed_1d"] <= \
                 3 * abs(safety.V_THS):
             assert row["safe"], row
     assert on_disk["n"] == 2 and "state_dependent_paper" in summary
@@ -47,9 +47,9 @@ def test_bad_arguments(tmp_path):
 def test_limited_counts_effort_rate_and_joint_limits():
     base = {"saturated": False, "joint_limited": False,
             "peak_torque_rate": 640.0}
-    assert not safety._limited(base)
-    assert safety._limited({**base, "saturated": True})
-    assert safety._limited({**base, "joint_limited": True})
+    assert not safety.is_limited(base)
+    assert safety.is_limited({**base, "saturated": True})
+    assert safety.is_limited({**base, "joint_limited": True})
     # A logged 1 ms step at the FR3's 1000 N·m/s: the limiter held it back.
-    assert safety._limited({**base, "peak_torque_rate": 1000.0000000003})
-    assert not safety._limited({**base, "peak_torque_rate": 998.0})
+    assert safety.is_limited({**base, "peak_torque_rate": 1000.0000000003})
+    assert not safety.is_limited({**base, "peak_torque_rate": 998.0})

@@ -60,15 +60,14 @@ method.
 from __future__ import annotations
 
 import argparse
-import concurrent.futures
 import dataclasses
-import multiprocessing
+import functools
 import pathlib
-import sys
 import time
 
 import numpy as np
 
+from kinteach_drake.experiments import runner
 from kinteach_drake.fileio import (atomic_output, ensure_output_dir,
                                    save_figure, write_json)
 
@@ -232,8 +231,12 @@ def _median(values):
     return float(np.median(values)) if values else None
 
 
-def _run_trial(job, meshcat=None):
-    setup, index, participant, method, cycles = job
+def study_trial(setup: Setup, index: int, participant, method: str,
+                cycles: int, meshcat=None) -> dict:
+    """One trial of the study (participant ``index`` with ``method``): its
+    row of ``summary.json`` (medians over its cycles, and the cycles).
+    Its diagram is its own: the simulated person, a system of the diagram,
+    holds the participant's parameters."""
     result = simulate_trial(setup, participant, method, cycles,
                             meshcat=meshcat)
     per_cycle = trial_metrics(setup, result["logs"], result["starts"],
@@ -268,10 +271,15 @@ def _planned_duration(setup: Setup, participant, cycles: int) -> float:
 def run_comparison(out_dir, *, participants: int = 11, cycles: int = 4,
                    seed: int = 0, jobs: int = 1, methods=tuple(MODES),
                    setup: Setup = Setup(), progress=None,
-                   meshcat=None) -> dict:
+                   meshcat=None, executor: str = "local",
+                   scheduler: str | None = None,
+                   resume: bool = False) -> dict:
     """Runs the comparison and writes ``summary.json``, ``table1.md`` and
-    ``comparison.png`` to ``out_dir``; returns the summary.
+    ``comparison.png`` to ``out_dir``; every finished trial is streamed to
+    ``trials.jsonl`` (``resume``: continue from it). Returns the summary.
 
+    ``executor``, ``jobs``, ``scheduler``: where the trials run
+    (``runner.Runner``); the results do not depend on it.
     ``progress(done, total, row)`` is called after each trial; with
     ``meshcat`` (jobs = 1 only) the trials are shown live."""
     from kinteach_drake.teach import study_participants
@@ -288,32 +296,31 @@ def run_comparison(out_dir, *, participants: int = 11, cycles: int = 4,
             m not in MODES for m in methods):
         raise ValueError(f"methods: must be distinct names from "
                          f"{list(MODES)}, got {list(methods)!r}")
-    out_dir = ensure_output_dir(out_dir)
     people = study_participants(participants, seed)
-    work = [(setup, i, p, m, cycles) for i, p in enumerate(people)
-            for m in methods]
+    pairs = [(i, m) for i in range(len(people)) for m in methods]
     # Longest first, so that the last trials of a parallel run are short.
-    order = sorted(range(len(work)), key=lambda j: -_planned_duration(
-        setup, work[j][2], cycles))
-    rows = {}
+    order = sorted(range(len(pairs)), key=lambda j: -_planned_duration(
+        setup, people[pairs[j][0]], cycles))
+    function = (study_trial if meshcat is None
+                else functools.partial(study_trial, meshcat=meshcat))
+    tasks = [runner.Task(
+        key=f"participant {pairs[j][0]}/{pairs[j][1]}", function=function,
+        args=(setup, pairs[j][0], people[pairs[j][0]], pairs[j][1], cycles),
+        params={"seed": seed, "participant": pairs[j][0],
+                "method": pairs[j][1]}) for j in order]
     started = time.perf_counter()
-
-    def collect(j, row):
-        rows[j] = row
-        if progress:
-            progress(len(rows), len(work), row)
-
-    if jobs == 1:
-        for j in order:
-            collect(j, _run_trial(work[j], meshcat))
-    else:
-        context = multiprocessing.get_context("spawn")
-        with concurrent.futures.ProcessPoolExecutor(
-                jobs, mp_context=context) as pool:
-            futures = {pool.submit(_run_trial, work[j]): j for j in order}
-            for future in concurrent.futures.as_completed(futures):
-                collect(futures[future], future.result())
-    trials = [rows[j] for j in range(len(work))]
+    outcomes = runner.run_experiment(
+        out_dir, lambda: tasks, experiment="comparison",
+        campaign={"setup": dataclasses.asdict(setup),
+                  "participants": participants, "cycles": cycles,
+                  "seed": seed, "methods": list(methods)},
+        executor=executor, jobs=jobs, scheduler=scheduler, resume=resume,
+        progress=progress, in_process=meshcat is not None)
+    out_dir = ensure_output_dir(out_dir)
+    by_key = {o.key: o for o in outcomes}
+    ordered = [by_key[f"participant {i}/{m}"] for i, m in pairs]
+    trials = [o.result for o in ordered if o.ok]
+    failed = runner.failure_rows(ordered)
     medians, quartiles, missed = {}, {}, {}
     for method in methods:
         pooled = [c for row in trials if row["method"] == method
@@ -345,6 +352,7 @@ def run_comparison(out_dir, *, participants: int = 11, cycles: int = 4,
         "quartiles": quartiles,
         "missed_touchdowns": missed,
         "paper": {m: PAPER[m] for m in methods},
+        "failed": len(failed), "failed_trials": failed,
         "jobs": jobs,
         "wall_time_s": time.perf_counter() - started,
     }
@@ -456,10 +464,25 @@ def configure_parser(parser: argparse.ArgumentParser):
                         help="wiping cycles per participant and method")
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of the participants' parameters")
-    parser.add_argument("--jobs", type=int, default=1,
-                        help="parallel processes")
+    runner.add_arguments(parser)
     parser.add_argument("--meshcat", action="store_true",
                         help="show the trials live in Meshcat (one process)")
+
+
+def describe_row(row) -> str:
+    """One line about a finished trial (a row, or a failed trial's
+    record)."""
+    if "error" in row:
+        return f"{row['key']} failed: {row['error']}"
+    cycles = row["cycles"]
+    touched = sum(c["touchdown_s"] is not None for c in cycles)
+    speed, force = row["touchdown_speed_mps"], row["force_N"]
+    what = (f"touch-down {speed * 1000:.0f} mm/s, {force:.1f} N"
+            if speed is not None else "no touch-down")
+    return (f"participant {row['participant']} {row['method']}: "
+            f"{touched}/{len(cycles)} touch-downs, {what}, "
+            f"{row['energy_J']:.2f} J/cycle ({row['simulated_s']:.0f} s "
+            f"simulated in {row['wall_time_s']:.0f} s)")
 
 
 def run(args) -> int:
@@ -469,37 +492,33 @@ def run(args) -> int:
                              f"{getattr(args, name)}")
     if args.seed < 0:
         raise ValueError(f"--seed: must be ≥ 0, got {args.seed}")
-    out = ensure_output_dir(args.out, argument="--out")
-    total = args.participants * len(MODES)
-    print(f"comparison: {total} trials ({args.participants} participants × "
-          f"{len(MODES)} methods, {args.cycles} cycles each) on "
-          f"{args.jobs} process(es)", file=sys.stderr, flush=True)
-    started = time.perf_counter()
+    runner.check_args(args)
+    line = runner.ProgressLine()
 
     def progress(done, total, row):
-        cycles = row["cycles"]
-        touched = sum(c["touchdown_s"] is not None for c in cycles)
-        speed, force = row["touchdown_speed_mps"], row["force_N"]
-        what = (f"touch-down {speed * 1000:.0f} mm/s, {force:.1f} N"
-                if speed is not None else "no touch-down")
-        print(f"[{done}/{total}] participant {row['participant']} "
-              f"{row['method']}: {touched}/{len(cycles)} touch-downs, {what}, "
-              f"{row['energy_J']:.2f} J/cycle ({row['simulated_s']:.0f} s "
-              f"simulated in {row['wall_time_s']:.0f} s; "
-              f"{time.perf_counter() - started:.0f} s elapsed)",
-              file=sys.stderr, flush=True)
+        line(done, total, describe_row(row))
 
     meshcat = None
-    if getattr(args, "meshcat", False):
+    if args.meshcat:
         from kinteach_drake.teach import StartMeshcatWithCamera
         meshcat = StartMeshcatWithCamera()
-    summary = run_comparison(out, participants=args.participants,
-                             cycles=args.cycles, seed=args.seed,
-                             jobs=1 if meshcat else args.jobs,
-                             progress=progress, meshcat=meshcat)
-    print(f"wrote {pathlib.Path(out) / 'summary.json'}, table1.md and "
-          f"comparison.png ({len(summary['trials'])} trials, "
-          f"{summary['wall_time_s']:.0f} s)")
+    with runner.flag_errors():
+        summary = run_comparison(args.out, participants=args.participants,
+                                 cycles=args.cycles, seed=args.seed,
+                                 jobs=1 if meshcat else args.jobs,
+                                 progress=progress, meshcat=meshcat,
+                                 executor=args.executor,
+                                 scheduler=args.scheduler,
+                                 resume=args.resume)
+    if summary["failed"]:
+        print(f"{summary['failed']} trial(s) failed (listed in "
+              "summary.json)")
+    where = runner.Runner(args.executor, 1 if meshcat else args.jobs,
+                          args.scheduler).describe()
+    print(f"wrote {pathlib.Path(args.out) / 'summary.json'}, table1.md and "
+          f"comparison.png ({len(summary['trials'])} trials of "
+          f"{args.participants} participants × {len(MODES)} methods × "
+          f"{args.cycles} cycles, {summary['wall_time_s']:.0f} s {where})")
     for method, median in summary["medians"].items():
         print(f"  {method}: force {_fmt(median['force_N'])} N, energy "
               f"{_fmt(median['energy_J'], 2)} J, touch-down "

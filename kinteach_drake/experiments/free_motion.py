@@ -18,15 +18,14 @@ shows.
 from __future__ import annotations
 
 import argparse
-import concurrent.futures
 import dataclasses
-import multiprocessing
+import functools
 import pathlib
-import sys
 import time
 
 import numpy as np
 
+from kinteach_drake.experiments import runner
 from kinteach_drake.fileio import ensure_output_dir, save_figure, write_json
 
 V0S = (0.1, 0.3, 0.5, 0.8)  # m/s
@@ -99,14 +98,20 @@ def method_params(setup: Setup, method: Method):
 
 def simulate_run(setup: Setup, method: Method, v0: float, *,
                  meshcat=None) -> dict:
-    """Simulates one run (shown live in ``meshcat`` if given); returns its
-    metrics and the time series."""
+    """Simulates one run in a new context of this worker's diagram for the
+    law (``runner.cached``: one per set-up and method, whatever v0), or of
+    a new diagram shown live in ``meshcat``; returns its metrics and the
+    time series."""
     from pydrake.systems.analysis import Simulator
 
     from kinteach_drake import robot, teach
 
-    teaching = teach.MakeTeachingDiagram(params=method_params(setup, method),
-                                         meshcat=meshcat)
+    def build():
+        return teach.MakeTeachingDiagram(
+            params=method_params(setup, method), meshcat=meshcat)
+
+    teaching = (build() if meshcat is not None
+                else runner.cached(("free_motion", setup, method), build))
     plant = teaching.plant
     q0 = robot.solve_tcp_pose(plant, setup.start)
     v_joint = robot.joint_velocity_for_tcp_velocity(plant, q0,
@@ -155,8 +160,11 @@ def run_metrics(logs) -> dict:
     }
 
 
-def _run_one(job, meshcat=None):
-    setup, method, v0, keep_series = job
+def experiment_run(setup: Setup, method: Method, v0: float,
+                   keep_series: bool, meshcat=None) -> dict:
+    """One run of the experiment: {"row": its summary row, "series": its
+    time series every 10 ms (t, ζ, f_IMP) when ``keep_series``, else
+    None}."""
     result = simulate_run(setup, method, v0, meshcat=meshcat)
     row = {"method": method.method, "profile": method.profile,
            "d": method.d, "inertia": method.inertia, "v0": v0,
@@ -164,7 +172,7 @@ def _run_one(job, meshcat=None):
            "simulated_s": result["simulated_s"]}
     series = ({k: v[::10] for k, v in result["series"].items()}
               if keep_series else None)
-    return row, series
+    return {"row": row, "series": series}
 
 
 def check_arguments(v0s, jobs, names=("v0", "jobs")) -> tuple:
@@ -187,41 +195,49 @@ def check_arguments(v0s, jobs, names=("v0", "jobs")) -> tuple:
 
 def run_free_motion(out_dir, *, v0s=V0S, methods=EXPERIMENT_A_METHODS,
                     setup: Setup = Setup(), jobs: int = 1,
-                    progress=None, meshcat=None) -> dict:
+                    progress=None, meshcat=None, executor: str = "local",
+                    scheduler: str | None = None,
+                    resume: bool = False) -> dict:
     """Runs Experiment A and writes ``summary.json`` and ``fig4.png`` (at
     v0 = 0.5 m/s when it is among ``v0s``, else the fastest) to
-    ``out_dir``. Returns the summary."""
+    ``out_dir``; every finished run is streamed to ``trials.jsonl``
+    (``resume``: continue from it). ``executor``, ``jobs``, ``scheduler``:
+    where the runs go (``runner.Runner``); the results do not depend on
+    it. ``progress(done, total, row)`` after each run. Returns the
+    summary."""
     v0s = check_arguments(v0s, jobs)
-    if meshcat is not None and jobs != 1:
-        raise ValueError("jobs: Meshcat shows one process; use jobs=1")
-    out_dir = ensure_output_dir(out_dir)
     figure_v0 = 0.5 if 0.5 in v0s else max(v0s)
-    work = [(setup, m, v0, v0 == figure_v0) for v0 in v0s for m in methods]
-    rows, curves = [], {}
+    methods = tuple(methods)
+    function = (experiment_run if meshcat is None
+                else functools.partial(experiment_run, meshcat=meshcat))
+    # Run method by method (a worker's diagram serves all v0 of a law);
+    # the summary lists them v0 by v0.
+    tasks = [runner.Task(key=f"{m.label} v0={v0:g}", function=function,
+                         args=(setup, m, v0, v0 == figure_v0),
+                         params={"method": dataclasses.asdict(m), "v0": v0})
+             for m in methods for v0 in v0s]
+    if len({t.key for t in tasks}) != len(tasks):
+        raise ValueError("methods, v0: each (method, v0) must appear once")
     started = time.perf_counter()
-
-    def collect(index, row, series):
-        rows.append((index, row))
-        if series is not None:
-            curves[work[index][1].label] = series
-        if progress:
-            progress(len(rows), len(work), row)
-
-    if jobs == 1:
-        for i, job in enumerate(work):
-            collect(i, *_run_one(job, meshcat))
-    else:
-        context = multiprocessing.get_context("spawn")
-        with concurrent.futures.ProcessPoolExecutor(
-                jobs, mp_context=context) as pool:
-            futures = {pool.submit(_run_one, job): i
-                       for i, job in enumerate(work)}
-            for future in concurrent.futures.as_completed(futures):
-                collect(futures[future], *future.result())
-    rows = [row for _, row in sorted(rows, key=lambda r: r[0])]
+    outcomes = runner.run_experiment(
+        out_dir, lambda: tasks, experiment="free_motion",
+        campaign={"setup": dataclasses.asdict(setup), "v0s": list(v0s),
+                  "methods": [dataclasses.asdict(m) for m in methods]},
+        executor=executor, jobs=jobs, scheduler=scheduler, resume=resume,
+        progress=(lambda done, total, result: progress(
+            done, total, result.get("row", result))) if progress else None,
+        in_process=meshcat is not None)
+    out_dir = ensure_output_dir(out_dir)
+    by_key = {o.key: o for o in outcomes}
+    pairs = [(m, v0) for v0 in v0s for m in methods]
+    ordered = [by_key[f"{m.label} v0={v0:g}"] for m, v0 in pairs]
+    rows = [o.result["row"] for o in ordered if o.ok]
+    curves = {m.label: o.result["series"] for (m, _), o in zip(pairs, ordered)
+              if o.ok and o.result["series"] is not None}
+    failed = runner.failure_rows(ordered)
     summary = {"setup": {**dataclasses.asdict(setup), "v0s": list(v0s),
                          "touch_distance": TOUCH_DISTANCE},
-               "runs": rows,
+               "runs": rows, "failed": len(failed), "failed_runs": failed,
                "wall_time_s": time.perf_counter() - started}
     write_json(out_dir / "summary.json", summary)
     if curves:
@@ -267,32 +283,44 @@ def configure_parser(parser: argparse.ArgumentParser):
                         help="output folder")
     parser.add_argument("--v0", type=float, nargs="+", default=list(V0S),
                         help="approach speeds at the switch, m/s")
-    parser.add_argument("--jobs", type=int, default=1,
-                        help="parallel processes")
+    runner.add_arguments(parser)
     parser.add_argument("--meshcat", action="store_true",
                         help="show the runs live in Meshcat (one process)")
 
 
+def describe_row(row) -> str:
+    """One line about a finished run (a row, or a failed run's record)."""
+    if "error" in row:
+        return f"{row['key']} failed: {row['error']}"
+    label = row["profile"] or (f"d={row['d']:g}" if row["d"] else "")
+    speed = row["touchdown_speed"]
+    what = (f"touch-down {speed * 1000:.1f} mm/s" if speed is not None
+            else f"stopped {row['stop_gap'] * 100:.1f} cm short")
+    return (f"{row['method']} {label} {row['inertia'] or ''} "
+            f"v0={row['v0']:g}: {what}")
+
+
 def run(args) -> int:
     check_arguments(args.v0, args.jobs, names=("--v0", "--jobs"))
-    out = ensure_output_dir(args.out, argument="--out")
+    runner.check_args(args)
+    line = runner.ProgressLine()
 
     def progress(done, total, row):
-        label = row["profile"] or (f"d={row['d']:g}" if row["d"] else "")
-        speed = row["touchdown_speed"]
-        what = (f"touch-down {speed * 1000:.1f} mm/s" if speed is not None
-                else f"stopped {row['stop_gap'] * 100:.1f} cm short")
-        print(f"[{done}/{total}] {row['method']} {label} "
-              f"{row['inertia'] or ''} v0={row['v0']:g}: {what}",
-              file=sys.stderr, flush=True)
+        line(done, total, describe_row(row))
 
     meshcat = None
     if args.meshcat:
         from kinteach_drake.teach import StartMeshcatWithCamera
         meshcat = StartMeshcatWithCamera()
-    summary = run_free_motion(out, v0s=args.v0,
-                              jobs=1 if meshcat else args.jobs,
-                              progress=progress, meshcat=meshcat)
-    print(f"wrote {pathlib.Path(out) / 'summary.json'} and fig4.png "
+    with runner.flag_errors():
+        summary = run_free_motion(args.out, v0s=args.v0,
+                                  jobs=1 if meshcat else args.jobs,
+                                  progress=progress, meshcat=meshcat,
+                                  executor=args.executor,
+                                  scheduler=args.scheduler,
+                                  resume=args.resume)
+    if summary["failed"]:
+        print(f"{summary['failed']} run(s) failed (listed in summary.json)")
+    print(f"wrote {pathlib.Path(args.out) / 'summary.json'} and fig4.png "
           f"({len(summary['runs'])} runs, {summary['wall_time_s']:.0f} s)")
     return 0

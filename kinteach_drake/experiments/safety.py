@@ -41,15 +41,14 @@ approach the prediction itself exceeds 3·|v_ths|.
 from __future__ import annotations
 
 import argparse
-import concurrent.futures
 import dataclasses
+import functools
 import math
-import multiprocessing
-import sys
 import time
 
 import numpy as np
 
+from kinteach_drake.experiments import runner
 from kinteach_drake.fileio import ensure_output_dir, save_figure, write_json
 
 TRIAL_PROFILES = ("h2", "h3", "h4", "h5")
@@ -58,13 +57,36 @@ V_THS = -0.002
 TOUCH = 1e-3  # m
 SAFE_FACTOR = 3.0
 MIN_TRIAL_TIME, MAX_TRIAL_TIME = 8.0, 20.0  # s simulated per trial (see above)
-# label -> (controller method, constant d (N·s/m), the default law's
-# additions beyond the paper (hold reaction, normal decoupling))
+
+
+@dataclasses.dataclass(frozen=True)
+class SafeStopLaw:
+    """A law the campaign runs: the controller ``method`` (as in
+    ImpactAwareParams), its constant d (N·s/m, ``"constant"``), whether it
+    has the default law's two additions beyond the paper (the hold's
+    reaction and the normal decoupling), the effective-inertia model
+    (None: the controller's default, the constrained ϱ_S since the
+    orientation is held; or one of INERTIA_MODELS) and v_ths (m/s, < 0;
+    the safe bound is SAFE_FACTOR·|v_ths|)."""
+
+    method: str = "state_dependent"
+    constant_damping: float = 0.0
+    additions: bool = True
+    inertia: str | None = None
+    v_ths: float = V_THS
+
+    def structure(self) -> tuple:
+        """What a teaching diagram is built for (the rest, and every
+        trial's surface, profile and p_ths, are set per context)."""
+        return (self.method, self.additions, self.inertia)
+
+
 LAWS = {
-    "state_dependent": ("state_dependent", None, True),
-    "state_dependent_paper": ("state_dependent", None, False),
-    "free": ("free", None, False),
-    "constant": ("constant", 60.0, False),
+    "state_dependent": SafeStopLaw("state_dependent", additions=True),
+    "state_dependent_paper": SafeStopLaw("state_dependent", additions=False),
+    "free": SafeStopLaw("free", additions=False),
+    "constant": SafeStopLaw("constant", constant_damping=60.0,
+                            additions=False),
 }
 OURS = ("state_dependent", "state_dependent_paper")
 JOINT_LIMIT_MARGIN = 1e-3  # rad: closer than this counts as at the limit
@@ -120,18 +142,32 @@ def draw_trial(rng: np.random.Generator, index: int, *, push_max: float = 0.0
                  push=float(rng.uniform(0.0, push_max)) if push_max else 0.0)
 
 
-def _params(trial: Trial, law: str):
+def _law(law) -> SafeStopLaw:
+    if isinstance(law, SafeStopLaw):
+        return law
+    if law not in LAWS:
+        raise ValueError(f"law: must be a SafeStopLaw or one of "
+                         f"{', '.join(LAWS)}, got {law!r}")
+    return LAWS[law]
+
+
+def trial_params(trial: Trial, law):
+    """The controller's ImpactAwareParams for ``trial`` with ``law`` (a
+    SafeStopLaw or a key of LAWS): the trial's plane, placed so that its
+    start is at ζ = p_ths, its profile and p_ths."""
     from kinteach_drake.teach import Hyperplane, ImpactAwareParams
 
-    method, d, additions = LAWS[law]
+    law = _law(law)
     n = np.array(trial.normal)
     plane = Hyperplane(n, np.array(trial.start) - trial.p_ths * n)
-    return ImpactAwareParams(method=method, profile=trial.profile,
+    return ImpactAwareParams(method=law.method, profile=trial.profile,
                              surfaces=(plane,), p_ths=trial.p_ths,
-                             v_ths=V_THS, constant_damping=d or 0.0,
+                             v_ths=law.v_ths,
+                             constant_damping=law.constant_damping,
                              torque_rate_limit=TORQUE_RATE_LIMIT,
-                             normal_decoupling=additions,
-                             hold_reaction=additions)
+                             inertia=law.inertia,
+                             normal_decoupling=law.additions,
+                             hold_reaction=law.additions)
 
 
 def initial_state(plant, trial: Trial, *, seeds: int = 6):
@@ -169,29 +205,54 @@ def initial_state(plant, trial: Trial, *, seeds: int = 6):
     return q, v * scale, trial.speed * scale
 
 
-def run_trial(trial: Trial, law: str, *, meshcat=None) -> dict:
-    """Simulates one trial with one law (a key of LAWS); returns its
+def teaching_diagram(trial: Trial, law, *, meshcat=None):
+    """The teaching diagram for ``law``: this worker's (built once per law
+    structure, ``runner.cached``, and shared by its trials, whose surface,
+    profile and p_ths are set per context), or with ``meshcat`` a new one
+    that shows ``trial``."""
+    from kinteach_drake import teach
+
+    law = _law(law)
+    if meshcat is not None:
+        return teach.MakeTeachingDiagram(params=trial_params(trial, law),
+                                         meshcat=meshcat)
+    return runner.cached(("safety", law.structure()), lambda: teach
+                         .MakeTeachingDiagram(params=trial_params(trial, law)))
+
+
+def run_trial(trial: Trial, law, *, meshcat=None) -> dict:
+    """Simulates one trial with one law (a SafeStopLaw or a key of LAWS) in
+    a new context of the worker's diagram for the law; returns its
     metrics."""
     from pydrake.systems.analysis import Simulator
 
-    from kinteach_drake import teach
     from kinteach_drake.robot import GetFr3Limits
+    from kinteach_drake.teach import tcp_force, tcp_force_template
 
-    push = np.array(trial.normal) * -trial.push
-    teaching = teach.MakeTeachingDiagram(
-        params=_params(trial, law), meshcat=meshcat,
-        hand_force=(lambda t: push) if trial.push else None)
+    law = _law(law)
+    teaching = teaching_diagram(trial, law, meshcat=meshcat)
     start = initial_state(teaching.plant, trial)
     if start is None:
         return {"reachable": False}
     q, v, speed = start
     # The horizon: ϱ hardly enters the 1-D kinematics (d*/ϱ is free of it
     # below d_max), so a typical 3 kg serves.
-    _, arrival_1d = predict_touchdown(trial, speed, rho=3.0)
+    _, arrival_1d = predict_touchdown(trial, speed, rho=3.0,
+                                      v_ths=law.v_ths)
     horizon = float(np.clip(1.25 * arrival_1d + 1.0, MIN_TRIAL_TIME,
                             MAX_TRIAL_TIME))
     simulator = Simulator(teaching.diagram)
     context = simulator.get_mutable_context()
+    controller = teaching.controller
+    controller.SetParams(controller.GetMyMutableContextFromRoot(context),
+                         trial_params(trial, law))
+    if trial.push:
+        # The operator's constant push on the TCP, along −n.
+        plant = teaching.plant
+        plant.get_applied_spatial_force_input_port().FixValue(
+            plant.GetMyMutableContextFromRoot(context),
+            [tcp_force(tcp_force_template(plant),
+                       np.array(trial.normal) * -trial.push)])
     teaching.SetInitialState(context, q, v)
     simulator.Initialize()
     sink = teaching.loggers["diagnostics"]
@@ -238,15 +299,16 @@ def run_trial(trial: Trial, law: str, *, meshcat=None) -> dict:
         "saturated": bool(np.any(logs["saturated"][1][:end] > 0)),
         "joint_limit_margin": margin,
         "joint_limited": margin < JOINT_LIMIT_MARGIN,
-        "safe": touchdown is None or touchdown <= SAFE_FACTOR * abs(V_THS),
+        "safe": (touchdown is None
+                 or touchdown <= SAFE_FACTOR * abs(law.v_ths)),
         "horizon": horizon,
         "timed_out": (touched_at is None and stopped_at is None
                       and not at_rest),
         "duration": float(logs["zeta"][0][end - 1]),
         # The prediction with the inertia the law saw at the entry.
         "touchdown_speed_1d": (predict_touchdown(
-            trial, speed, float(logs["rho"][1][0]))[0] if law in OURS
-            else None),
+            trial, speed, float(logs["rho"][1][0]), v_ths=law.v_ths)[0]
+            if law.method == "state_dependent" else None),
         "arrival_time_1d": arrival_1d,
     }
 
@@ -265,12 +327,13 @@ def _first_stop(zeta_dot):
     return int(full[0]) if full.size else None
 
 
-def predict_touchdown(trial: Trial, approach_speed: float, rho: float
-                      ) -> tuple[float, float]:
+def predict_touchdown(trial: Trial, approach_speed: float, rho: float, *,
+                      v_ths: float = V_THS) -> tuple[float, float]:
     """The 1-D analysis' touch-down (speed m/s at ζ = 1 mm, time s from the
     entry) for the trial's profile, p_ths and normal approach speed, with
-    the inertia ρ (kg): ρ ζ̈ = −d*(ζ, ζ̇) ζ̇ integrated with solve_ivp (d_max
-    of the controller's defaults). (0, inf) when it never gets there."""
+    the inertia ρ (kg) and v_ths (m/s): ρ ζ̈ = −d*(ζ, ζ̇) ζ̇ integrated with
+    solve_ivp (d_max of the controller's defaults). (0, inf) when it never
+    gets there."""
     from scipy.integrate import solve_ivp
 
     from kinteach_drake.teach import ImpactAwareParams, damping
@@ -280,7 +343,7 @@ def predict_touchdown(trial: Trial, approach_speed: float, rho: float
     speed_n = approach_speed * float(-np.dot(trial.normal, trial.direction))
 
     def rhs(t, y):
-        d = damping.closed_loop_damping(y[0], y[1], rho, trial.p_ths, V_THS,
+        d = damping.closed_loop_damping(y[0], y[1], rho, trial.p_ths, v_ths,
                                         profile, d_max=d_max)
         return [y[1], -d * y[1] / rho]
 
@@ -296,9 +359,45 @@ def predict_touchdown(trial: Trial, approach_speed: float, rho: float
             float(solution.t_events[0][0]))
 
 
-def _run_job(job, meshcat=None):
-    trial, law = job
-    return trial, law, run_trial(trial, law, meshcat=meshcat)
+def draw_trials(n: int, seed: int = 0, *, push_max: float = 0.0
+                ) -> tuple[list, int]:
+    """The campaign's ``n`` trials (seed ``seed``): drawn in order with
+    :func:`draw_trial`, those whose start is out of reach skipped; and the
+    number of draws that took. The generation, in one process: the seeded
+    parameters, separate from the execution (``campaign_tasks``)."""
+    from kinteach_drake import robot
+
+    rng = np.random.default_rng(seed)
+    plant = robot.MakeFr3Plant()
+    trials = []
+    draws = 0
+    while len(trials) < n:  # keep only reachable starts
+        draws += 1
+        trial = draw_trial(rng, len(trials), push_max=push_max)
+        if initial_state(plant, trial) is not None:
+            trials.append(trial)
+    return trials, draws
+
+
+def campaign_trial(trial: Trial, law: str, meshcat=None) -> dict:
+    """One row of the campaign: the trial, the law's label (a key of LAWS)
+    and the metrics of :func:`run_trial`."""
+    return {"trial": dataclasses.asdict(trial), "method": law,
+            **run_trial(trial, law, meshcat=meshcat)}
+
+
+def campaign_tasks(trials, laws=tuple(LAWS), *, seed: int = 0,
+                   meshcat=None) -> list:
+    """The runner's tasks: every trial with every law (trial-major, the
+    order of trials.json), each recorded with the campaign's seed and the
+    trial's parameters."""
+    function = (campaign_trial if meshcat is None
+                else functools.partial(campaign_trial, meshcat=meshcat))
+    return [runner.Task(key=f"{trial.index}/{law}", function=function,
+                        args=(trial, law),
+                        params={"seed": seed, "law": law,
+                                "trial": dataclasses.asdict(trial)})
+            for trial in trials for law in laws]
 
 
 def check_arguments(n, jobs, push_max, names=("n", "jobs", "push_max")):
@@ -315,45 +414,54 @@ def check_arguments(n, jobs, push_max, names=("n", "jobs", "push_max")):
         raise ValueError(f"{names[2]}: must be ≥ 0 N, got {push_max!r}")
 
 
+def _check_laws(laws) -> tuple:
+    laws = tuple(laws)
+    if not laws or len(set(laws)) != len(laws) or any(
+            law not in LAWS for law in laws):
+        raise ValueError(f"laws: must be distinct names from {list(LAWS)}, "
+                         f"got {list(laws)!r}")
+    return laws
+
+
 def run_safety(out_dir, *, n: int = 1000, seed: int = 0, jobs: int = 1,
-               push_max: float = 0.0, progress=None, meshcat=None) -> dict:
+               push_max: float = 0.0, progress=None, meshcat=None,
+               executor: str = "local", scheduler: str | None = None,
+               resume: bool = False, laws=tuple(LAWS)) -> dict:
     """Runs the campaign and writes ``summary.json``, ``trials.json`` and
-    ``touchdown.png`` (and, with ``push_max`` > 0, ``push.png``)."""
+    ``touchdown.png`` (and, with ``push_max`` > 0, ``push.png``); every
+    finished trial is streamed to ``trials.jsonl`` (``resume``: continue
+    from it).
+
+    ``executor``, ``jobs``, ``scheduler``: where the trials run
+    (``runner.Runner``); the results do not depend on it. ``laws``: the
+    labels of LAWS to run. ``progress(done, total, row)`` after each
+    trial."""
     check_arguments(n, jobs, push_max)
+    laws = _check_laws(laws)
+    made = {}
+
+    def make_tasks():
+        made["trials"], made["draws"] = draw_trials(n, seed,
+                                                    push_max=push_max)
+        made["started"] = time.perf_counter()
+        return campaign_tasks(made["trials"], laws, seed=seed,
+                              meshcat=meshcat)
+
+    outcomes = runner.run_experiment(
+        out_dir, make_tasks, experiment="safety",
+        campaign={"n": n, "seed": seed, "push_max": push_max,
+                  "laws": list(laws)},
+        executor=executor, jobs=jobs, scheduler=scheduler, resume=resume,
+        progress=progress, in_process=meshcat is not None)
     out_dir = ensure_output_dir(out_dir)
-    from kinteach_drake import robot
-
-    rng = np.random.default_rng(seed)
-    plant = robot.MakeFr3Plant()
-    trials = []
-    draws = 0
-    while len(trials) < n:  # keep only reachable starts
-        draws += 1
-        trial = draw_trial(rng, len(trials), push_max=push_max)
-        if initial_state(plant, trial) is not None:
-            trials.append(trial)
-    work = [(trial, law) for trial in trials for law in LAWS]
-    rows = []
-    started = time.perf_counter()
-
-    def collect(results):
-        for trial, method, metrics in results:
-            rows.append({"trial": dataclasses.asdict(trial),
-                         "method": method, **metrics})
-            if progress:
-                progress(len(rows), len(work), rows[-1])
-
-    if jobs == 1:
-        collect(_run_job(job, meshcat) for job in work)
-    else:
-        with concurrent.futures.ProcessPoolExecutor(
-                jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-            collect(pool.map(_run_job, work, chunksize=4))
+    rows = [o.result for o in outcomes if o.ok]
     summary = summarize(rows)
+    failed = runner.failure_rows(outcomes)
     summary.update({"n": n, "seed": seed, "push_max_N": push_max,
-                    "draws_for_reachability": draws,
+                    "draws_for_reachability": made["draws"],
                     "v_ths": V_THS, "safe_factor": SAFE_FACTOR,
-                    "wall_time_s": time.perf_counter() - started})
+                    "failed": len(failed), "failed_trials": failed,
+                    "wall_time_s": time.perf_counter() - made["started"]})
     write_json(out_dir / "summary.json", summary)
     write_json(out_dir / "trials.json", rows)
     plot_touchdown(rows, out_dir / "touchdown.png")
@@ -375,8 +483,8 @@ def summarize(rows) -> dict:
                   for p in TRIAL_PROFILES} if law in OURS else {"all": mine}
         out[law] = {}
         for name, group in groups.items():
-            limited = [r for r in group if _limited(r)]
-            within = [r for r in group if not _limited(r)]
+            limited = [r for r in group if is_limited(r)]
+            within = [r for r in group if not is_limited(r)]
             touched = [r["touchdown_speed"] for r in within
                        if r["touchdown_speed"] is not None]
             gaps = [r["zeta_min"] for r in within
@@ -409,7 +517,7 @@ def summarize(rows) -> dict:
                         _fraction(theory_safe)})
     for law in OURS:
         mine = [r for r in rows if r["method"] == law and r["reachable"]
-                and not _limited(r) and r["touchdown_speed"] is not None]
+                and not is_limited(r) and r["touchdown_speed"] is not None]
         if mine:
             out[f"worst_case_{law}"] = max(
                 mine, key=lambda r: r["touchdown_speed"])
@@ -423,7 +531,9 @@ def _rate_limited(row):
     return row["peak_torque_rate"] >= (1.0 - 1e-6) * TORQUE_RATE_LIMIT
 
 
-def _limited(row):
+def is_limited(row) -> bool:
+    """Whether a trial row hit an effort, torque-rate or joint limit before
+    the touch-down or the stop (its braking was beyond the FR3)."""
     return row["saturated"] or row["joint_limited"] or _rate_limited(row)
 
 
@@ -451,7 +561,7 @@ def plot_touchdown(rows, path):
                    [r["touchdown_speed"] for r in touched], s=8, c=color,
                    label=f"{label} ({len(touched)}/{len(mine)} touched)",
                    alpha=0.6)
-        limited = [r for r in touched if _limited(r)]
+        limited = [r for r in touched if is_limited(r)]
         ax.scatter([r["approach_speed"] for r in limited],
                    [r["touchdown_speed"] for r in limited], s=30,
                    facecolors="none", edgecolors="k", lw=0.6)
@@ -498,8 +608,7 @@ def configure_parser(parser: argparse.ArgumentParser):
                         help="number of trials (each run with the "
                              "state-dependent law and both baselines)")
     parser.add_argument("--seed", type=int, default=0, help="random seed")
-    parser.add_argument("--jobs", type=int, default=1,
-                        help="parallel processes")
+    runner.add_arguments(parser)
     parser.add_argument("--meshcat", action="store_true",
                         help="show the trials live in Meshcat (one process)")
     parser.add_argument("--push", type=float, default=0.0,
@@ -507,24 +616,38 @@ def configure_parser(parser: argparse.ArgumentParser):
                              "surface, N (0: no operator force)")
 
 
+def describe_row(row) -> str:
+    """One line about a finished trial (a row, or a failed trial's
+    record), for the progress line."""
+    if "error" in row:
+        return f"trial {row['key']} failed: {row['error']}"
+    head = f"trial {row['trial']['index']} {row['method']}"
+    if not row["reachable"]:
+        return f"{head}: start out of reach"
+    if row["touchdown_speed"] is not None:
+        return f"{head}: touch-down {1e3 * row['touchdown_speed']:.1f} mm/s"
+    return f"{head}: stopped {1e3 * row['zeta_min']:.1f} mm short"
+
+
 def run(args) -> int:
     check_arguments(args.n, args.jobs, args.push,
                     names=("--n", "--jobs", "--push"))
-    out = ensure_output_dir(args.out, argument="--out")
+    runner.check_args(args)
+    line = runner.ProgressLine(every=5.0)
 
     def progress(done, total, row):
-        if done % 25 == 0 or done == total:
-            print(f"[{done}/{total}] trials run", file=sys.stderr,
-                  flush=True)
+        line(done, total, describe_row(row))
 
     meshcat = None
     if args.meshcat:
         from kinteach_drake.teach import StartMeshcatWithCamera
         meshcat = StartMeshcatWithCamera()
-    summary = run_safety(out, n=args.n, seed=args.seed,
-                         jobs=1 if meshcat else args.jobs,
-                         push_max=args.push, progress=progress,
-                         meshcat=meshcat)
+    with runner.flag_errors():
+        summary = run_safety(args.out, n=args.n, seed=args.seed,
+                             jobs=1 if meshcat else args.jobs,
+                             push_max=args.push, progress=progress,
+                             meshcat=meshcat, executor=args.executor,
+                             scheduler=args.scheduler, resume=args.resume)
     for law in OURS:
         for profile, row in summary[law].items():
             print(f"{law} {profile}: safe {row['safe_fraction']} of "
@@ -533,5 +656,9 @@ def run(args) -> int:
                   f"rate-, {row['joint_limited']} joint-limited")
     for law in ("free", "constant"):
         print(f"{law}: safe {summary[law]['all']['safe_fraction']}")
-    print(f"wrote {out}/summary.json, trials.json, touchdown.png")
+    if summary["failed"]:
+        print(f"{summary['failed']} trial run(s) failed (listed in "
+              "summary.json)")
+    print(f"wrote {args.out}/summary.json, trials.json, trials.jsonl, "
+          "touchdown.png")
     return 0
