@@ -68,7 +68,7 @@ def _unsafe_within(rows, law):
     safe touch-down: the ones the bar counts against the law."""
     bound = safety.SAFE_FACTOR * abs(safety.V_THS)
     return [r for r in rows if r["method"] == law and r["reachable"]
-            and not safety._limited(r) and not r["safe"]
+            and not safety.is_limited(r) and not r["safe"]
             and r["touchdown_speed_1d"] <= bound]
 
 
