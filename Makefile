@@ -35,6 +35,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/long_run.py
 	$(PY) benchmarks/bad_input.py
 	$(PY) benchmarks/safety.py
+	$(PY) benchmarks/sweeps.py
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

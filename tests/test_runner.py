@@ -13,6 +13,7 @@ import socket
 import threading
 import time
 
+import distributed
 import numpy as np
 import psutil
 import pytest
@@ -20,8 +21,6 @@ import runner_tasks
 
 from kinteach_drake.experiments import runner, safety, sweep
 from kinteach_drake.experiments.runner import Runner, Task
-
-distributed = pytest.importorskip("distributed")
 
 
 def _closed_port() -> int:

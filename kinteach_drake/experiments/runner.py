@@ -59,7 +59,7 @@ JOURNAL_NAME = "trials.jsonl"
 JOURNAL_FORMAT = "kinteach-trials/1"
 SCHEDULER_TIMEOUT = 5.0  # s for a TCP connection to the scheduler
 SCHEDULER_HANDSHAKE = 5.0  # s for the Dask scheduler to answer then
-CACHE_SIZE = 8  # objects cached per worker thread (diagrams per law)
+CACHE_SIZE = 16  # objects cached per worker thread (diagrams per law)
 ALLOWED_WORKER_LOSSES = 1  # a trial is re-run once after its worker is lost
 _ADDRESS = re.compile(r"^(tcp|tls)://(\[[0-9a-fA-F:.]+\]|[A-Za-z0-9_.-]+):"
                       r"(\d{1,5})$")
@@ -574,8 +574,10 @@ class Runner:
                         task = running.pop(future)
                         finish(task, _outcome(task, future.result())
                                if error is None else _failed(task, error))
-            finally:
-                pool.shutdown(wait=not broken, cancel_futures=True)
+            except BaseException:  # interrupted: do not wait for the trials
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+            pool.shutdown(wait=not broken, cancel_futures=True)
             for task in running.values():  # lost with the broken pool
                 if alone:
                     finish(task, _lost(task, "its worker process died "
