@@ -505,11 +505,8 @@ def run(args) -> int:
     with runner.flag_errors():
         summary = run_comparison(args.out, participants=args.participants,
                                  cycles=args.cycles, seed=args.seed,
-                                 jobs=1 if meshcat else args.jobs,
                                  progress=progress, meshcat=meshcat,
-                                 executor=args.executor,
-                                 scheduler=args.scheduler,
-                                 resume=args.resume)
+                                 **runner.run_options(args, meshcat))
     if summary["failed"]:
         print(f"{summary['failed']} trial(s) failed (listed in "
               "summary.json)")

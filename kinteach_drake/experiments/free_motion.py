@@ -313,12 +313,9 @@ def run(args) -> int:
         from kinteach_drake.teach import StartMeshcatWithCamera
         meshcat = StartMeshcatWithCamera()
     with runner.flag_errors():
-        summary = run_free_motion(args.out, v0s=args.v0,
-                                  jobs=1 if meshcat else args.jobs,
-                                  progress=progress, meshcat=meshcat,
-                                  executor=args.executor,
-                                  scheduler=args.scheduler,
-                                  resume=args.resume)
+        summary = run_free_motion(args.out, v0s=args.v0, progress=progress,
+                                  meshcat=meshcat,
+                                  **runner.run_options(args, meshcat))
     if summary["failed"]:
         print(f"{summary['failed']} run(s) failed (listed in summary.json)")
     print(f"wrote {pathlib.Path(args.out) / 'summary.json'} and fig4.png "

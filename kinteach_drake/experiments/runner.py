@@ -61,6 +61,7 @@ SCHEDULER_TIMEOUT = 5.0  # s for a TCP connection to the scheduler
 SCHEDULER_HANDSHAKE = 5.0  # s for the Dask scheduler to answer then
 CACHE_SIZE = 16  # objects cached per worker thread (diagrams per law)
 ALLOWED_WORKER_LOSSES = 1  # a trial is re-run once after its worker is lost
+WINDOW_REFRESH = 2.0  # s between two questions for the cluster's size
 _ADDRESS = re.compile(r"^(tcp|tls)://(\[[0-9a-fA-F:.]+\]|[A-Za-z0-9_.-]+):"
                       r"(\d{1,5})$")
 
@@ -377,12 +378,20 @@ def start_local_cluster(n_workers: int):
     """A ``distributed.LocalCluster`` of ``n_workers`` worker processes
     with one thread each, on 127.0.0.1 (no dashboard), whose scheduler runs
     a trial whose worker is lost once more (``allowed-failures`` =
-    ALLOWED_WORKER_LOSSES); close it when done."""
+    ALLOWED_WORKER_LOSSES); close it when done. The cores are for the
+    trials: the workers do not sample their threads' stacks (Dask's
+    profiler, every 10 ms: about 3 % of a core per idle worker, and it
+    takes the GIL from the simulation), and the scheduler and nannies, in
+    this process, monitor every 2 s (tick 200 ms): their idle load falls
+    from about 6 % of a core to 2 %, the workers' from 3.5 % to 1 %."""
     import dask
     from distributed import LocalCluster
 
     with dask.config.set({"distributed.scheduler.allowed-failures":
-                          ALLOWED_WORKER_LOSSES}):
+                          ALLOWED_WORKER_LOSSES,
+                          "distributed.worker.profile.enabled": False,
+                          "distributed.admin.system-monitor.interval": "2s",
+                          "distributed.admin.tick.interval": "200ms"}):
         return LocalCluster(n_workers=n_workers, threads_per_worker=1,
                             processes=True, host="127.0.0.1",
                             dashboard_address=None,
@@ -566,12 +575,20 @@ class Runner:
                     done, _ = concurrent.futures.wait(
                         running, return_when=concurrent.futures
                         .FIRST_COMPLETED)
+                    ended = []
                     for future in done:
                         error = future.exception()
                         if isinstance(error, BrokenProcessPool):
                             broken = True
-                            continue
-                        task = running.pop(future)
+                        else:
+                            ended.append((running.pop(future), future,
+                                          error))
+                    # The next trials first, then the bookkeeping (the
+                    # journal's sync): the workers do not wait for it.
+                    while source and len(running) < window and not broken:
+                        task = source.popleft()
+                        running[pool.submit(_execute, task)] = task
+                    for task, future, error in ended:
                         finish(task, _outcome(task, future.result())
                                if error is None else _failed(task, error))
             except BaseException:  # interrupted: do not wait for the trials
@@ -588,7 +605,7 @@ class Runner:
 
     def _run_dask(self, pending, finish):
         """Keeps as many tasks in flight as the cluster has worker threads
-        (asked again after each one ends, so workers that join are used),
+        (asked again every WINDOW_REFRESH s, so workers that join are used),
         submitted in order, and collects them as they finish. Dask runs a
         task whose worker is lost again elsewhere; one lost
         ``allowed-failures`` + 1 times comes back as KilledWorker and is
@@ -602,11 +619,14 @@ class Runner:
         in_flight = {}
         completed = as_completed()
         submitted = 0
+        window = {"size": 1, "asked": -math.inf}
 
         def submit():
             nonlocal submitted
-            window = max(1, sum(client.nthreads().values()))
-            while queue and len(in_flight) < window:
+            if time.monotonic() - window["asked"] > WINDOW_REFRESH:
+                window["size"] = max(1, sum(client.nthreads().values()))
+                window["asked"] = time.monotonic()
+            while queue and len(in_flight) < window["size"]:
                 task = queue.popleft()
                 future = client.submit(_execute, task, pure=False,
                                        key=f"kinteach-{run}-{submitted}")
@@ -618,6 +638,7 @@ class Runner:
             submit()
             for future in completed:
                 task = in_flight.pop(future)
+                submit()  # the next trial first, then the bookkeeping
                 try:
                     outcome = _outcome(task, future.result())
                 except KilledWorker as error:
@@ -628,7 +649,6 @@ class Runner:
                 finally:
                     future.release()
                 finish(task, outcome)
-                submit()
         finally:
             if in_flight:
                 client.cancel(list(in_flight))
@@ -761,6 +781,15 @@ def check_args(args) -> None:
                          "leave out --executor dask")
     check_output_dir(args.out, argument="--out")
     check_resume(args.out, args.resume, argument="--resume")
+
+
+def run_options(args, meshcat=None) -> dict:
+    """The keyword arguments ``jobs`` (1 with ``meshcat``), ``executor``,
+    ``scheduler`` and ``resume`` of an experiment's ``run_*`` function
+    from its command-line ``args``."""
+    return {"jobs": 1 if meshcat is not None else args.jobs,
+            "executor": args.executor, "scheduler": args.scheduler,
+            "resume": args.resume}
 
 
 @contextlib.contextmanager

@@ -644,10 +644,9 @@ def run(args) -> int:
         meshcat = StartMeshcatWithCamera()
     with runner.flag_errors():
         summary = run_safety(args.out, n=args.n, seed=args.seed,
-                             jobs=1 if meshcat else args.jobs,
                              push_max=args.push, progress=progress,
-                             meshcat=meshcat, executor=args.executor,
-                             scheduler=args.scheduler, resume=args.resume)
+                             meshcat=meshcat,
+                             **runner.run_options(args, meshcat))
     for law in OURS:
         for profile, row in summary[law].items():
             print(f"{law} {profile}: safe {row['safe_fraction']} of "

@@ -371,9 +371,8 @@ def run(args) -> int:
 
     with runner.flag_errors():
         summary = run_sweep(args.out, grid=grid, n=args.n, seed=args.seed,
-                            push_max=args.push, jobs=args.jobs,
-                            executor=args.executor, scheduler=args.scheduler,
-                            resume=args.resume, progress=progress)
+                            push_max=args.push, progress=progress,
+                            **runner.run_options(args))
     for cell in summary["cells"]:
         worst = cell["worst_touchdown_speed"]
         print(f"  {cell['profile']} p_ths {cell['p_ths']:g} v_ths "
