@@ -50,9 +50,15 @@ def test_an_unreachable_scheduler_is_one_line_within_10_s(
 def cluster():
     """One LocalCluster for the module (2 worker processes, one thread
     each, loopback), configured as the runner's own: a trial whose worker
-    is lost is run once more."""
+    is lost is run once more. Closed, it leaves no process behind, the
+    workers the tests killed and their replacements included."""
+    before = _children()
     with runner.start_local_cluster(2) as local:
         yield local
+    deadline = time.monotonic() + 10
+    while _children() - before and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert _children() <= before
 
 
 @pytest.fixture(scope="module")
@@ -124,7 +130,7 @@ def test_every_executor_and_worker_count_keeps_the_order(jobs, cluster):
 @pytest.mark.parametrize("executor", ["dask", "local"])
 def test_a_killed_worker_is_replaced_and_its_trial_run_again(
         executor, cluster, tmp_path):
-    tasks = [Task(f"t{x}", runner_tasks.slow_square, (x, 1.0, tmp_path),
+    tasks = [Task(f"t{x}", runner_tasks.slow_square, (x, 0.6, tmp_path),
                   {"x": x}) for x in range(4)]
     killed = []
 

@@ -27,6 +27,9 @@ error, and the run goes on. A trial whose worker is lost is run once more
 on another worker (Dask: the scheduler's ``allowed-failures``, set to 1 for
 the clusters started here; local processes: a new pool); lost twice, it is
 recorded as failed.
+
+Worker processes are spawned: a script that runs trials on them must start
+from ``if __name__ == "__main__":`` (they import its main module).
 """
 
 from __future__ import annotations
