@@ -127,7 +127,7 @@ def failure_rows(outcomes) -> list:
             for o in outcomes if not o.ok]
 
 
-# -- what a worker keeps between trials ----------------------------------------
+# -- what a worker keeps between trials ---------------------------------------
 
 _LOCAL = threading.local()
 
@@ -209,7 +209,7 @@ def _lost(task: Task, how: str) -> Outcome:
                          f"is run {ALLOWED_WORKER_LOSSES} more time)")
 
 
-# -- arguments -------------------------------------------------------------------
+# -- arguments ----------------------------------------------------------------
 
 def check_executor(executor: str = "local", jobs: int = 1,
                    scheduler: str | None = None, *,
@@ -249,7 +249,7 @@ def check_resume(out_dir, resume: bool, *, argument: str = "resume"
     return path
 
 
-# -- the journal -------------------------------------------------------------------
+# -- the journal --------------------------------------------------------------
 
 def read_journal(path) -> tuple[dict, dict]:
     """(header, {key: record}) of a journal; the last record of a key wins.
@@ -401,12 +401,13 @@ def start_local_cluster(n_workers: int):
                             silence_logs=logging.ERROR)
 
 
-# -- the runner ----------------------------------------------------------------------
+# -- the runner ---------------------------------------------------------------
 
 class Runner:
-    """Runs tasks on one executor; a context manager that starts the
-    executor (connects to the scheduler, starts the local cluster or the
-    process pool) on entry and stops it on exit.
+    """Runs tasks on one executor; a context manager that starts the Dask
+    executor (connects to the scheduler, or starts the local cluster) on
+    entry and stops it on exit. Local processes are started by each
+    :meth:`run` and stopped at its end.
 
     Args:
         executor: ``"local"`` (this process for jobs = 1, else a pool of
@@ -429,7 +430,7 @@ class Runner:
         check_executor(executor, jobs, scheduler, names=names)
         self.executor, self.jobs, self.scheduler = executor, jobs, scheduler
         self._names = names
-        self._client = self._cluster = self._pool = None
+        self._client = self._cluster = None
 
     @property
     def inline(self) -> bool:
@@ -500,6 +501,8 @@ class Runner:
                 finished trial (``done`` counts the resumed ones too).
         """
         tasks = list(tasks)
+        if not all(isinstance(t, Task) for t in tasks):
+            raise ValueError("tasks: must be runner.Task objects")
         keys = [t.key for t in tasks]
         if len(set(keys)) != len(keys):
             raise ValueError("tasks: keys must be unique")
@@ -692,7 +695,7 @@ def run_experiment(out_dir, make_tasks: Callable, *, experiment: str,
                         progress=report if progress else None)
 
 
-# -- progress ---------------------------------------------------------------------
+# -- progress -----------------------------------------------------------------
 
 def _duration(seconds: float) -> str:
     if not math.isfinite(seconds):
@@ -745,7 +748,7 @@ class ProgressLine:
         print(line, file=self.stream or sys.stderr, flush=True)
 
 
-# -- the command line ----------------------------------------------------------------
+# -- the command line ---------------------------------------------------------
 
 def add_arguments(parser, *, jobs_help: str = "local processes, or the "
                   "workers of the local Dask cluster"):

@@ -310,23 +310,24 @@ def plot_sweep(summary: dict, path):
 
 def configure_parser(parser: argparse.ArgumentParser):
     parser.add_argument("--out", default="out/sweep", help="output folder")
-    parser.add_argument("--grid", metavar="FILE.json", default=None,
+    given = argparse.SUPPRESS  # absent from args unless given
+    parser.add_argument("--grid", metavar="FILE.json", default=given,
                         help="the grid as a JSON object {axis: [values]} "
                              f"(axes {', '.join(AXES)}); the flags below "
                              "replace the axes they give")
-    parser.add_argument("--profile", nargs="+", default=None,
-                        metavar="H", help="profiles (default h2 h3 h4 h5)")
-    parser.add_argument("--p-ths", nargs="+", type=float, default=None,
+    parser.add_argument("--profile", nargs="+", default=given, metavar="H",
+                        help="profiles (default h2 h3 h4 h5)")
+    parser.add_argument("--p-ths", nargs="+", type=float, default=given,
                         metavar="M", help="region thresholds, m (default "
                         f"{' '.join(f'{p:g}' for p in safety.P_THS)})")
-    parser.add_argument("--v-ths", nargs="+", type=float, default=None,
+    parser.add_argument("--v-ths", nargs="+", type=float, default=given,
                         metavar="M_S", help="speed thresholds, m/s < 0 "
                         f"(default {safety.V_THS:g})")
-    parser.add_argument("--inertia", nargs="+", default=None,
+    parser.add_argument("--inertia", nargs="+", default=given,
                         choices=("constrained", "paper"),
                         help="effective-inertia models (default "
                              "constrained)")
-    parser.add_argument("--additions", nargs="+", default=None,
+    parser.add_argument("--additions", nargs="+", default=given,
                         choices=("on", "off"),
                         help="the default law's additions (hold reaction, "
                              "normal decoupling; default on)")
@@ -351,9 +352,9 @@ FLAGS = {"profile": "--profile", "p_ths": "--p-ths", "v_ths": "--v-ths",
 def run(args) -> int:
     safety.check_arguments(args.n, args.jobs, args.push,
                            names=("--n", "--jobs", "--push"))
-    grid = load_grid(args.grid) if args.grid else {}
+    grid = load_grid(args.grid) if getattr(args, "grid", None) else {}
     for axis, flag in FLAGS.items():
-        values = getattr(args, axis)
+        values = getattr(args, axis, None)  # absent unless given
         if values is not None:
             if axis == "additions":
                 values = [v == "on" for v in values]
