@@ -61,7 +61,8 @@ def board_log(seed=0, *, rate_hz=20.0, presses=(8.0, 3.0, 15.0, 32.0, 6.0),
     Returns (columns, truth): columns ``time`` (s), ``q_0..q_6``,
     ``O_F_ext_hat_K_0..5``; truth {"touchdowns", "liftoffs": times s (the
     start of each force rise, the end of each fall), "presses": N,
-    "holds": (start, end) s of each stationary press}.
+    "holds": (start, end) s of each stationary press, "rises", "falls":
+    the durations of each press's minimum-jerk ramps, s}.
     """
     rng = np.random.default_rng(seed)
     # Segments: move (1.5–2.5 s), settle (0.3–0.6 s), press (ramp up
@@ -89,7 +90,7 @@ def board_log(seed=0, *, rate_hz=20.0, presses=(8.0, 3.0, 15.0, 32.0, 6.0),
     q = np.tile(postures[0], (n, 1))
     profile = np.zeros(n)
     truth = {"touchdowns": [], "liftoffs": [], "presses": list(presses),
-             "holds": []}
+             "holds": [], "rises": [], "falls": []}
     for seg in plan:
         (t0, t1), a, b = seg["move"], seg["a"], seg["b"]
         phase = _min_jerk((times - t0) / (t1 - t0))
@@ -104,6 +105,8 @@ def board_log(seed=0, *, rate_hz=20.0, presses=(8.0, 3.0, 15.0, 32.0, 6.0),
         truth["touchdowns"].append(start)
         truth["liftoffs"].append(start + rise + duration + fall)
         truth["holds"].append((start, start + rise + duration + fall))
+        truth["rises"].append(rise)
+        truth["falls"].append(fall)
     # Pressing a button: the force on the tool points up (+z), mostly.
     direction = np.array([0.08, -0.05, 1.0])
     direction /= np.linalg.norm(direction)
@@ -119,24 +122,6 @@ def board_log(seed=0, *, rate_hz=20.0, presses=(8.0, 3.0, 15.0, 32.0, 6.0),
     columns.update({f"q_{j}": q[:, j] for j in range(7)})
     columns.update({f"O_F_ext_hat_K_{j}": wrench[:, j] for j in range(6)})
     return columns, truth
-
-
-def _fr3_inverse_dynamics(q, v, vdot):
-    """M q̈ + C q̇ − τ_g (+ the model's joint damping) of the FR3 model
-    with our tool (the model the package subtracts), N·m."""
-    from pydrake.multibody.tree import MultibodyForces
-
-    plant = robot.SharedFr3Plant(with_tool=True)
-    context = plant.CreateDefaultContext()
-    forces = MultibodyForces(plant)
-    out = np.empty_like(q)
-    for k in range(q.shape[0]):
-        plant.SetPositions(context, q[k])
-        plant.SetVelocities(context, v[k])
-        forces.SetZero()
-        plant.CalcForceElementsContribution(context, forces)
-        out[k] = plant.CalcInverseDynamics(context, vdot[k], forces)
-    return out
 
 
 # dq noise (rad/s) per joint, chosen so that the unfiltered inverse-dynamics
@@ -193,7 +178,7 @@ def fr3_free_motion_log(seed=0, *, duration=8.0, repeat_fraction=0.115):
     span = shape.max(axis=0) - shape.min(axis=0)
     tau_ext = shape * TAU_EXT_SPAN / span
     tau_ext -= tau_ext.mean(axis=0)
-    tau_J = _fr3_inverse_dynamics(q, v, vdot) + tau_ext + rng.normal(
+    tau_J = robot.inverse_dynamics(q, v, vdot) + tau_ext + rng.normal(
         0.0, 0.05, q.shape)
     from scipy import signal
     sos = signal.butter(1, 10.0, fs=1000.0, output="sos")

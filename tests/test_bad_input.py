@@ -760,6 +760,19 @@ BAG_CASES = [
     ApiCase("dwell-zero-duration", "dwell",
             lambda i, o: plan.find_dwells(_demo(20), 0.0),
             r"^min_duration: must be a finite number > 0"),
+    # robot.inverse_dynamics
+    ApiCase("inverse-dynamics-six-joints", "model",
+            lambda i, o: robot.inverse_dynamics(
+                np.zeros((3, 6)), np.zeros((3, 6)), np.zeros((3, 6))),
+            r"^q: expected an N × 7 array, got shape \(3, 6\)"),
+    ApiCase("inverse-dynamics-nan-velocity", "model",
+            lambda i, o: robot.inverse_dynamics(
+                np.tile(Q0, (2, 1)), np.full((2, 7), NAN), np.zeros((2, 7))),
+            r"^v: contains NaN or inf"),
+    ApiCase("inverse-dynamics-lengths", "model",
+            lambda i, o: robot.inverse_dynamics(
+                np.tile(Q0, (3, 1)), np.zeros((2, 7)), np.zeros((3, 7))),
+            r"^v, vdot: expected the shape of q \(3, 7\)"),
 ]
 API_CASES += BAG_CASES
 

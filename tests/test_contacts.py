@@ -30,10 +30,11 @@ def _profile(t, start, stop, rise, fall):
     return up - down
 
 
-def synthetic(seed, sigma, *, soft=True, duration=9.0):
+def synthetic(seed, sigma, *, soft=True, soft_force=5.0, duration=9.0):
     """A recording with four sharp contacts (two steps, two ramps) and,
-    optionally, a soft one; returns (demo, [(time, kind)], soft interval,
-    contact directions)."""
+    optionally, a soft one (``soft_force`` N, ramps of 0.5 s); returns
+    (demo, [(time, kind)] of the sharp ones, soft interval, contact
+    directions)."""
     rng = np.random.default_rng(seed)
     t = np.arange(0.0, duration, 1.0 / RATE_HZ)
     q = robot.FR3_READY_Q + 0.3 * np.sin(2 * np.pi * 0.1 * t)[:, None] * \
@@ -53,9 +54,9 @@ def synthetic(seed, sigma, *, soft=True, duration=9.0):
         truth += [(start, "touchdown"), (stop + fall, "liftoff")]
         directions += [direction, direction]
     soft_interval = (4.8, 6.3)
-    if soft:  # 5 N over 0.5 s (10 N/s): a soft contact, not detectable
+    if soft:  # 5 N over 0.5 s (10 N/s): below every rate threshold
         force += _profile(t, 4.8, 5.8, 0.5, 0.5)[:, None] * \
-            np.array([0.0, 0.0, 5.0])
+            np.array([0.0, 0.0, soft_force])
     force += rng.normal(0.0, 1.5, 3)  # sensor offset
     force += rng.normal(0.0, sigma, force.shape)
     torque = rng.normal(0.0, sigma * 0.02, force.shape)
@@ -84,16 +85,31 @@ def _match(found, truth):
 @pytest.mark.parametrize("sigma", [0.1, 0.3, 0.5])
 def test_detects_steps_and_ramps_within_10_ms_without_false_positives(
         seed, sigma):
-    demo, truth, _, _ = synthetic(seed, sigma)
-    found = detect_contacts(demo)
+    demo, truth, (soft_start, soft_end), _ = synthetic(seed, sigma)
+    with pytest.warns(UserWarning) as caught:
+        found = detect_contacts(demo)
     errors, extra = _match(found, truth)
     assert np.all(np.abs(errors) <= TOLERANCE), errors
-    assert extra == [], extra  # no false positives, the soft one missed
-    assert [c.kind for c in found] == ["touchdown", "liftoff"] * 4
+    assert [c.kind for c in found] == ["touchdown", "liftoff"] * 5
+    # The soft contact (no rate peak) is found by its level, each of its
+    # transitions placed on its 0.5 s ramp — where the force leaves
+    # (regains) a quarter of the 2 N level threshold around the free level,
+    # 50 ms inside the ramp without noise —, with a warning each; no other
+    # transition.
+    assert [c.kind for c in extra] == ["touchdown", "liftoff"]
+    assert soft_start <= extra[0].time <= soft_start + 0.5, extra
+    assert soft_end - 0.5 <= extra[1].time <= soft_end, extra
+    messages = [str(w.message) for w in caught]
+    assert len(messages) == 2 and "touch-down before" in messages[0] and \
+        "too slow" in messages[1], messages
 
 
-def test_soft_contact_is_missed_and_added_by_hand():
-    demo, truth, (soft_start, soft_end), _ = synthetic(3, 0.3)
+def test_contact_below_the_level_threshold_is_missed_and_added_by_hand():
+    # 1.5 N: below the 2 N level threshold (the recording's noise is well
+    # below it), so not a contact to the detector.
+    demo, truth, (soft_start, soft_end), _ = synthetic(3, 0.3,
+                                                       soft_force=1.5)
+    assert detection_signals(demo).level_threshold == 2.0
     found = detect_contacts(demo)
     assert not any(soft_start - 0.05 < c.time < soft_end + 0.05
                    for c in found)
@@ -125,6 +141,7 @@ def test_normal_is_the_direction_of_the_mean_contact_force():
         assert angle < 1.0, (contact, direction)
 
 
+@pytest.mark.filterwarnings("ignore:detect_contacts")  # the soft one
 def test_sign_convention_and_offset_do_not_change_the_times():
     demo, truth, _, _ = synthetic(5, 0.3)
     found = detect_contacts(demo)
@@ -174,6 +191,69 @@ def test_an_undetectable_transition_is_reported_and_does_not_shift_pairing(
     assert np.all(np.abs(errors) <= TOLERANCE) and extra == []
 
 
+def _minimum_jerk(x):
+    x = np.clip(x, 0.0, 1.0)
+    return x ** 3 * (10 - 15 * x + 6 * x ** 2)
+
+
+@pytest.mark.parametrize("shape", ["straight", "minimum jerk"])
+def test_noisy_recording_is_timed_by_least_squares_ramps(shape):
+    """1.3 N of noise at 1 kHz (a quarter of the level threshold is inside
+    the noise): a 30 N press with 0.2 s ramps is timed by the ramp fitted
+    through the raw samples — a straight ramp exactly (within the noise,
+    ≈ 1 ms here), a minimum-jerk one (a human's push) late at the
+    touch-down and early at the lift-off by 0.19 of its duration, the
+    documented bias of a straight-ramp model on a smooth onset."""
+    rng = np.random.default_rng(12)
+    t = np.arange(0.0, 4.0, 1e-3)
+    rise = fall = 0.2
+    start, stop = 1.0, 2.6
+    ramp = (lambda x: np.clip(x, 0, 1)) if shape == "straight" else \
+        _minimum_jerk
+    profile = ramp((t - start) / rise) - ramp((t - stop) / fall)
+    force = profile[:, None] * np.array([0.0, 0.0, 30.0]) + rng.normal(
+        0.0, 1.3, (t.size, 3))
+    demo = Demonstration.from_arrays(
+        t, np.tile(robot.FR3_READY_Q, (t.size, 1)),
+        wrench=np.hstack([force, np.zeros_like(force)]))
+    assert detection_signals(demo).timing == "ramp"
+    touchdown, liftoff = detect_contacts(demo)
+    bias = 0.0 if shape == "straight" else 0.19 * rise
+    assert touchdown.time - start == pytest.approx(bias, abs=0.005)
+    assert liftoff.time - (stop + fall) == pytest.approx(-bias, abs=0.005)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_press_below_the_threshold_then_a_drift_is_not_a_contact(seed):
+    """In 1.3 N of noise at 100 Hz (level threshold ≈ 3.8 N): a 3 N press
+    (not found, or found as one contact) and, after it, the free level
+    drifting by 1.5 N as the arm moves (an estimated wrench's offset
+    follows the posture), then a 15 N press. The weak press's fall back
+    to the free level is not taken for a touch-down, and the strong press
+    is found."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, 12.0, 0.01)
+    weak = _profile(t, 2.0, 3.2, 0.15, 0.15) * 3.0
+    drift = 1.5 * _minimum_jerk((t - 4.0) / 2.0)
+    strong = _profile(t, 8.0, 9.5, 0.15, 0.15) * 15.0
+    force = (weak + strong)[:, None] * np.array([0.0, 0.0, 1.0]) + \
+        drift[:, None] * np.array([0.0, 0.6, -0.8]) + \
+        rng.normal(0.0, 1.3, (t.size, 3))
+    demo = Demonstration.from_arrays(
+        t, np.tile(robot.FR3_READY_Q, (t.size, 1)),
+        wrench=np.hstack([force, np.zeros_like(force)]))
+    found = detect_contacts(demo)
+    kinds = [c.kind for c in found]
+    assert kinds in (["touchdown", "liftoff"] * 2,
+                     ["touchdown", "liftoff"]), found
+    if len(found) == 4:  # the weak press, as one contact overlapping it
+        assert found[0].time < 3.35 and found[1].time > 2.0, found
+    touchdown, liftoff = found[-2:]
+    assert 8.0 - 0.01 <= touchdown.time <= 8.15 + 0.01, found
+    assert 9.5 - 0.01 <= liftoff.time <= 9.65 + 0.01, found
+
+
+@pytest.mark.filterwarnings("ignore:detect_contacts")  # the soft one
 def test_imposed_normal():
     demo, _, _, _ = synthetic(6, 0.2)
     found = detect_contacts(demo, normal=[0, 0, -3])
@@ -249,6 +329,22 @@ def test_torque_source_with_a_known_external_torque():
     # Gravity only is not enough while the arm accelerates: the inertial
     # torques are not contact, and must not be taken for one.
     assert detection_signals(demo).rate[:900].max() < 20.0
+
+
+def test_the_model_torques_are_the_robots_inverse_dynamics():
+    """The torque source subtracts robot.inverse_dynamics (the one
+    definition, also used to generate tests/real_like.py's τ_J): at rest it
+    is −τ_g, the torque that holds the arm against gravity."""
+    plant = robot.SharedFr3Plant(with_tool=True)
+    context = plant.CreateDefaultContext()
+    q = robot.FR3_READY_Q + np.array([[0.0] * 7, [0.3, -0.2, 0.1, 0.2,
+                                                  -0.4, 0.3, 0.5]])
+    rest = np.zeros_like(q)
+    tau = robot.inverse_dynamics(q, rest, rest)
+    for k in range(q.shape[0]):
+        plant.SetPositions(context, q[k])
+        np.testing.assert_allclose(
+            tau[k], -plant.CalcGravityGeneralizedForces(context), atol=1e-9)
 
 
 # -- a Drake simulation: the tool tip pressed onto a table -----------------

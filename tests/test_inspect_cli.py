@@ -72,7 +72,7 @@ def test_recording_without_force_or_torque(kinteach, tmp_path):
 
 def test_thresholds_from_the_command_line(kinteach, recording):
     path, _ = recording
-    code, out, _ = kinteach(path, "--rate-threshold", "1e5")
+    code, out, _ = kinteach(path, "--force-threshold", "1e5")
     assert code == 0 and "detected contacts: 0" in out
     code, _, err = kinteach(path, "--cutoff-hz", "-3")
     assert code == 2 and "--cutoff-hz: expected a positive number" in err

@@ -65,18 +65,27 @@ def summary(demo, path, detected, signals) -> str:
                 "external": "robot's external-torque estimate (tau_ext)",
                 "torque": "external torque estimated from tau and our "
                           "model"}[signals.source]
+        unit = signals.unit
+        timing = ("least-squares ramps (the level noise hides a quarter of "
+                  "the threshold)" if signals.timing == "ramp" else
+                  f"rate peaks > {signals.rate_threshold:.4g} {unit}/s, "
+                  f"else where the level leaves a band of "
+                  f"{signals.band:.3g} {unit}")
         lines.append(
-            f"detected contacts: {len(detected)}  (from the {what}: "
-            f"rate peaks > {signals.rate_threshold:.4g} {signals.unit}/s, "
-            f"level change > {signals.level_threshold:.4g} {signals.unit}; "
-            f"peak rate {signals.rate.max():.4g} {signals.unit}/s)")
+            f"detected contacts: {len(detected)}  (from the {what}: the "
+            f"level departs from the free-motion level by > "
+            f"{signals.level_threshold:.4g} {unit}, back within "
+            f"{0.5 * signals.level_threshold:.4g} {unit}; timed by "
+            f"{timing})")
         lines.append(
             f"  settings  cutoff {o.cutoff_hz:.4g} Hz, timing cutoff "
             f"{o.timing_cutoff_hz:.4g} Hz, separation "
             f"{o.min_separation * 1e3:.4g} ms, level window "
             f"{o.level_window * 1e3:.4g} ms; noise σ "
-            f"{float(np.max(signals.noise)):.3g} {signals.unit}, rate noise "
-            f"{signals.rate_noise:.3g} {signals.unit}/s")
+            f"{float(np.max(signals.noise)):.3g} {unit} (of the level "
+            f"{float(np.max(signals.level_noise)):.3g} {unit}), rate noise "
+            f"{signals.rate_noise:.3g} {unit}/s, peak rate "
+            f"{signals.rate.max():.4g} {unit}/s")
         lines += _contact_lines(detected)
     return "\n".join(lines)
 
@@ -129,6 +138,8 @@ def plot(demo, detected, signals, filename):
                      lw=1, color="k")
         axes[1].axhline(signals.level_threshold, color="0.5", ls=":",
                         label="threshold")
+        axes[1].axhline(0.5 * signals.level_threshold, color="0.7",
+                        ls=":", label="exit (half the threshold)")
         axes[1].set_ylabel(f"‖{symbol} − {symbol}_free‖ ({signals.unit})")
         axes[1].set_title(f"(b) level of the filtered {signals.source} "
                           "against the free-motion level")

@@ -39,22 +39,25 @@ _DETECTION_FLAGS = {
              "cutoff)")),
     "rate_threshold": ("--rate-threshold", dict(
         type=float, metavar="N/s",
-        help="wrench: minimum peak of the force rate (default: 5 N/s per "
-             "Hz of cutoff, or 1.5 × the rate's noise level, median + "
-             "1.4826·MAD, if higher)")),
+        help="wrench: minimum peak of the force rate of a rate event, "
+             "which times the transitions of a clean recording (default: "
+             "5 N/s per Hz of cutoff, or 1.5 × the rate's noise level, "
+             "median + 1.4826·MAD, if higher)")),
     "force_threshold": ("--force-threshold", dict(
         type=float, metavar="N",
-        help="wrench: minimum force change of a touch-down (default: 2 N, "
-             "or 5 σ of the level noise if higher)")),
+        help="wrench: the level threshold — a contact is where the force "
+             "level departs from the free-motion level by more than this "
+             "and ends back within half of it (default: 2 N, or 5 σ of the "
+             "noise of a level change if higher)")),
     "torque_rate_threshold": ("--torque-rate-threshold", dict(
         type=float, metavar="N·m/s",
-        help="joint torques: minimum peak of the external torque rate "
-             "(default: 1 N·m/s per Hz of cutoff, or 1.5 × the rate's "
-             "noise level if higher)")),
+        help="joint torques: minimum peak of the external torque rate of "
+             "a rate event (default: 1 N·m/s per Hz of cutoff, or 1.5 × the "
+             "rate's noise level if higher)")),
     "torque_threshold": ("--torque-threshold", dict(
         type=float, metavar="N·m",
-        help="joint torques: minimum external torque change of a "
-             "touch-down (default: 5 N·m, or 5 σ of the level noise if "
+        help="joint torques: the level threshold of the external torque "
+             "(default: 5 N·m, or 5 σ of the noise of a level change if "
              "higher)")),
     "torque_model": ("--torque-model", dict(
         choices=("inverse_dynamics", "gravity", "none"),
@@ -62,19 +65,23 @@ _DETECTION_FLAGS = {
              "measured ones (default: inverse_dynamics)")),
     "min_separation": ("--min-separation", dict(
         type=float, metavar="S",
-        help="rate peaks closer than this are one event, s (default: "
-             "max(0.05 s, 3 samples))")),
+        help="rate peaks closer than this are one event, and a departure "
+             "from the free-motion level shorter than this (or the level "
+             "window) is no contact, s (default: max(0.05 s, 3 "
+             "samples))")),
     "level_window": ("--level-window", dict(
         type=float, metavar="S",
-        help="window over which the level before and after an event is "
-             "averaged, s (default: max(0.05 s, 5 samples))")),
+        help="window over which the level is averaged (a departure, a "
+             "return, either side of a rate event), s (default: max(0.05 s, "
+             "5 samples))")),
     "noise_factor": ("--noise-factor", dict(
         type=float, metavar="K",
         help="the rate threshold is at least K × the rate's noise level "
              "(default: 1.5)")),
     "liftoff_fraction": ("--liftoff-fraction", dict(
         type=float, metavar="F",
-        help="a lift-off may leave this fraction of the contact's level "
+        help="a contact ends within this fraction of its median level of "
+             "the free-motion level, if more than half the level threshold "
              "(a drifting offset) (default: 0.25)")),
 }
 OPTION_OF = {field: flag for field, (flag, _) in _DETECTION_FLAGS.items()}

@@ -1,65 +1,101 @@
-"""Contact transitions of a demonstration (paper §V-A): detection from peaks
-in the rate of change of the wrench (or of the external joint torques when
-no wrench was recorded), and manual annotation for contacts too soft to
+"""Contact transitions of a demonstration (paper §V-A): detection from the
+level of the wrench (or of the external joint torques when no wrench was
+recorded) against its free-motion level, timing on its rate peaks or by
+least-squares ramps, and manual annotation for contacts too soft to
 detect.
 
-Detection (:func:`detect_contacts`), with the settings of
-:class:`ContactDetectionOptions`:
+Signals (:func:`detection_signals`): the force (torque) x, its zero-phase
+low-pass, the *level* L (``scipy.signal.butter`` + ``filtfilt``, padded by
+odd reflection over three time constants so that the ends leave no
+transient), and the rate ‖dL/dt‖ (``numpy.gradient``).
 
-1. zero-phase low-pass of the force (``scipy.signal.butter`` + ``filtfilt``,
-   padded by odd reflection over three time constants, so that the ends of
-   the recording leave no filter transient);
-2. rate ‖ḟ‖ of the filtered force (``numpy.gradient``);
-3. peaks of the rate above the rate threshold (``scipy.signal.find_peaks``),
-   each extended to where its rate falls to 10 % of its prominence
-   (``scipy.signal.peak_widths``); peaks closer than ``min_separation`` form
-   one event (an impact and its bounces);
-4. pairing by the force level: from free motion, an event after which the
-   force differs from the free-motion level by more than the level
-   threshold is a touch-down; in contact, an event after which the force is
-   back near the free-motion level is a lift-off. Events that change the
-   force within a contact (or within free motion) are not transitions. When
-   the force left or regained the free-motion level without a detectable
-   event (a soft touch-down or a slow lift-off), a warning says where, so
-   that it can be added with :func:`add_contact`, and the pairing goes on;
-5. timing, on a wider-band (``timing_cutoff_hz``) zero-phase filtered
-   force: the line through the force's passage from 10 % to 50 % of its
-   change, extrapolated to the free-motion level — the start of the force
-   rise (touch-down) and the end of its fall (lift-off), not the middle of
-   a ramp; a step is timed ≈ 5 ms before (touch-down) or after (lift-off)
-   its instant at 1 kHz, the filter's smear.
+**The decision: a contact is where the level departs from the free
+level** (:func:`detect_contacts`). With W the level window:
 
-The result is a strict alternation in time (touchdown, liftoff, touchdown,
-… at strictly increasing samples; it starts with a lift-off only when the
-recording starts in contact).
+1. *departure*: the first window [t, t + W) whose mean level differs by
+   more than the level threshold θ from the free level — the mean over a
+   window W that ends a lag before t (so that a ramp up to a lag long is
+   seen whole, while an offset that drifts with the posture is followed) —
+   and keeps differing for at least W samples (joint torques: without the
+   joints whose motion reverses or starts in between, whose friction
+   changes between its Coulomb levels, which no torque estimate tells
+   from contact). A departure whose level is one already seen in this
+   stretch of free motion (a mean over a lag) or the last contact's free
+   level, within θ/2, is not one: it is a force falling back after a
+   press too weak to be detected;
+2. *return*: the first window whose mean level is back within the exit
+   level of the contact's free level — θ/2 (a hysteresis: a press near θ
+   is not cut into pieces by its noise), or liftoff_fraction of the
+   contact's median level if that is more (an offset that drifted while
+   in contact) —, as is the mean over the next ``held`` samples (an
+   impact's rebound, where the force dips and builds up again, is not a
+   return). A new departure from near the free level before any return (a
+   press after a return hidden by a drifted offset) ends the contact where
+   the level last came within θ of the free level.
 
-**Defaults that follow the data.** Every setting left at ``None`` is set
+The result is a strict alternation in time (touchdown, liftoff, … at
+strictly increasing samples; it starts with a lift-off only when the
+recording starts in contact, whose lift-off is the first rate event
+across which the level drops by more than θ and stays below
+liftoff_fraction of the contact's median level).
+
+**The timing** depends on the noise. On a clean recording (the noise
+band 3·‖σ_L‖ — σ_L the noise of one sample of L in each component — is
+within θ/4):
+
+- a transition with a rate event (a peak of the rate above the rate
+  threshold, extended to where the rate falls to 10 % of its prominence or
+  to the rate's noise level; peaks closer than ``min_separation`` are one
+  event) near it is timed on a wider-band (``timing_cutoff_hz``)
+  zero-phase filtered force: the line through its passage from 10 % to
+  50 % of its change, extrapolated to the free level — the start of the
+  force rise (touch-down) and the end of its fall (lift-off); a step comes
+  out ≈ 1.5–5 ms before (after) its instant at 1 kHz, the filter's smear;
+- one without (a ramp slower than the rate threshold) is placed where the
+  level leaves (regains) the band θ/4 around the free level, with a
+  warning, so that it can be checked or set with :func:`add_contact`.
+
+On a noisy recording (the noise band is wider than θ/4: the band and the
+10 % point of a change near θ are inside the noise) every transition is
+timed by the least-squares fit of a straight ramp between two levels to
+the raw samples projected on the change (corners at samples, fitted again
+with the levels taken over one ramp length on either side, since a press
+varies while it is held and the free level drifts): its first sample
+(touch-down) or its last (lift-off). A straight ramp, a step or a kink is
+timed exactly (within the noise); a smooth onset is not — a minimum-jerk
+ramp of duration T (a human's push) comes out 0.19·T late at a
+touch-down and 0.19·T early at a lift-off, since nothing in noisy
+samples tells where a smooth foot begins.
+
+**Settings that follow the data.** Every setting left at ``None`` is set
 from the sampling rate f_s (Nyquist f_N = f_s/2) and from the noise
-measured in the recording (:meth:`ContactDetectionOptions.resolved`):
+measured in the recording (:meth:`ContactDetectionOptions.resolved`, and
+:func:`detection_signals` for the thresholds):
 
 - ``cutoff_hz`` = min(20 Hz, 0.5·f_N); ``timing_cutoff_hz`` = min(50 Hz,
   0.8·f_N); ``velocity_cutoff_hz`` (the filter of q̇ before it is
-  differentiated for the model-based estimate) = ``timing_cutoff_hz``, so
-  that the timing of a transition sees the impact as sharply as the force;
-- ``min_separation`` = max(0.05 s, 3 samples); ``level_window`` =
-  max(0.05 s, 5 samples);
-- rate threshold = max(floor, ``noise_factor`` × (median + 1.4826·MAD) of
-  the rate), the floor being 5 N/s (wrench) or 1 N·m/s (joint torques) per
-  Hz of ``cutoff_hz`` (100 N/s, 20 N·m/s at 1 kHz): a step's rate peak
-  through the filter grows with the cutoff, so the smallest step that
-  passes the floor is the same at every rate (2.3 N, 0.45 N·m); with
-  noise the threshold follows the noise and the level test below decides;
-- level threshold = max(2 N (wrench) or 5 N·m (joint torques), 5 σ_jump),
-  σ_jump the standard deviation that the sensor noise gives the
-  difference of two adjacent level windows, from the noise σ̂ = 1.4826·
-  MAD(Δx)/√2 of each raw component (robust to steps and slow motion). The
+  differentiated for the model-based estimate) = ``timing_cutoff_hz``;
+- ``min_separation`` = max(0.05 s, 3 samples); ``level_window`` W =
+  max(0.05 s, 5 samples); the lag = max(0.5 s, 2 / ``cutoff_hz``, W); the
+  held time = max(0.2 s, W);
+- the noise σ̂ of each raw component = 1.4826·MAD(Δx)/√2 (robust to steps
+  and slow motion), σ_L = σ̂·‖h‖ (h: the filter's impulse response);
+- level threshold θ = max(2 N (wrench) or 5 N·m (joint torques),
+  5 σ_jump), σ_jump the standard deviation that the noise σ̂ gives the
+  difference of two level windows' means (through the filter). The
   5 N·m of the joint torques is above the 3–4.5 N·m span that the FR3's
   own estimate shows over a whole free-motion recording (joint friction
   and model error), so that free motion is not taken for contact;
-- joint torques only: a joint whose motion reverses or starts across an
-  event changes its friction between its Coulomb levels, which no torque
-  estimate tells from contact; its part of the change is left out of the
-  touch-down test.
+- rate threshold (clean recordings) = max(floor, ``noise_factor`` ×
+  (median + 1.4826·MAD) of the rate), the floor being 5 N/s (wrench) or
+  1 N·m/s (joint torques) per Hz of ``cutoff_hz`` (100 N/s, 20 N·m/s at
+  1 kHz): a step's rate peak through the filter grows with the cutoff, so
+  the smallest step that passes the floor is the same at every rate
+  (2.3 N, 0.45 N·m); the MAD term is the noise of the rate of the
+  filtered signal, which grows with the cutoff as ``cutoff_hz``^1.5 for
+  white noise;
+- the band and the choice of timing: max(θ/4, 3·‖σ_L‖), ramps when
+  3·‖σ_L‖ > θ/4.
 
 A number given explicitly is used as given (a cutoff at or above the
 Nyquist frequency is an error naming it).
@@ -68,13 +104,13 @@ Nyquist frequency is an error naming it).
 own external-torque estimate (``demo.tau_ext``: libfranka's
 ``tau_ext_hat_filtered``, franka_ros2's ``external_joint_torques``), or our
 model-based estimate from the measured torques ``demo.tau``:
-τ − (M q̈ + C q̇ − τ_g) from Drake's inverse dynamics of our FR3 model (N·m),
-with q̇ low-passed at ``velocity_cutoff_hz`` before it is differentiated
-(differentiating the measured q̇ unfiltered turns its noise into tens of
-N·m).
+τ − (M q̈ + C q̇ − τ_g) from ``robot.inverse_dynamics`` of our FR3 model
+(N·m), with q̇ low-passed at ``velocity_cutoff_hz`` before it is
+differentiated (differentiating the measured q̇ unfiltered turns its
+noise into tens of N·m).
 
-Only rates and changes of the force relative to the free-motion level enter,
-so an offset in the sensor or a different sign convention of the wrench does
+Only changes of the force relative to the free-motion level enter, so an
+offset in the sensor or a different sign convention of the wrench does
 not change what is detected (with the default ``initial_state="free"``).
 
 The surface normal is estimated as the direction of the mean contact force
@@ -115,6 +151,18 @@ _LEVEL_FLOOR = {"wrench": 2.0, "external": 5.0, "torque": 5.0}  # N, N·m
 _STANDING_SPEED = 0.01
 # MAD → standard deviation of a normal distribution.
 _MAD_TO_SIGMA = 1.4826
+# The free level of the departure test: the mean over a level window that
+# ends this long before the tested sample (or this many periods of the
+# cutoff, if longer).
+_LAG_S, _LAG_CUTOFF_PERIODS = 0.5, 2.0
+# The band around the free level where a slow transition is placed: this
+# fraction of the level threshold, or this many times the RMS of the noise
+# of ‖level − free level‖ if wider.
+_BAND_FRACTION, _BAND_SIGMAS = 0.25, 3.0
+# A contact ends when the level comes back within this fraction of the
+# level threshold of the free level, held for this long (s; at least one
+# level window): longer than an impact's rebound.
+_EXIT_FRACTION, _HELD_S = 0.5, 0.2
 SOURCES = ("auto", "wrench", "external", "torque")
 
 
@@ -143,18 +191,20 @@ class ContactDetectionOptions:
         filter_order: Butterworth order (doubled by filtfilt).
         timing_cutoff_hz: cutoff of the (wider-band) filter used to time a
             detected transition, Hz (None: min(50 Hz, 0.8 × Nyquist)).
-        rate_threshold: minimum peak of ‖ḟ‖, N/s (None: from the cutoff and
-            the noise of the rate). At 1 kHz, 100 N/s: a 2.3 N step or a
-            5 N rise over 50 ms reaches it; a 5 N rise over 0.5 s (10 N/s,
-            a soft contact) does not.
-        force_threshold: minimum change of the force level across an event
-            for a touch-down, and the level a lift-off must return within, N
-            (None: 2 N, or 5 σ of the level noise when the sensor is
-            noisier).
+        rate_threshold: minimum peak of ‖ḟ‖ of a rate event, N/s (None:
+            from the cutoff and the noise of the rate). Rate events time
+            the transitions of a clean recording. At 1 kHz, 100 N/s: a
+            2.3 N step or a 5 N rise over 50 ms reaches it; a 5 N rise over
+            0.5 s (10 N/s, a soft contact) does not, and is placed by the
+            level instead (with a warning).
+        force_threshold: the level threshold θ, N: a contact starts where
+            the force level departs from the free-motion level by more than
+            θ and ends where it is back within θ/2 (None: 2 N, or 5 σ of
+            the noise of a level change when the sensor is noisier).
         torque_rate_threshold: as rate_threshold for the torque sources,
             N·m/s (None: from the cutoff and the noise).
         torque_threshold: as force_threshold for the torque sources, N·m
-            (None: 5 N·m, or 5 σ of the level noise).
+            (None: 5 N·m, or 5 σ of the noise of a level change).
         torque_model: for the "torque" source, what is subtracted from the
             measured torques so that only the external torque (−Jᵀ F, for a
             wrench F on the TCP) remains: "inverse_dynamics" (M q̈ + C q̇ −
@@ -167,18 +217,20 @@ class ContactDetectionOptions:
         velocity_cutoff_hz: the low-pass of q̇ before it is differentiated
             for the "inverse_dynamics" model, Hz (None:
             ``timing_cutoff_hz``).
-        min_separation: peaks closer than this are one event (an impact and
-            its bounces), s (None: max(0.05 s, 3 samples)); a contact
-            shorter than this is not detected.
-        level_window: length of the windows before and after an event over
-            which the force level is averaged, s (None: max(0.05 s, 5
-            samples)).
-        liftoff_fraction: in contact, an event after which the force level
-            drops, and stays for 4·level_window, below this fraction of the
-            contact's median level (or below the level threshold) is a
-            lift-off (tolerates a sensor offset that drifted; an impact's
-            rebound, where the force dips and the press builds up again, is
-            not).
+        min_separation: rate peaks closer than this are one event (an
+            impact and its bounces), s (None: max(0.05 s, 3 samples)); a
+            departure lasting less than this or level_window is not a
+            contact.
+        level_window: the windows over which the level is averaged (a
+            departure, a return, the levels either side of a rate event),
+            s (None: max(0.05 s, 5 samples)).
+        liftoff_fraction: a contact ends where the level is back within
+            this fraction of its median level of the free-motion level, if
+            that is more than half the level threshold (an offset that
+            drifted while in contact); a recording that starts in contact
+            ends its first contact with a rate event after which the level
+            drops, and stays for the held time, below this fraction of the
+            contact's median level.
         noise_factor: the rate threshold is at least this many times the
             robust noise level of the rate (median + 1.4826·MAD).
     """
@@ -277,14 +329,22 @@ class DetectionSignals:
         level: filtered force (N, 3) in N, or torque (N, 7) in N·m.
         rate: ‖d level / dt‖ (N,), N/s or N·m/s.
         source: "wrench", "external" or "torque".
-        rate_threshold: the peak threshold applied to ``rate``.
-        level_threshold: the force (torque) threshold of the pairing.
+        rate_threshold: the threshold of a rate event (peak of ``rate``).
+        level_threshold: the threshold of a departure from the free level
+            (θ; a contact ends within θ/2 of it).
         unit: "N" or "N·m".
         options: the options with every setting resolved (numbers, as
             used).
         noise: the robust noise σ̂ of each raw component (N or N·m).
         rate_noise: the robust noise level of the rate, median + 1.4826·MAD
             (N/s or N·m/s).
+        level_noise: the noise σ̂·‖h‖ of each component of one sample of
+            ``level`` (h: the filter's impulse response).
+        band: the band around the free level where a slow transition is
+            placed on a clean recording: max(θ/4, 3·‖level_noise‖).
+        timing: how transitions are timed: "ramp" (least-squares ramps
+            through the raw samples: the noise, 3·‖level_noise‖, is wider
+            than θ/4) or "rate" (on the rate events, else the band).
     """
 
     t: np.ndarray
@@ -298,6 +358,9 @@ class DetectionSignals:
     options: ContactDetectionOptions | None = None
     noise: np.ndarray | None = None
     rate_noise: float | None = None
+    level_noise: np.ndarray | None = None
+    band: float | None = None
+    timing: str | None = None
 
 
 def _options(options, overrides) -> ContactDetectionOptions:
@@ -331,24 +394,17 @@ def _filtered(raw, rate_hz, cutoff_hz, order, name, edges="pad"):
 
 def _model_torques(demo, model: str, options=None) -> np.ndarray:
     """The torques the FR3 model (with our tool) needs for the recorded
-    motion (N, 7), N·m: M(q)q̈ + C(q, q̇)q̇ − τ_g(q) (Drake's
-    CalcInverseDynamics with the force elements: gravity, joint damping)
-    for "inverse_dynamics", −τ_g(q) for "gravity". q̇ is ``demo.dq`` (or
-    the derivative of q), low-passed at ``options.velocity_cutoff_hz``
-    (resolved options) before q̈ is its derivative."""
-    from pydrake.multibody.tree import MultibodyForces
+    motion (N, 7), N·m: ``robot.inverse_dynamics`` — M(q)q̈ + C(q, q̇)q̇ −
+    τ_g(q) with the model's joint damping — for "inverse_dynamics", −τ_g(q)
+    (the same at rest) for "gravity". q̇ is ``demo.dq`` (or the derivative
+    of q), low-passed at ``options.velocity_cutoff_hz`` (resolved options)
+    before q̈ is its derivative."""
+    from kinteach_drake.robot import inverse_dynamics
 
-    from kinteach_drake.robot import SharedFr3Plant
-
-    plant = SharedFr3Plant(with_tool=True)
-    context = plant.CreateDefaultContext()
     q = demo.q
-    out = np.empty_like(q)
     if model == "gravity":
-        for k, qk in enumerate(q):
-            plant.SetPositions(context, qk)
-            out[k] = -plant.CalcGravityGeneralizedForces(context)
-        return out
+        rest = np.zeros_like(q)
+        return inverse_dynamics(q, rest, rest)
     v = demo.dq if demo.dq is not None else np.gradient(q, demo.t, axis=0)
     if options is not None:
         # Gustafsson's edges: odd reflection would pin the filtered q̇ to
@@ -357,15 +413,7 @@ def _model_torques(demo, model: str, options=None) -> np.ndarray:
         v = _filtered(v, demo.rate_hz, options.velocity_cutoff_hz,
                       options.filter_order, "velocity_cutoff_hz",
                       edges="gust")
-    vdot = np.gradient(v, demo.t, axis=0)
-    forces = MultibodyForces(plant)
-    for k in range(q.shape[0]):
-        plant.SetPositions(context, q[k])
-        plant.SetVelocities(context, v[k])
-        forces.SetZero()
-        plant.CalcForceElementsContribution(context, forces)
-        out[k] = plant.CalcInverseDynamics(context, vdot[k], forces)
-    return out
+    return inverse_dynamics(q, v, np.gradient(v, demo.t, axis=0))
 
 
 def robust_noise(raw) -> np.ndarray:
@@ -398,6 +446,36 @@ def _jump_noise_gain(rate_hz, options, n):
     kernel = _filtered(weights, rate_hz, options.cutoff_hz,
                        options.filter_order, "cutoff_hz")
     return float(np.linalg.norm(kernel))
+
+
+def _level_noise_gain(rate_hz, options, n):
+    """Standard deviation of one sample of the level per unit of white
+    noise on the raw signal: the norm of the filter's response to a unit
+    impulse (filtfilt is self-adjoint away from the edges)."""
+    length = min(n, 4 * _edge_pad(rate_hz, options.cutoff_hz, n) + 1)
+    if length < 3:
+        return 1.0
+    impulse = np.zeros(length)
+    impulse[length // 2] = 1.0
+    return float(np.linalg.norm(_filtered(impulse, rate_hz,
+                                          options.cutoff_hz,
+                                          options.filter_order,
+                                          "cutoff_hz")))
+
+
+def _lag_s(options):
+    """How long before a tested sample its free level's window ends, s."""
+    return max(_LAG_S, _LAG_CUTOFF_PERIODS / options.cutoff_hz)
+
+
+def _band(level_threshold, level_noise):
+    """(the band around the free level where a slow transition is placed,
+    whether the noise sets it)."""
+    quarter = _BAND_FRACTION * level_threshold
+    if level_noise is None:
+        return quarter, False
+    noise = _BAND_SIGMAS * float(np.linalg.norm(level_noise))
+    return max(quarter, noise), noise > quarter
 
 
 def detection_signals(demo, options: ContactDetectionOptions | None = None,
@@ -445,6 +523,8 @@ def detection_signals(demo, options: ContactDetectionOptions | None = None,
     rate_noise = median + _MAD_TO_SIGMA * float(
         np.median(np.abs(rate - median)))
     noise = robust_noise(raw)
+    level_noise = noise * _level_noise_gain(demo.rate_hz, options,
+                                            demo.num_samples)
     if rate_threshold is None:
         floor = _RATE_FLOOR_PER_HZ[source] * options.cutoff_hz
         rate_threshold = max(floor, options.noise_factor * rate_noise)
@@ -457,12 +537,14 @@ def detection_signals(demo, options: ContactDetectionOptions | None = None,
         if source == "wrench" else
         {"torque_rate_threshold": rate_threshold,
          "torque_threshold": level_threshold}), source=source)
+    band, noisy = _band(float(level_threshold), level_noise)
     return DetectionSignals(t=demo.t, raw=raw, level=level, rate=rate,
                             source=source,
                             rate_threshold=float(rate_threshold),
                             level_threshold=float(level_threshold), unit=unit,
                             options=resolved, noise=noise,
-                            rate_noise=rate_noise)
+                            rate_noise=rate_noise, level_noise=level_noise,
+                            band=band, timing="ramp" if noisy else "rate")
 
 
 def _transition_time(t, level, quiet, loud, peak, lo, hi, *, rising):
@@ -499,14 +581,37 @@ def _transition_time(t, level, quiet, loud, peak, lo, hi, *, rising):
     return onset if rising else -onset
 
 
-def _events(rate: np.ndarray, threshold: float, separation: int):
-    """[(start, peak, end)] sample indices of the transients of ``rate``."""
-    peaks, _ = signal.find_peaks(rate, height=threshold,
-                                 distance=max(1, separation))
+def _events(rate: np.ndarray, threshold: float, separation: int,
+            noise_level: float = 0.0):
+    """[(start, peak, end)] sample indices of the transients of ``rate``:
+    each peak above ``threshold`` extends on either side to where its rate
+    falls to 10 % of its prominence or to ``noise_level``, whichever is
+    higher (so that the noise between a rise and a fall does not join
+    them)."""
+    peaks, properties = signal.find_peaks(rate, height=threshold,
+                                          distance=max(1, separation),
+                                          prominence=0)
     if peaks.size == 0:
         return []
-    _, _, left, right = signal.peak_widths(rate, peaks,
-                                           rel_height=_TRANSIENT_REL_HEIGHT)
+    _, _, left, right = signal.peak_widths(
+        rate, peaks, rel_height=_TRANSIENT_REL_HEIGHT,
+        prominence_data=(properties["prominences"],
+                         properties["left_bases"],
+                         properties["right_bases"]))
+    prominences = properties["prominences"]
+    floor = rate[peaks] - _TRANSIENT_REL_HEIGHT * prominences
+    noisy = np.flatnonzero(noise_level > floor)
+    if noisy.size:
+        # Extents at the noise level instead: the fraction of each peak's
+        # prominence above it (scipy.signal.peak_widths, one per peak).
+        for i in noisy:
+            relative = (rate[peaks[i]] - noise_level) / prominences[i]
+            _, _, lo, hi = signal.peak_widths(
+                rate, peaks[i:i + 1], rel_height=max(0.0, relative),
+                prominence_data=(prominences[i:i + 1],
+                                 properties["left_bases"][i:i + 1],
+                                 properties["right_bases"][i:i + 1]))
+            left[i], right[i] = lo[0], hi[0]
     events = []
     for peak, lo, hi in zip(peaks, np.floor(left).astype(int),
                             np.ceil(right).astype(int)):
@@ -545,132 +650,506 @@ def detect_contacts(demo, *, options: ContactDetectionOptions | None = None,
             f"{type(signals).__name__}")
     else:
         sig = signals
-    rate_hz = demo.rate_hz
-    options = sig.options if sig.options is not None else \
-        options.resolved(rate_hz)
-    separation = int(round(options.min_separation * rate_hz))
-    window = max(1, int(round(options.level_window * rate_hz)))
-    level, n = sig.level, demo.num_samples
-    threshold = sig.level_threshold
-
-    timing = _filtered(sig.raw, demo.rate_hz, options.timing_cutoff_hz,
-                       options.filter_order, "timing_cutoff_hz")
-    # Joint torques: the joint velocities, to tell joint friction from
-    # contact (see _contact_change).
-    velocity = None
-    if sig.source != "wrench":
-        velocity = demo.dq if demo.dq is not None else \
-            np.gradient(demo.q, demo.t, axis=0)
-        velocity = _filtered(velocity, rate_hz, options.cutoff_hz,
-                             options.filter_order, "cutoff_hz", edges="gust")
-    in_contact = {"free": False, "contact": True, "auto": None}[
-        options.initial_state]
-    found = _Alternation(n)  # (index, kind, free-motion level, time)
-    found.started_in_contact = in_contact is True
-    # Free motion at the start: its level is that of the first window.
-    free_level = level[:window].mean(axis=0) if in_contact is False else None
-    contact_start = 0
-    for start, peak, end in _events(sig.rate, sig.rate_threshold, separation):
-        before = slice(max(0, start - window), start) if start > 0 \
-            else slice(0, 1)
-        after = slice(end + 1, end + 1 + window) if end + 1 < n \
-            else slice(n - 1, n)
-        mean_before = level[before].mean(axis=0)
-        mean_after = level[after].mean(axis=0)
-        change = mean_after - mean_before
-        if velocity is not None and in_contact is not True:
-            change = _contact_change(change, velocity[before].mean(axis=0),
-                                     velocity[after].mean(axis=0))
-        jump = float(np.linalg.norm(change))
-        if jump <= threshold:
-            continue
-        if in_contact is None:
-            # "auto", first event: a rise in magnitude is a touch-down, a
-            # fall means the recording started in contact.
-            rising = np.linalg.norm(mean_after) > np.linalg.norm(mean_before)
-            in_contact = not rising
-            free_level = mean_before if rising else None
-            found.started_in_contact = in_contact
-        touchdown = liftoff = False
-        if not in_contact:
-            touchdown = True
-            if free_level is not None:
-                level_before = float(np.linalg.norm(mean_before - free_level))
-                level_after = float(np.linalg.norm(mean_after - free_level))
-                if level_before > threshold and level_after < threshold:
-                    # Back to the free-motion level from a contact whose
-                    # touch-down was too slow to detect: it is placed where
-                    # the force level left the free-motion band, and this
-                    # is the lift-off.
-                    touchdown, liftoff = False, True
-                    found.append(_inferred_touchdown(
-                        demo, level, free_level, threshold,
-                        found.last_index + 1, start))
-        else:
-            base = free_level if free_level is not None else mean_after
-            level_before = float(np.linalg.norm(mean_before - base))
-            level_after = float(np.linalg.norm(mean_after - base))
-            if free_level is not None and level_before <= threshold < \
-                    level_after - level_before:
-                # Already at the free-motion level: the last contact ended
-                # with a lift-off too slow to detect; it is placed where the
-                # force level last left the free-motion band, and this is a
-                # touch-down.
-                touchdown = True
-                found.append(_inferred_liftoff(demo, level, free_level,
-                                               threshold, contact_start,
-                                               start))
-            else:
-                # The force must drop, and stay down: an impact's rebound
-                # (the force dips, then the press builds up again) is not a
-                # lift-off. With a known free-motion level the force must
-                # come back within force_threshold of it; without one (the
-                # recording started in contact) a drop below
-                # liftoff_fraction of the contact's median level counts.
-                held = slice(end + 1, min(n, end + 1 + 4 * window))
-                level_held = float(np.linalg.norm(
-                    level[held].mean(axis=0) - base)) if end + 1 < n \
-                    else level_after
-                low = max(level_after, level_held)
-                if free_level is not None:
-                    back = low < threshold
-                else:
-                    contact_level = float(np.median(np.linalg.norm(
-                        level[contact_start:max(contact_start + 1, start)]
-                        - base, axis=1)))
-                    back = low < options.liftoff_fraction * contact_level
-                liftoff = level_before - level_after > threshold and back
-        if touchdown:
-            index = demo.nearest_index(_transition_time(
-                demo.t, timing, before, after, peak, start, peak,
-                rising=True))
-            if found.append((index, "touchdown", mean_before,
-                             float(demo.t[index]))):
-                in_contact, free_level = True, mean_before
-                contact_start = end + 1
-        elif liftoff:
-            index = demo.nearest_index(_transition_time(
-                demo.t, timing, after, before, peak, peak, min(end, n - 1),
-                rising=False))
-            if found.append((index, "liftoff", mean_after,
-                             float(demo.t[index]))):
-                in_contact, free_level = False, mean_after
-
-    if in_contact and free_level is not None and found and \
-            np.linalg.norm(level[-window:].mean(axis=0) - free_level) \
-            < threshold:
-        # The recording ends back at the free-motion level after a lift-off
-        # too slow to detect.
-        found.append(_inferred_liftoff(demo, level, free_level, threshold,
-                                       contact_start, n))
-
-    found = found.items
+    found = _Segmentation(demo, sig).run()
     normals = [imposed] * len(found)
     if imposed is None and sig.source == "wrench":
         normals = _estimate_normals(demo, found)
     return tuple(ContactTransition(index=k, time=float(demo.t[k]), kind=kind,
                                    q=demo.q[k], normal=nrm)
                  for (k, kind, _, _), nrm in zip(found, normals))
+
+
+class _Segmentation:
+    """The decision and the timing of :func:`detect_contacts` (the rules
+    are in the module docstring): contacts are stretches where the level
+    departs from the free level (:meth:`_contacts`), then each transition
+    is timed (:meth:`_time_contact`)."""
+
+    def __init__(self, demo, sig):
+        self.demo, self.sig = demo, sig
+        rate_hz = demo.rate_hz
+        options = sig.options if sig.options is not None else \
+            ContactDetectionOptions().resolved(rate_hz)
+        self.options = options
+        self.n = n = demo.num_samples
+        self.level = sig.level
+        self.threshold = sig.level_threshold
+        self.exit_level = _EXIT_FRACTION * self.threshold
+        self.separation = max(1, int(round(options.min_separation * rate_hz)))
+        self.window = window = max(1, int(round(options.level_window
+                                                * rate_hz)))
+        self.lag = max(window, int(round(_lag_s(options) * rate_hz)))
+        self.held = max(window, int(round(_HELD_S * rate_hz)))
+        if sig.band is not None and sig.timing is not None:
+            self.band, self.noise_limited = sig.band, sig.timing == "ramp"
+        else:
+            self.band, self.noise_limited = _band(sig.level_threshold,
+                                                  sig.level_noise)
+        self.sums = _cumulative(self.level)
+        # Joint torques: the joint velocities, to tell joint friction from
+        # contact (see _contact_change).
+        self.velocity = self.velocity_sums = None
+        if sig.source != "wrench":
+            velocity = demo.dq if demo.dq is not None else \
+                np.gradient(demo.q, demo.t, axis=0)
+            self.velocity = _filtered(velocity, rate_hz, options.cutoff_hz,
+                                      options.filter_order, "cutoff_hz",
+                                      edges="gust")
+            self.velocity_sums = _cumulative(self.velocity)
+        # The rate events (clean recordings: they time sharp transitions).
+        self.events = _events(sig.rate, sig.rate_threshold, self.separation,
+                              sig.rate_noise or 0.0)
+        self.peaks = np.array([e[1] for e in self.events], dtype=int)
+        self.timing = None if self.noise_limited else _filtered(
+            sig.raw, rate_hz, options.timing_cutoff_hz, options.filter_order,
+            "timing_cutoff_hz")
+        self.found = _Alternation(n)
+
+    def run(self):
+        """The transitions: [(index, kind, free level, time)]."""
+        initial = self.options.initial_state
+        k = 0
+        if initial == "auto":
+            initial = self._auto()
+        if initial == "contact":
+            self.found.started_in_contact = True
+            k = self._liftoff_without_free_level()
+            if k is None:
+                return self.found.items
+        contacts = self._contacts(k)
+        for i, contact in enumerate(contacts):
+            following = contacts[i + 1] if i + 1 < len(contacts) else None
+            if not self._time_contact(contact, following):
+                break
+        return self.found.items
+
+    # -- means over windows ---------------------------------------------------
+
+    def _mean(self, sums, start):
+        """Means over the level windows [start, start + window) (start: an
+        int or an array)."""
+        return (sums[start + self.window] - sums[start]) / self.window
+
+    def _means(self, sums, start, length):
+        """Means over [s, s + length) for the samples ``start`` (array),
+        shorter at the end of the recording."""
+        stop = np.minimum(start + length, self.n)
+        return (sums[stop] - sums[start]) / (stop - start)[:, None]
+
+    # -- the decision ---------------------------------------------------------
+
+    def _contacts(self, k):
+        """The contacts from sample k in free motion: dicts of the
+        departure ``t_d`` (the first sample of the first window past the
+        threshold), the start ``ref`` of the free level's window, the free
+        level ``free``, the return ``t_r`` (None: in contact to the end) and
+        the first sample ``k`` of the free motion before it, with, on a
+        clean recording, the rate event it starts on (``event``)."""
+        contacts, known = [], ()
+        while True:
+            departure = self._departure(k, known)
+            if departure is None:
+                break
+            t_d, ref = departure
+            free, event = self._mean(self.sums, ref), None
+            if not self.noise_limited:
+                event = self._anchor_touchdown(k, t_d)
+                if event is not None:
+                    free = self._change(event, True)[0]
+            back = self._return(t_d, free)
+            contacts.append(dict(k=k, t_d=t_d, ref=ref, free=free,
+                                 event=event,
+                                 t_r=None if back is None else back[0]))
+            if back is None:
+                break
+            t_r, seen = back
+            k = self._settled(t_r, free) if seen else t_r
+            known = (free,)
+        return contacts
+
+    def _departure(self, k, known=()):
+        """The first window [t, t + window), t ≥ k + window, whose mean
+        level is more than the threshold from the free level — the mean
+        over a level window that ends ``lag`` before t (not before k) —, as
+        are the next windows' for at least a level window (joint torques:
+        without the joints whose friction changed since); not when the
+        level of that run farthest from its free level is one already seen
+        in this stretch of free motion (a mean over a lag) or one of the
+        ``known`` free levels (the last contact's), within the exit level:
+        a force falling back to the free level after a press too weak to
+        be detected is not a departure. (t, start of its reference window),
+        or None."""
+        n, window = self.n, self.window
+        if k + 2 * window > n:
+            return None
+        t = np.arange(k + window, n - window + 1)
+        ref = np.maximum(k, t - self.lag - window)
+        now = self._means(self.sums, t, window)
+        deviation = now - self._mean(self.sums, ref)
+        if self.velocity is not None:
+            deviation = _contact_change(
+                deviation, self._mean(self.velocity_sums, ref),
+                self._means(self.velocity_sums, t, window))
+        above = np.linalg.norm(deviation, axis=1) > self.threshold
+        edges = np.diff(np.concatenate([[0], above.astype(np.int8), [0]]))
+        for run, end in zip(np.flatnonzero(edges == 1),
+                            np.flatnonzero(edges == -1)):
+            if end - run < max(self.separation, window):
+                continue
+            first = self._mean(self.sums, int(ref[run]))
+            far = now[run + int(np.argmax(np.linalg.norm(
+                now[run:end] - first, axis=1)))]
+            starts = np.arange(k, int(ref[run]) - self.lag + 1, window)
+            seen = np.concatenate([
+                (self.sums[starts + self.lag] - self.sums[starts]) / self.lag,
+                np.reshape(known, (-1, self.level.shape[1]))])
+            if seen.size and np.min(np.linalg.norm(seen - far, axis=1)) < \
+                    self.exit_level:
+                continue
+            return int(t[run]), int(ref[run])
+        return None
+
+    def _return(self, start, free):
+        """The end of a contact that began at ``start`` from the free level
+        ``free``: (first sample back in free motion, whether the return was
+        seen), or None (in contact to the end).
+
+        The return is the first window whose mean level is within the exit
+        level of ``free`` — half the threshold, or liftoff_fraction of the
+        contact's median level over its first lag if that is more (an
+        offset that drifted while in contact) —, as is the mean over the
+        ``held`` samples from it (an impact's rebound, where the force dips
+        and builds up again, is not a return). When, before that, the level
+        departs by more than the threshold from a level window a lag
+        earlier that was within the threshold of ``free`` (a new press from
+        near the free level), the contact ended where the level last came
+        within the threshold of ``free`` (a return not seen)."""
+        n, window = self.n, self.window
+        if start + 1 >= n:
+            return None
+        s = np.arange(start + 1, n)
+        means = self._means(self.sums, s, window)
+        distance = np.linalg.norm(means - free, axis=1)
+        exit_level = max(self.exit_level, self.options.liftoff_fraction *
+                         float(np.median(distance[:self.lag + 1])))
+        held = self._means(self.sums, s, self.held)
+        back = np.flatnonzero((distance < exit_level) & (
+            np.linalg.norm(held - free, axis=1) < exit_level))
+        returned = start + 1 + int(back[0]) if back.size else None
+        stop = n - window + 1 if returned is None else returned
+        if stop > start + 1 + window + self.lag:
+            near = distance < self.threshold
+            t = np.arange(start + 1 + window + self.lag, stop)
+            ref = t - self.lag - window
+            reference = self._mean(self.sums, ref)
+            now = means[t - start - 1]
+            new = (np.linalg.norm(now - reference, axis=1) > self.threshold) \
+                & near[ref - start - 1] & near[ref + window - start - 2] \
+                & (np.linalg.norm(now - free, axis=1)
+                   > np.linalg.norm(reference - free, axis=1))
+            runs = _runs(new, self.separation, reach_end=False)
+            if runs.size:
+                end = int(ref[runs[0]]) + window - start - 2
+                away = np.flatnonzero(~near[:end + 1])
+                return start + 1 + (int(away[-1]) + 1 if away.size else 0), \
+                    False
+        return None if returned is None else (returned, True)
+
+    def _settled(self, t_r, free):
+        """Where free motion resumes after a return at ``t_r`` (which may be
+        seen early in a fall, when the exit level is a fraction of a strong
+        contact's level): the window within a lag from t_r whose level is
+        nearest ``free`` — after the fall, before any next press."""
+        n, window = self.n, self.window
+        s = np.arange(t_r, max(t_r + 1, min(n - window + 1,
+                                            t_r + self.lag + 1)))
+        distance = np.linalg.norm(self._means(self.sums, s, window) - free,
+                                  axis=1)
+        return int(s[int(np.argmin(distance))])
+
+    # -- a recording that starts in contact: its rate events decide ----------
+
+    def _auto(self):
+        """"auto": the first event across which the level changes by more
+        than the threshold is a touch-down if the force magnitude rises
+        across it, else the recording started in contact."""
+        for event in self.events:
+            mean_before, mean_after, change = self._change(event, True)
+            if np.linalg.norm(change) > self.threshold:
+                rising = np.linalg.norm(mean_after) > \
+                    np.linalg.norm(mean_before)
+                return "free" if rising else "contact"
+        return "free"
+
+    def _liftoff_without_free_level(self):
+        """Started in contact, no free level known: the first event after
+        which the level drops by more than the threshold and stays below
+        liftoff_fraction of the contact's median level (relative to the
+        level after it), timed on the event; the next sample in free
+        motion, or None (in contact throughout)."""
+        level, n = self.level, self.n
+        for event in self.events:
+            start, _, end = event
+            mean_before, base, _ = self._change(event, False)
+            level_before = float(np.linalg.norm(mean_before - base))
+            held = slice(end + 1, min(n, end + 1 + self.held))
+            low = float(np.linalg.norm(level[held].mean(axis=0) - base)) \
+                if end + 1 < n else 0.0
+            contact_level = float(np.median(np.linalg.norm(
+                level[0:max(1, start)] - base, axis=1)))
+            if level_before > self.threshold and \
+                    low < self.options.liftoff_fraction * contact_level:
+                index = self._line_time(event, rising=False)
+                if self.found.append((index, "liftoff", base,
+                                      float(self.demo.t[index]))):
+                    return max(end + 1, index)
+        return None
+
+    # -- the timing -----------------------------------------------------------
+
+    def _time_contact(self, contact, following):
+        """Times the touch-down and the lift-off of ``contact`` and adds
+        them; False when nothing more can be added."""
+        t_d, t_r, free = contact["t_d"], contact["t_r"], contact["free"]
+        n, t = self.n, self.demo.t
+        middle = (t_d + t_r) // 2 if t_r is not None else n - 1
+        if self.noise_limited:
+            # The ramp from the free level's window (after the last
+            # transition) to a lag past the departure or the contact's
+            # middle.
+            start = max(contact["ref"], self.found.last_index + 1)
+            stop = min(n, t_d + self.window + self.lag,
+                       max(t_d + self.window + self.separation, middle))
+            index = self._fitted(start, stop, free, rising=True)
+        elif contact["event"] is not None:
+            index = self._line_time(contact["event"], rising=True)
+        else:
+            start = max(contact["k"], self.found.last_index + 1)
+            stop = min(n - 1, t_d + self.window)
+            distance = np.linalg.norm(self.level[start:stop] - free, axis=1)
+            inside = np.flatnonzero(distance < self.band)
+            index = min(stop, start + (int(inside[-1]) + 1 if inside.size
+                                       else 0))
+            warnings.warn(
+                f"detect_contacts: a touch-down before t = {t[t_d]:.4f} s "
+                "was not detected (the force changed too slowly for the "
+                f"rate threshold); it is placed at t = {t[index]:.4f} s, "
+                "where the force left the free-motion level (check it, or "
+                "set it with add_contact)", stacklevel=4)
+        if not self.found.append((index, "touchdown", free,
+                                  float(t[index]))):
+            return False
+        if t_r is None:
+            return True
+        # The lift-off: before the next contact's free level.
+        limit = n if following is None else following["ref"] + self.window
+        if self.noise_limited:
+            # From a lag before the contact's last window at half its
+            # median level or more (the return may be seen later than the
+            # fall when the offset drifts right after it) to a lag past the
+            # return.
+            s = np.arange(t_d, t_r)
+            distance = np.linalg.norm(
+                self._means(self.sums, s, self.window) - free, axis=1)
+            away = np.flatnonzero(distance >= max(
+                self.exit_level, 0.5 * float(np.median(distance))))
+            last = t_d + int(away[-1]) if away.size else t_d
+            index = self._fitted(max(middle, last - self.lag),
+                                 min(limit, t_r + self.lag), free,
+                                 rising=False)
+            return self.found.append((index, "liftoff", self.level[index],
+                                      float(t[index])))
+        event = self._anchor_liftoff(max(t_d, middle), t_r, free)
+        if event is not None:
+            index = self._line_time(event, rising=False)
+            return self.found.append((index, "liftoff",
+                                      self._change(event, False)[1],
+                                      float(t[index])))
+        stop = min(limit, t_r + self.held)
+        distance = np.linalg.norm(self.level[t_d:stop] - free, axis=1)
+        outside = np.flatnonzero(distance >= self.band)
+        index = min(n - 1, t_d + (int(outside[-1]) + 1 if outside.size
+                                  else 0))
+        warnings.warn(
+            f"detect_contacts: the lift-off at t = {t[index]:.4f} s was too "
+            "slow for rate_threshold; it is placed where the force returned "
+            "to the free-motion level (check it, or set it with "
+            "add_contact)", stacklevel=4)
+        return self.found.append((index, "liftoff", self.level[index],
+                                  float(t[index])))
+
+    def _fitted(self, start, stop, free, *, rising):
+        """A transition in [start, stop) timed by the least-squares ramp
+        through the raw samples projected on the change (_ramp_fit): the
+        ramp's first sample (touch-down) or its last (lift-off). Fitted
+        twice: the second time with the levels on either side taken next
+        to the ramp (over its length, at least a level window), as a press
+        varies while it is held and the free level drifts with the
+        posture."""
+        raw, n, t = self.sig.raw, self.n, self.demo.t
+        start, stop = max(0, start), min(n, max(stop, start + 3))
+        loud = self._mean(self.sums, max(0, min(n - self.window,
+                                                stop - self.window))) \
+            if rising else self._mean(self.sums, min(start,
+                                                     n - self.window))
+        change = loud - free
+        direction = change / max(float(np.linalg.norm(change)), 1e-300)
+        y = (raw[start:stop] - free) @ direction
+        i, j = _ramp_fit(t[start:stop], y, self.lag, rising=rising)
+        margin = max(self.window, j - i)
+        lo, hi = max(0, i - margin), min(stop - start, j + margin + 1)
+        if lo > 0 or hi < stop - start:
+            i, j = _ramp_fit(t[start + lo:start + hi], y[lo:hi], self.lag,
+                             rising=rising)
+            i, j = i + lo, j + lo
+        return start + (i if rising else j)
+
+    # -- clean recordings: rate events and the band ---------------------------
+
+    def _windows(self, event):
+        """The level windows before and after a rate event."""
+        start, _, end = event
+        n, window = self.n, self.window
+        before = slice(max(0, start - window), start) if start > 0 \
+            else slice(0, 1)
+        after = slice(end + 1, end + 1 + window) if end + 1 < n \
+            else slice(n - 1, n)
+        return before, after
+
+    def _change(self, event, masked):
+        """(mean before, mean after, change) of the level across an event,
+        the change without the joints whose friction changes (masked)."""
+        before, after = self._windows(event)
+        mean_before = self.level[before].mean(axis=0)
+        mean_after = self.level[after].mean(axis=0)
+        change = mean_after - mean_before
+        if masked and self.velocity is not None:
+            change = _contact_change(change,
+                                     self.velocity[before].mean(axis=0),
+                                     self.velocity[after].mean(axis=0))
+        return mean_before, mean_after, change
+
+    def _anchors(self, lo, hi):
+        """The rate events whose peaks lie in [lo, hi], largest first."""
+        inside = np.flatnonzero((self.peaks >= lo) & (self.peaks <= hi))
+        rate = self.sig.rate
+        return sorted((self.events[i] for i in inside),
+                      key=lambda e: -rate[e[1]])
+
+    def _anchor_touchdown(self, k, t_d):
+        """The largest rate event near a departure across which the level
+        changes by more than the threshold (the touch-down's transient)."""
+        lo = max(k, t_d - self.lag)
+        hi = min(self.n - 1, t_d + self.window + self.separation)
+        for event in self._anchors(lo, hi):
+            if np.linalg.norm(self._change(event, True)[2]) > self.threshold:
+                return event
+        return None
+
+    def _anchor_liftoff(self, start, t_r, free):
+        """The largest rate event near a return across which the level
+        drops toward the free level by more than the threshold."""
+        lo = max(start, t_r - self.lag)
+        hi = min(self.n - 1, t_r + self.window + self.separation)
+        for event in self._anchors(lo, hi):
+            mean_before, mean_after, _ = self._change(event, False)
+            if np.linalg.norm(mean_before - free) - \
+                    np.linalg.norm(mean_after - free) > self.threshold:
+                return event
+        return None
+
+    def _line_time(self, event, rising):
+        """The sample of a transition timed on a rate event: the line
+        through its passage on the timing-filtered force (_transition_time).
+        """
+        start, peak, end = event
+        before, after = self._windows(event)
+        t = self.demo.t
+        timing = self.timing if self.timing is not None else _filtered(
+            self.sig.raw, self.demo.rate_hz, self.options.timing_cutoff_hz,
+            self.options.filter_order, "timing_cutoff_hz")
+        if rising:
+            time = _transition_time(t, timing, before, after, peak, start,
+                                    peak, rising=True)
+        else:
+            time = _transition_time(t, timing, after, before, peak, peak,
+                                    min(end, self.n - 1), rising=False)
+        return self.demo.nearest_index(time)
+
+
+def _cumulative(x):
+    """Cumulative sums of the rows of ``x`` with a leading row of zeros:
+    the sum over [a, b) is row b − row a."""
+    return np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])
+
+
+def _ramp_fit(t, y, longest, *, rising):
+    """(i, j): the least-squares fit of y ≈ a + b·clip((t − t_i) /
+    (t_j − t_i), 0, 1) — a level, a straight ramp from sample i to sample
+    j, another level — over the sample pairs i < j ≤ i + ``longest``, b > 0
+    (``rising``) or b < 0. Searched on a grid of at most ~150 samples, then
+    at every sample near its best pair."""
+    t = np.asarray(t, dtype=float) - float(t[0])
+    y = np.asarray(y, dtype=float)
+    m = t.size
+    if m < 3:
+        return 0, m - 1
+    ct, ctt, cy, cty = (np.concatenate([[0.0], np.cumsum(v)])
+                        for v in (t, t * t, y, t * y))
+    total_y, total_yy = float(cy[-1]), float(y @ y)
+    longest = max(1, min(int(longest), m - 1))
+
+    def best(i, j):
+        """The pair of least squared residual among (i, j) (arrays), or
+        None."""
+        inner, ti, span = j - i - 1, t[i], t[j] - t[i]
+        s_t, s_tt = ct[j] - ct[i + 1], ctt[j] - ctt[i + 1]
+        s_y, s_ty = cy[j] - cy[i + 1], cty[j] - cty[i + 1]
+        tail, tail_y = m - j, total_y - cy[j]
+        s_r = (s_t - inner * ti) / span + tail
+        s_rr = (s_tt - 2 * ti * s_t + inner * ti ** 2) / span ** 2 + tail
+        s_ry = (s_ty - ti * s_y) / span + tail_y
+        det = m * s_rr - s_r ** 2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            b = (m * s_ry - s_r * total_y) / det
+            a = (total_y - b * s_r) / m
+            sse = total_yy - a * total_y - b * s_ry
+        ok = (det > 1e-12 * m * m) & ((b > 0) if rising else (b < 0))
+        sse = np.where(ok, sse, np.inf)
+        k = int(np.argmin(sse)) if sse.size else 0
+        return (int(i[k]), int(j[k])) if sse.size and \
+            np.isfinite(sse[k]) else None
+
+    def pairs(i, j):
+        i, j = np.meshgrid(i, j, indexing="ij")
+        keep = (j > i) & (j - i <= longest)
+        return i[keep], j[keep]
+
+    step = max(1, -(-m // 150))
+    found = best(*pairs(np.arange(0, m, step), np.arange(0, m, step)))
+    if found is None:
+        found = best(*pairs(np.arange(m), np.arange(m)))
+        if found is None:
+            return 0, m - 1
+    if step > 1:
+        i0, j0 = found
+        found = best(*pairs(np.arange(max(0, i0 - step),
+                                      min(m, i0 + step + 1)),
+                            np.arange(max(0, j0 - step),
+                                      min(m, j0 + step + 1)))) or found
+    return found
+
+
+def _runs(mask, length, *, reach_end=True):
+    """Start offsets of the runs of True in ``mask`` at least ``length``
+    long, and (``reach_end``) of a last one that reaches the end of
+    ``mask``."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    keep = ends - starts >= length
+    if reach_end:
+        keep |= ends == mask.size
+    return starts[keep]
 
 
 def _contact_change(change, v_before, v_after):
@@ -726,41 +1205,6 @@ class _Alternation:
             time = None
         self.items.append((index, kind, level, time))
         return True
-
-
-def _inferred_liftoff(demo, level, free_level, threshold, start, stop):
-    """A lift-off too slow for ``rate_threshold``: the last sample in
-    [start, stop) whose force level is more than threshold/4 from the
-    free-motion level, with a warning that it was inferred."""
-    outside = np.flatnonzero(np.linalg.norm(
-        level[start:stop] - free_level, axis=1) >= 0.25 * threshold)
-    index = start + (int(outside[-1]) + 1 if outside.size else 0)
-    index = min(index, demo.num_samples - 1)
-    warnings.warn(
-        f"detect_contacts: the lift-off at t = {demo.t[index]:.4f} s was too "
-        "slow for rate_threshold; it is placed where the force returned to "
-        "the free-motion level (check it, or set it with add_contact)",
-        stacklevel=3)
-    return (index, "liftoff", level[index], float(demo.t[index]))
-
-
-def _inferred_touchdown(demo, level, free_level, threshold, start, stop):
-    """A touch-down too slow for the rate threshold, before a detected
-    lift-off at ``stop``: the first sample after the last one in
-    [start, stop) whose force level is within threshold/4 of the
-    free-motion level, with a warning that it was inferred."""
-    start = max(0, min(start, stop - 1))
-    inside = np.flatnonzero(np.linalg.norm(
-        level[start:stop] - free_level, axis=1) < 0.25 * threshold)
-    index = start + (int(inside[-1]) + 1 if inside.size else 0)
-    index = min(index, max(start, stop - 1))
-    warnings.warn(
-        f"detect_contacts: a touch-down before t = {demo.t[stop]:.4f} s was "
-        "not detected (the force changed too slowly for the rate "
-        f"threshold); it is placed at t = {demo.t[index]:.4f} s, where the "
-        "force left the free-motion level (check it, or set it with "
-        "add_contact)", stacklevel=3)
-    return (index, "touchdown", free_level, float(demo.t[index]))
 
 
 def _estimate_normals(demo, found):

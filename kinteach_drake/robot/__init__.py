@@ -1,6 +1,6 @@
-"""The FR3 and its world: the Drake model with its limits, kinematics, the
-simulated world that teaching and execution share, and the argument checks
-every stage uses.
+"""The FR3 and its world: the Drake model with its limits, kinematics and
+inverse dynamics, the simulated world that teaching and execution share,
+and the argument checks every stage uses.
 """
 
 from kinteach_drake._exports import lazy_exports
@@ -17,6 +17,8 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
         "MakeFr3Plant", "MakeWeldMergedPlant", "SharedFr3Plant"),
     "kinematics": (
         "joint_velocity_for_tcp_velocity", "solve_tcp_pose", "tcp_jacobian"),
+    "dynamics": (
+        "inverse_dynamics",),
     "world": (
         "ENVIRONMENTS", "PIPE_AXIS_POINT", "PIPE_RADIUS", "TABLE_CENTER",
         "TABLE_TOP_HEIGHT", "TOOL_TIP_RADIUS", "AddEnvironment",

@@ -1,0 +1,46 @@
+"""The FR3's inverse dynamics along a sampled motion: the torques our model
+needs, the one definition that the recording's torque-based contact
+estimate subtracts and that test logs are generated with."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from kinteach_drake.robot.model import NUM_JOINTS, SharedFr3Plant
+
+
+def inverse_dynamics(q, v, vdot, *, with_tool: bool = True) -> np.ndarray:
+    """τ = M(q)v̇ + C(q, v)v − τ_g(q) − τ_d(v) at every sample, N·m (N × 7):
+    Drake's ``CalcInverseDynamics`` of the shared FR3 plant
+    (``SharedFr3Plant(with_tool)``) with its force elements applied —
+    gravity and the joints' viscous damping τ_d. ``q`` (rad), ``v``
+    (rad/s) and ``vdot`` (rad/s²) are N × 7 arrays; at v = v̇ = 0 this is
+    −τ_g(q), the torque that holds the arm against gravity."""
+    from pydrake.multibody.tree import MultibodyForces
+
+    arrays = []
+    for name, value in (("q", q), ("v", v), ("vdot", vdot)):
+        value = np.asarray(value, dtype=float)
+        if value.ndim != 2 or value.shape[1] != NUM_JOINTS:
+            raise ValueError(
+                f"{name}: expected an N × {NUM_JOINTS} array, got shape "
+                f"{value.shape}")
+        if not np.all(np.isfinite(value)):
+            raise ValueError(f"{name}: contains NaN or inf")
+        arrays.append(value)
+    q, v, vdot = arrays
+    if not q.shape == v.shape == vdot.shape:
+        raise ValueError(
+            f"v, vdot: expected the shape of q {q.shape}, got {v.shape} and "
+            f"{vdot.shape}")
+    plant = SharedFr3Plant(with_tool=with_tool)
+    context = plant.CreateDefaultContext()
+    forces = MultibodyForces(plant)
+    out = np.empty_like(q)
+    for k in range(q.shape[0]):
+        plant.SetPositions(context, q[k])
+        plant.SetVelocities(context, v[k])
+        forces.SetZero()
+        plant.CalcForceElementsContribution(context, forces)
+        out[k] = plant.CalcInverseDynamics(context, vdot[k], forces)
+    return out
