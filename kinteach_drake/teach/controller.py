@@ -1132,19 +1132,33 @@ class ImpactAwareComplianceController(LeafSystem):
         return G, R
 
     def _free_translations(self, N):
-        """An orthonormal basis (3×m) of the translations left free or
-        along N when the held world axes are projected off span N (None
-        when no axis is held: all three)."""
+        """A basis (3×m, not necessarily orthonormal: Φ depends only on its
+        span) of the translations not held once the held world axes are
+        projected off span N: span N plus the complement of span(N, held
+        axes). None when no axis is held (all three)."""
         axes = self._held_axes
         if not axes:
             return None
-        T = np.eye(3)[:, axes]
-        overlap = np.dot(N.T, T)
+        overlap = np.dot(N.T, np.eye(3)[:, axes])
         if not np.any(np.abs(overlap) > 1e-12):  # held axes ⊥ every normal
             return np.eye(3)[:, self._free_axes]
-        T = T - np.dot(N, np.linalg.solve(np.dot(N.T, N), overlap))
-        u, sigma, _ = np.linalg.svd(T, full_matrices=True)
-        return u[:, int(np.sum(sigma > 1e-9)):]
+        # An orthonormal basis of span(N, held axes), Gram–Schmidt.
+        basis = []
+        for vector in [*N.T.tolist(), *np.eye(3)[axes].tolist()]:
+            rx, ry, rz = vector
+            for ex, ey, ez in basis:
+                c = ex * rx + ey * ry + ez * rz
+                rx, ry, rz = rx - c * ex, ry - c * ey, rz - c * ez
+            norm = math.sqrt(rx * rx + ry * ry + rz * rz)
+            if norm > 1e-9:
+                basis.append((rx / norm, ry / norm, rz / norm))
+        if len(basis) == 3:
+            return N
+        if len(basis) == 2:
+            return np.column_stack([N, np.cross(*basis)])
+        e = np.array(basis[0])
+        other = np.cross(e, np.eye(3)[int(np.argmin(np.abs(e)))])
+        return np.column_stack([N, other, np.cross(e, other)])
 
     def _potential_field(self, zeta):
         """Khatib's FIRAS repulsion η(1/ζ − 1/p_ths)/ζ², capped (N)."""
