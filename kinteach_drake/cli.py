@@ -50,6 +50,9 @@ EXPERIMENTS: dict[str, tuple[str, str]] = {
     "safety": ("kinteach_drake.experiments.safety",
                "safe-stop campaign over the workspace (and with a "
                "pushing operator)"),
+    "surfaces": ("kinteach_drake.experiments.surfaces",
+                 "approaches to surfaces read from the scene: curved, two "
+                 "at once, moving"),
 }
 
 

@@ -319,7 +319,7 @@ def test_moving_plate_relative_touch_down():
     relative approach; it touches down (or stops within 5 mm) at ≤
     3·|v_ths| relative speed while the plate still moves."""
     case = cases.moving_plate_case(0.2)
-    metrics = run_case(case, 0.4)
+    metrics = run_case(case, 0.8)
     assert metrics["safe"], metrics
     assert metrics["surface_speed_at_end"] == pytest.approx(0.2, rel=0.05)
     assert metrics["gap_min"] <= 5e-3

@@ -2,42 +2,42 @@
 with the default law to curved surfaces, to two surfaces at once and to a
 moving one, their geometry read from SceneGraph (``teach.SceneSurface``).
 
-Cases (world frame, m; the FR3 base at the origin, the tool pointing
-straight down, no operator force: the TCP starts ``START_DISTANCE`` from
-its touch-down point moving at v0 along the approach direction, and the law
-takes over, as in Experiment A):
+As in Experiment A, the TCP starts above its touch-down point with the tool
+pointing straight down, moving straight down at v0 (``START_DISTANCE``
+from the touch-down point), with no operator force, and the law takes
+over; x, y are held with 1000 N/m and the orientation with 50 N·m/rad
+(``HOLDS``), z is free. The law is the default one (state-dependent
+damping, h5, constrained inertia, hold reaction, normal decoupling;
+p_ths = 0.15 m, v_ths = −2 mm/s, the FR3's torque-rate limit 1000 N·m/s).
+Cases (world frame, m; the FR3 base at the origin):
 
 * ``pipe_flank`` at 30°, 45° and 60° from the pipe's top line (the wiping
-  task's pipe, radius 0.05 m, axis along y at (0.5, 0, 0.2)), approached
-  along the flank's normal on the side facing the robot, with the scene law
-  (the pipe's cylinder marked) and with the paper's tangent plane at the
-  top (``teach.pipe_surface``), which is wrong off the top line;
-* ``sphere``: radius 0.06 m at (0.5, 0, 0.12), approached straight down
-  along a line 3 cm off its centre (the normal turns by 25° on the way);
-* ``box_edge``: the top edge of a 0.1 × 0.3 × 0.1 m box, approached along
-  the bisector of its two faces;
-* ``corner``: a 90° corner of a floor (z = 0.1) and a wall (x = 0.65,
-  facing the robot), 0.6 m long along y, approached along their bisector
-  with the tool pointing along it (with the tool straight down the arm
-  would touch the wall above the tip);
-* ``groove``: a 60° V-groove along y (apex at (0.5, 0, 0.1)), approached
-  straight down along its bisector, touching both walls at once;
-* ``moving_plate``: a plate moving up toward the tool at 0.1 and 0.2 m/s
-  (on a prismatic joint, prescribed s(t): constant speed over
-  PLATE_TRAVEL, then a smooth stop), approached straight down. With a
-  moving surface the TCP has to retreat with it while it brakes the
-  relative approach, for as long as the braking takes; to keep that within
-  the arm's reach these cases use p_ths = PLATE_P_THS.
+  task's pipe, radius 0.05 m, axis along y at (0.5, 0, 0.2)), on the side
+  facing the robot: the normal at the touch-down point is that far off the
+  approach. With the scene law (the pipe's cylinder marked) and with the
+  paper's tangent plane at the top (``teach.pipe_surface``), which is
+  wrong off the top line;
+* ``sphere``: radius 0.06 m at (0.5, 0, 0.12), 3 cm off its centre line
+  (the normal turns by 25° on the way);
+* ``box_edge``: the top edge of a 0.1 × 0.3 × 0.1 m box, 5 mm outside it
+  (the nearest point is the edge; the normal turns to 30° off);
+* ``corner``: a 90° corner of two walls (a V along y, apex at
+  (0.5, 0, 0.1)) along their bisector: the tip touches both at once;
+* ``groove``: the same with 60° between the walls;
+* ``moving_plate``: a plate rising toward the tool at 0.1 and 0.2 m/s (a
+  prismatic joint, prescribed s(t): constant speed over PLATE_TRAVEL, then
+  a smooth stop). The TCP has to retreat with the plate while the law
+  brakes the relative approach; to keep that within the arm's reach these
+  cases use p_ths = PLATE_P_THS, and the slower approaches reach the plate
+  after it has stopped (each run records the plate's speed at its end).
 
-The law is the teaching default (state-dependent damping, h5, constrained
-inertia, orientation held, translation free, hold reaction, normal
-decoupling; p_ths = 0.15 m, v_ths = −2 mm/s, torque-rate limit
-1000 N·m/s). Touch-down and stop are measured on the *true* geometry, by the
-closed forms below (not by the controller's own ζ, which for the tangent
-plane is the plane's): a run ends when the true gap ζ first reaches 1 mm
-(the touch-down; its speed is the relative normal speed
-|nᵀ(v_TCP − v_S)| there), when the TCP stops approaching (ζ̇ ≥ 0 for
-20 ms: the stop, with its gap), or after the horizon (timed out, with the
+Touch-down and stop are measured on the *true* geometry, by the closed
+forms below (not by the controller's own ζ, which for the tangent plane is
+the plane's): a run ends when the true gap ζ first reaches 1 mm (the
+touch-down; its speed is the relative normal speed |nᵀ(v_TCP − v_S)|
+there), when the TCP stops approaching after entering the region (ζ̇ ≥ 0
+for 20 ms on every surface within p_ths, or slower than 0.1 mm/s for
+200 ms: the stop, with its gap), or after the horizon (timed out, with the
 smallest gap). Bar: with the scene law every run touches down at
 ≤ 3·|v_ths| or stops within 5 mm.
 """
@@ -59,15 +59,15 @@ from kinteach_drake.fileio import ensure_output_dir, save_figure, write_json
 
 V0S = (0.1, 0.4, 0.8)  # m/s
 P_THS = 0.15  # m
-PLATE_P_THS = 0.05  # m, the moving-plate cases (see the module docstring)
+PLATE_P_THS = 0.1  # m, the moving-plate cases (see the module docstring)
 V_THS = -0.002  # m/s
 TOUCH = 1e-3  # m
 SAFE_FACTOR = 3.0
 STOP_GAP = 5e-3  # m
 STOP_SAMPLES = 20  # 20 ms of ζ̇ ≥ 0 at 1 kHz: the approach has ended
 REST_SPEED, REST_SAMPLES = 1e-4, 200  # or 200 ms slower than 0.1 mm/s
-START_DISTANCE = 0.2  # m from the touch-down point (0.1 for the plates)
-PLATE_TRAVEL = 0.3  # m
+START_DISTANCE = 0.2  # m from the touch-down point (0.15 for the plates)
+PLATE_TRAVEL = 0.35  # m
 PLATE_SPEEDS = (0.1, 0.2)  # m/s toward the tool
 MAX_TIME = 25.0  # s simulated (static cases)
 TORQUE_RATE_LIMIT = 1000.0  # N·m/s
@@ -302,10 +302,10 @@ def moving_plate_case(speed: float, center=(0.45, 0.0, 0.05)) -> Case:
     return Case(f"plate moving at {speed:g} m/s", "moving_plate", "scene",
                 None, (obj,), ("plate",),
                 tuple(c + [0.0, 0.0, TOOL_TIP_RADIUS]), DOWN,
-                0.1, (("box", tuple(map(tuple, np.eye(3))),
+                PLATE_P_THS + 0.05, (("box", tuple(map(tuple, np.eye(3))),
                        tuple(c - [0.0, 0.0, 0.01]), (0.15, 0.15, 0.01),
                        "plate"),),
-                p_ths=PLATE_P_THS, surface_speed=speed, max_time=6.0,
+                p_ths=PLATE_P_THS, surface_speed=speed, max_time=10.0,
                 recipe=("moving_plate_case", (float(speed),
                                               tuple(map(float, c)))))
 

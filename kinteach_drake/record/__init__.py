@@ -1,5 +1,6 @@
 """Recording (paper §V-A): the demonstration type and its file formats,
-contact-transition detection and manual annotation, the signal filter.
+contact-transition detection and manual annotation, the touched surface's
+normal at each contact, the signal filter.
 """
 
 from kinteach_drake._exports import lazy_exports
@@ -14,4 +15,6 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "contacts": (
         "ContactDetectionOptions", "DetectionSignals", "add_contact",
         "detect_contacts", "detection_signals", "remove_contact"),
+    "surface_normals": (
+        "surface_normals_from_teaching", "with_surface_normals"),
 })
