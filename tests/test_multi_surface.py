@@ -105,8 +105,10 @@ def test_stack_inertia_and_reaction_against_kkt(stiffness, rotation):
     Lambda_inv = J @ np.linalg.solve(M, J.T)
     perm = [3, 4, 5, 0, 1, 2]  # paper → Drake order
     L_inv_drake = Lambda_inv[np.ix_(perm, perm)]
-    G, R = controller._stack_inertia(L_inv_drake, np.linalg.inv(L_inv_drake),
-                                     N.T.tolist())
+    G, LU, Z = controller._stack_inertia(
+        L_inv_drake, np.linalg.inv(L_inv_drake), N.T.tolist())
+    R = None if LU is None else LU @ np.array(Z).T
+    G = np.array(G)
     held = [i for i in range(3) if stiffness[i] > 0]
     T = np.eye(3)[:, held]
     # S': the held axes projected off span N (a basis of their span).
@@ -122,6 +124,7 @@ def test_stack_inertia_and_reaction_against_kkt(stiffness, rotation):
         np.testing.assert_allclose(R, np.vstack([np.zeros((3, 2)), N]),
                                    atol=1e-12)
         return
+    assert R is not None
     J_drake = np.vstack([J[3:], J[:3]])
     for j in range(N.shape[1]):
         qdd = np.linalg.solve(M, J_drake.T @ R[:, j])

@@ -536,6 +536,53 @@ def _schur_inertia(G) -> float:
     return _schur_and_coefficients(G)[0]
 
 
+def _times3(A, x):
+    """A·x for a 3×3 A and a 3-vector x (nested lists, tuples)."""
+    x0, x1, x2 = x
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = A
+    return [a00 * x0 + a01 * x1 + a02 * x2, a10 * x0 + a11 * x1 + a12 * x2,
+            a20 * x0 + a21 * x1 + a22 * x2]
+
+
+def _gram(N, Z):
+    """[[n_iᵀz_j]] for 3-vectors n_i, z_j."""
+    return [[n[0] * z[0] + n[1] * z[1] + n[2] * z[2] for z in Z] for n in N]
+
+
+def _inverse3(A):
+    """The inverse of a symmetric positive definite 3×3 A (nested lists),
+    by its adjugate."""
+    (a, b, c), (_, d, e), (_, _, f) = A
+    A00, A01, A02 = d * f - e * e, c * e - b * f, b * e - c * d
+    A11, A12, A22 = a * f - c * c, b * c - a * e, a * d - b * b
+    inv = 1.0 / (a * A00 + b * A01 + c * A02)
+    return [[A00 * inv, A01 * inv, A02 * inv],
+            [A01 * inv, A11 * inv, A12 * inv],
+            [A02 * inv, A12 * inv, A22 * inv]]
+
+
+def _solve_small(M, a):
+    """M⁻¹a for a 2×2 or 3×3 M (nested lists of floats; the stacked
+    surfaces' system, well conditioned by STACK_INDEPENDENCE), by Cramer's
+    rule: numpy's solve costs several µs at this size."""
+    if len(a) == 2:
+        (m00, m01), (m10, m11) = M
+        det = m00 * m11 - m01 * m10
+        return [(m11 * a[0] - m01 * a[1]) / det,
+                (m00 * a[1] - m10 * a[0]) / det]
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = M
+    c00, c01, c02 = (m11 * m22 - m12 * m21, m12 * m20 - m10 * m22,
+                     m10 * m21 - m11 * m20)
+    det = m00 * c00 + m01 * c01 + m02 * c02
+    a0, a1, a2 = a
+    return [(a0 * c00 + a1 * (m02 * m21 - m01 * m22)
+             + a2 * (m01 * m12 - m02 * m11)) / det,
+            (a0 * c01 + a1 * (m00 * m22 - m02 * m20)
+             + a2 * (m02 * m10 - m00 * m12)) / det,
+            (a0 * c02 + a1 * (m01 * m20 - m00 * m21)
+             + a2 * (m00 * m11 - m01 * m10)) / det]
+
+
 def _schur_and_coefficients(G):
     """(ϱ_S, c) from G as in :func:`_schur_inertia`, with c = Λ_QQ⁻¹Λ_Qn
     (a list of q floats): the free directions' part of the acceleration
@@ -942,6 +989,8 @@ class ImpactAwareComplianceController(LeafSystem):
                                         diag, unforced, cache)
             else:
                 stacked = ()
+            if len(stacked) == len(entries):
+                return F
         for j, entry in enumerate(entries):
             if j in stacked:
                 continue
@@ -979,7 +1028,8 @@ class ImpactAwareComplianceController(LeafSystem):
         if f != 0.0:
             if reaction is not None:  # f·(n₆ + r): force and reaction
                 if from_scene:
-                    wrench = reaction * f
+                    LU, z = reaction
+                    wrench = np.dot(LU, [f * c for c in z])
                 else:
                     weights, rows = reaction
                     wrench = np.dot(weights, rows)
@@ -1018,8 +1068,20 @@ class ImpactAwareComplianceController(LeafSystem):
         nearest first, each at least STACK_INDEPENDENCE from the span of
         the nearer ones (Gram–Schmidt on 3-vectors, at most three)."""
         p_ths = self.params.p_ths
-        active = sorted((entry[0], j) for j, entry in enumerate(entries)
-                        if entry[0] <= p_ths)
+        active = [(entry[0], j) for j, entry in enumerate(entries)
+                  if entry[0] <= p_ths]
+        if len(active) < 2:
+            return ()
+        if len(active) == 2:  # the common case: |n₁ × n₂| ≥ STACK_…
+            (_, i), (_, j) = active
+            a, b = entries[i][2], entries[j][2]
+            ax, ay, az = a if entries[i][3] else a.tolist()
+            bx, by, bz = b if entries[j][3] else b.tolist()
+            c = ax * bx + ay * by + az * bz
+            if 1.0 - c * c < STACK_INDEPENDENCE * STACK_INDEPENDENCE:
+                return ()
+            return (i, j) if active[0][0] <= active[1][0] else (j, i)
+        active.sort()
         members, basis = [], []
         for _, j in active:
             n = entries[j][2]
@@ -1055,14 +1117,11 @@ class ImpactAwareComplianceController(LeafSystem):
         p_ths = params.p_ths
         normals = [entries[j][2] if entries[j][3] else entries[j][2].tolist()
                    for j in members]
-        G, R = self._stack_inertia(Lambda_inv, Lambda, normals)
-        k = len(members)
-        a = [0.0] * k
-        M = G.copy()
-        rows = []
+        G, LU, Z = self._stack_inertia(Lambda_inv, Lambda, normals)
+        a, M, rows = [], [], []
         for i, j in enumerate(members):
             zeta, zeta_dot, n, _ = entries[j]
-            g_ii = float(G[i, i])
+            g_ii = G[i][i]
             rho = 1.0 / g_ii
             d_star = closed_loop_damping(
                 zeta, zeta_dot, rho, p_ths, params.v_ths, params.profile,
@@ -1071,54 +1130,65 @@ class ImpactAwareComplianceController(LeafSystem):
             if unforced is not None and zeta_dot < 0.0:
                 f = self._decoupled(f, zeta, zeta_dot, normals[i], rho,
                                     unforced, cache)
-            a[i] = f * g_ii
+            a.append(f * g_ii)
             y = min(10.0 * (p_ths - zeta) / p_ths, 1.0)
             w = y * y * (3.0 - 2.0 * y)
-            M[i] *= w
-            M[i, i] += (1.0 - w) * g_ii
+            row = [w * g for g in G[i]]
+            row[i] += (1.0 - w) * g_ii
+            M.append(row)
             rows.append((zeta, zeta_dot, d_star, rho))
-        alpha = np.linalg.solve(M, a)
+        alpha = _solve_small(M, a)
         for i, j in enumerate(members):
             zeta, zeta_dot, d_star, rho = rows[i]
             if zeta < diag[_SURFACE_DIAG.start]:
-                diag[_SURFACE_DIAG] = zeta, zeta_dot, d_star, \
-                    float(alpha[i]), rho
+                diag[_SURFACE_DIAG] = zeta, zeta_dot, d_star, alpha[i], rho
                 diag[_NORMAL_DIAG] = normals[i]
-        if R is None:  # forces along the normals alone
-            force = np.dot(np.array(normals).T, alpha)
+        if LU is None:  # forces along the normals alone
+            force = np.dot(alpha, normals)
             return np.concatenate([np.zeros(3), force])
-        return np.dot(R, alpha)
+        # R·α = LU·(Z α)
+        u = [0.0] * len(Z[0])
+        for a_j, z in zip(alpha, Z):
+            for r, c in enumerate(z):
+                u[r] += a_j * c
+        return np.dot(LU, u)
 
     def _scene_inertia(self, Lambda_inv, Lambda, n):
-        """(ϱ, wrench per newton or None) for a scene surface's normal n
-        (a tuple; it changes every update, so nothing is cached):
-        ``_stack_inertia`` with k = 1, the same ϱ and reaction as
-        ``_effective_inertia``."""
-        G, R = self._stack_inertia(Lambda_inv, Lambda, [n])
-        return 1.0 / float(G[0, 0]), (None if R is None else R[:, 0])
+        """(ϱ, (LU, z) or None) for a scene surface's normal n (a tuple; it
+        changes every update, so nothing is cached): ``_stack_inertia``
+        with k = 1, the ϱ and reaction of ``_effective_inertia``; the
+        wrench per newton is LU·z."""
+        G, LU, Z = self._stack_inertia(Lambda_inv, Lambda, [n])
+        return 1.0 / G[0][0], (None if LU is None else (LU, Z[0]))
 
     def _stack_inertia(self, Lambda_inv, Lambda, normals):
-        """(G, R) for the unit normals (k 3-vectors, world): G = NᵀΦN (k×k,
-        1/kg), the normal accelerations per newton along each normal, and R
-        (6×k, Drake order) the task wrench per newton along each normal
-        with the hold's reaction (None: the pure forces (0, n_i)).
+        """(G, LU, Z) for the unit normals (k 3-vectors, world): G = NᵀΦN
+        (k×k nested lists, 1/kg), the normal accelerations per newton along
+        each normal, and the task wrenches per newton along each normal
+        with the hold's reaction, R = LU·Z (Drake order; LU 6×m, Z its k
+        columns of m floats; LU None: the pure forces (0, n_i)).
 
         Φ = Λ⁻¹ for eq. 11's free directions; with the virtual constraints
         holding S' (the held directions with span N projected out),
-        Φ = U(UᵀΛU)⁻¹Uᵀ for U an orthonormal basis of S'^⊥, and R = ΛΦN
-        (so that R·α has no component along U's free directions besides N,
-        and accelerates no held direction)."""
-        N = np.array(normals, dtype=float).T  # 3×k
+        Φ = U(UᵀΛU)⁻¹Uᵀ for a basis U of S'^⊥, and R = ΛΦN, so that R·α
+        has no component along the free directions besides N and
+        accelerates no held direction. The teaching default (orientation
+        held, translation free: U the translations) is done in floats."""
         if not self._use_constrained:  # eq. 11: every other direction free
-            return np.dot(N.T, np.dot(Lambda_inv[3:, 3:], N)), None
+            Z = [_times3(Lambda_inv[3:, 3:].tolist(), n) for n in normals]
+            return _gram(normals, Z), None, None
+        if self._held.k_rot > 0 and not self._held_axes:
+            # Φ_vv = (Λ_vv)⁻¹: U = the three translations.
+            Phi = _inverse3(Lambda[3:, 3:].tolist())
+            Z = [_times3(Phi, n) for n in normals]
+            return (_gram(normals, Z),
+                    Lambda[:, 3:] if self._hold_reaction else None, Z)
+        N = np.array(normals, dtype=float).T  # 3×k
         U_t = self._free_translations(N)  # None: all three
         if self._held.k_rot > 0:  # rotation held: U = translations only
-            if U_t is None:
-                B, Y, LU = N, Lambda[3:, 3:], Lambda[:, 3:]
-            else:
-                B = np.dot(U_t.T, N)
-                Y = np.dot(U_t.T, np.dot(Lambda[3:, 3:], U_t))
-                LU = np.dot(Lambda[:, 3:], U_t)
+            B = np.dot(U_t.T, N)
+            Y = np.dot(U_t.T, np.dot(Lambda[3:, 3:], U_t))
+            LU = np.dot(Lambda[:, 3:], U_t)
         else:  # rotation free: U = [rotations | translations U_t]
             U = np.zeros((6, 3 + (3 if U_t is None else U_t.shape[1])))
             U[:3, :3] = np.eye(3)
@@ -1127,9 +1197,8 @@ class ImpactAwareComplianceController(LeafSystem):
             Y = np.dot(U.T, np.dot(Lambda, U))
             LU = np.dot(Lambda, U)
         Z = _spd_solve(np.asfortranarray(Y), B, "UᵀΛU")
-        G = np.dot(B.T, Z)
-        R = np.dot(LU, Z) if self._hold_reaction else None
-        return G, R
+        G = np.dot(B.T, Z).tolist()
+        return G, (LU if self._hold_reaction else None), Z.T.tolist()
 
     def _free_translations(self, N):
         """A basis (3×m, not necessarily orthonormal: Φ depends only on its

@@ -309,10 +309,18 @@ class SceneQuery:
         ``v_WT`` (m/s), world frame. ``query`` is the teaching scene's
         QueryObject (shared mode), ``state`` the plant's state (when a
         marked body moves)."""
-        out = []
         tip, threshold = self.tip_radius, self.threshold
-        px, py, pz = p_WT.tolist()
         vx, vy, vz = v_WT.tolist()
+        if self.mode == "private" and not self.moves:  # the common case
+            out = []
+            for result in self._groups[0][1].ComputeSignedDistanceToPoint(
+                    p_WT, threshold):
+                nx, ny, nz = result.grad_W.tolist()
+                out.append((result.distance - tip,
+                            nx * vx + ny * vy + nz * vz, (nx, ny, nz)))
+            return out
+        out = []
+        px, py, pz = p_WT.tolist()
         motion = {}
         if self.moves:
             self._plant.SetPositionsAndVelocities(self._context, state)
