@@ -11,9 +11,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 from pydrake.geometry import HalfSpace
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.analysis import Simulator
 from scipy.integrate import solve_ivp
 
 from kinteach_drake import robot, teach
@@ -336,3 +335,38 @@ def test_moving_plate_ignored_is_hit():
     metrics = run_case(case, 0.4, surfaces=(plane,))
     assert metrics["outcome"] == "touchdown"
     assert metrics["touchdown_speed"] > 0.05
+
+
+@pytest.mark.parametrize("k", [2, 3])
+def test_small_solve_equals_numpy(k):
+    from kinteach_drake.teach import controller
+    rng = np.random.default_rng(k)
+    for _ in range(20):
+        M = rng.standard_normal((k, k)) + 2.0 * np.eye(k)
+        a = rng.standard_normal(k)
+        np.testing.assert_allclose(controller._solve_small(M.tolist(),
+                                                           a.tolist()),
+                                   np.linalg.solve(M, a), rtol=1e-10,
+                                   atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["sphere", "cylinder", "box_edge", "corner",
+                                  "groove", "moving_plate"])
+def test_drawn_cases_touch_at_their_target(kind):
+    """Seeded scene cases for campaigns: the target is a touch-down point
+    of the closed-form geometry (gap 0 there, positive on the way in), and
+    the scene builds a teaching world whose law marks it."""
+    rng = np.random.default_rng(3)
+    case = cases.draw_case(kind, rng)
+    target = np.asarray(case.target)
+    zetas, _, _ = cases.true_gaps(
+        case, np.array([target, target - 0.05 * np.asarray(case.direction)]),
+        np.zeros((2, 3)), np.zeros(2), np.zeros(2))
+    assert np.min(zetas[0]) == pytest.approx(0.0, abs=1e-9)
+    assert np.min(zetas[1]) > 0.0
+    teaching = teach.MakeTeachingDiagram(
+        params=cases.case_params(case), environment=case.environment,
+        scene=case.scene)
+    assert teaching.controller._scene is not None
+    with pytest.raises(ValueError, match="^kind"):
+        cases.draw_case("torus", rng)

@@ -1,10 +1,18 @@
-"""Surfaces: the distance, rate and normal the controller sees."""
+"""Surfaces: the distance, rate and normal the controller sees — of a
+hyperplane, and of geometries read from the scene (Drake's point query
+against the closed forms, for fixed, moving and rotating bodies)."""
 
 import numpy as np
 import pytest
+from pydrake.geometry import Box, HalfSpace, Mesh, ProximityProperties
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.systems.framework import DiagramBuilder
 
 from kinteach_drake import robot, teach
-from kinteach_drake.teach import Hyperplane, tangent_plane_above_cylinder
+from kinteach_drake.experiments import surfaces as cases
+from kinteach_drake.robot import world
+from kinteach_drake.teach import (Hyperplane, SceneQuery, SceneSurface,
+                                  tangent_plane_above_cylinder)
 
 
 def test_hyperplane_distance_rate_and_normal():
@@ -52,16 +60,6 @@ def test_moved_plane_keeps_its_normal():
 
 
 # -- surfaces read from the scene (SceneSurface, SceneQuery) ----------------
-
-import math  # noqa: E402
-
-from pydrake.geometry import Box, Cylinder, HalfSpace, Mesh, Sphere  # noqa
-from pydrake.math import RigidTransform, RollPitchYaw  # noqa: E402
-from pydrake.systems.framework import DiagramBuilder  # noqa: E402
-
-from kinteach_drake.experiments import surfaces as cases  # noqa: E402
-from kinteach_drake.robot import world  # noqa: E402
-from kinteach_drake.teach import SceneQuery, SceneSurface  # noqa: E402
 
 TIP = robot.TOOL_TIP_RADIUS
 
@@ -168,18 +166,13 @@ def test_moving_plate_rate_is_relative(mode):
     velocities = rng.standard_normal((len(points), 3))
     got = query_points(plant, scene_graph, context, ["plate"], points,
                        velocities, mode)
-    R = RotationMatrix_from_normal(normal)
+    R = RotationMatrix.MakeFromOneVector(normal, 2).matrix()
     phi, grad = cases.box_distance(points - 0.03 * normal, R,
                                    center - 0.01 * normal,
                                    (0.15, 0.1, 0.01))
     np.testing.assert_allclose([g[0] for g in got], phi - TIP, atol=1e-12)
     np.testing.assert_allclose([g[1] for g in got], np.sum(
         grad * (velocities - 0.2 * normal), axis=1), atol=1e-9)
-
-
-def RotationMatrix_from_normal(normal):
-    from pydrake.math import RotationMatrix
-    return RotationMatrix.MakeFromOneVector(normal, 2).matrix()
 
 
 def test_rotating_body_rate_against_finite_differences():
@@ -198,7 +191,7 @@ def test_rotating_body_rate_against_finite_differences():
                                  body.body_frame(), [0.0, 0.0, 1.0]))
     X_BG = RigidTransform(RollPitchYaw(0.2, 0.1, 0.0), [0.2, 0.05, 0.0])
     plant.RegisterCollisionGeometry(body, X_BG, Box(0.1, 0.06, 0.04), "box",
-                                    world_contact())
+                                    ProximityProperties())
     plant.Finalize()
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
@@ -225,11 +218,6 @@ def test_rotating_body_rate_against_finite_differences():
     assert zeta == pytest.approx(closed(angle, p)[0], abs=1e-12)
     np.testing.assert_allclose(n, closed(angle, p)[1], atol=1e-9)
     assert zeta_dot == pytest.approx(expected, abs=1e-7)
-
-
-def world_contact():
-    from pydrake.geometry import ProximityProperties
-    return ProximityProperties()
 
 
 def test_far_geometries_are_not_returned():

@@ -57,28 +57,27 @@ import numpy as np
 
 from kinteach_drake.fileio import ensure_output_dir, save_figure, write_json
 
-V0S = (0.1, 0.4, 0.8)  # m/s
-P_THS = 0.15  # m
+APPROACH_SPEEDS = (0.1, 0.4, 0.8)  # m/s
+SCENE_P_THS = 0.15  # m
 PLATE_P_THS = 0.1  # m, the moving-plate cases (see the module docstring)
-V_THS = -0.002  # m/s
-TOUCH = 1e-3  # m
-SAFE_FACTOR = 3.0
+SCENE_V_THS = -0.002  # m/s
+TOUCH_GAP = 1e-3  # m
+SAFE_SPEED_FACTOR = 3.0
 STOP_GAP = 5e-3  # m
-STOP_SAMPLES = 20  # 20 ms of ζ̇ ≥ 0 at 1 kHz: the approach has ended
+STOP_RUN = 20  # 20 ms of ζ̇ ≥ 0 at 1 kHz: the approach has ended
 REST_SPEED, REST_SAMPLES = 1e-4, 200  # or 200 ms slower than 0.1 mm/s
 START_DISTANCE = 0.2  # m from the touch-down point (0.15 for the plates)
 PLATE_TRAVEL = 0.35  # m
 PLATE_SPEEDS = (0.1, 0.2)  # m/s toward the tool
-MAX_TIME = 25.0  # s simulated (static cases)
-TORQUE_RATE_LIMIT = 1000.0  # N·m/s
+CASE_MAX_TIME = 25.0  # s simulated (static cases)
 DOWN = (0.0, 0.0, -1.0)
 # Experiment A's holds: the lateral world axes x, y (N/m) and the
 # orientation (N·m/rad), so that every approach (straight down) is 1-D.
 HOLDS = dict(translational_stiffness=(1000.0, 1000.0, 0.0),
              rotational_stiffness=50.0)
-KINDS = ("pipe_flank", "sphere", "box_edge", "corner", "groove",
+CASE_KINDS = ("pipe_flank", "sphere", "box_edge", "corner", "groove",
          "moving_plate")
-LAWS = ("scene", "tangent_plane")
+CASE_LAWS = ("scene", "tangent_plane")
 
 
 # -- closed forms of the signed distance (the measurement's truth) --------
@@ -174,9 +173,9 @@ class Case:
     direction: tuple
     start_distance: float
     truth: tuple
-    p_ths: float = P_THS
+    p_ths: float = SCENE_P_THS
     surface_speed: float = 0.0
-    max_time: float = MAX_TIME
+    max_time: float = CASE_MAX_TIME
     tool_axis: tuple = (0.0, 0.0, -1.0)
     recipe: tuple = ()
 
@@ -193,8 +192,8 @@ def pipe_flank_case(angle_deg: float, law: str = "scene") -> Case:
     from kinteach_drake.robot import PIPE_AXIS_POINT, PIPE_RADIUS, \
         TOOL_TIP_RADIUS
 
-    if law not in LAWS:
-        raise ValueError(f"law: must be one of {LAWS}, got {law!r}")
+    if law not in CASE_LAWS:
+        raise ValueError(f"law: must be one of {CASE_LAWS}, got {law!r}")
     theta = math.radians(angle_deg)
     n = np.array([-math.sin(theta), 0.0, math.cos(theta)])
     target = PIPE_AXIS_POINT + (PIPE_RADIUS + TOOL_TIP_RADIUS) * n
@@ -313,7 +312,7 @@ def moving_plate_case(speed: float, center=(0.45, 0.0, 0.05)) -> Case:
 def experiment_cases() -> tuple[Case, ...]:
     """The cases of ``kinteach experiment surfaces``, in order."""
     cases = [pipe_flank_case(a, law) for a in (30.0, 45.0, 60.0)
-             for law in LAWS]
+             for law in CASE_LAWS]
     cases += [sphere_case(), box_edge_case(), wedge_case(90.0),
               wedge_case(60.0)]
     cases += [moving_plate_case(v) for v in PLATE_SPEEDS]
@@ -364,8 +363,11 @@ def case_params(case: Case, **overrides):
 
     surfaces = (tuple(SceneSurface(name) for name in case.marked)
                 if case.law == "scene" else (pipe_surface(),))
-    values = dict(surfaces=surfaces, p_ths=case.p_ths, v_ths=V_THS,
-                  profile="h5", torque_rate_limit=TORQUE_RATE_LIMIT, **HOLDS)
+    from kinteach_drake.robot import FR3_TORQUE_RATE_LIMIT
+
+    values = dict(surfaces=surfaces, p_ths=case.p_ths, v_ths=SCENE_V_THS,
+                  profile="h5", torque_rate_limit=FR3_TORQUE_RATE_LIMIT,
+                  **HOLDS)
     values.update(overrides)
     return ImpactAwareParams(**values)
 
@@ -406,13 +408,13 @@ def true_gaps(case: Case, p, v, scene_q=None, scene_v=None):
 
 
 def outcome_of(zetas, rates, p_ths):
-    """("touchdown", index, speed) when a surface's gap first reaches TOUCH
+    """("touchdown", index, speed) when a surface's gap first reaches TOUCH_GAP
     (speed = its −ζ̇ there); ("stop", index, gap) when, before that and
     after the entry into the region, no surface within p_ths is approached
-    (ζ̇ ≥ 0 for STOP_SAMPLES samples) or the TCP is at rest; else
+    (ζ̇ ≥ 0 for STOP_RUN samples) or the TCP is at rest; else
     ("timed out", None, smallest gap). ``zetas``, ``rates``: (N, m)."""
     gap = np.min(zetas, axis=1)
-    hit = np.flatnonzero(gap <= TOUCH)
+    hit = np.flatnonzero(gap <= TOUCH_GAP)
     # From the entry into the region on: ζ̇ ≥ 0 on every surface within it.
     # Or at rest: |ζ̇| < REST_SPEED on each for REST_SAMPLES samples (as the
     # safety campaign: a creep this slow has ended the approach).
@@ -437,7 +439,7 @@ def outcome_of(zetas, rates, p_ths):
     return "timed out", None, float(np.min(gap))
 
 
-def first_stop(zeta_dot, samples: int = STOP_SAMPLES):
+def first_stop(zeta_dot, samples: int = STOP_RUN):
     """Index of the first sample from which ζ̇ ≥ 0 for ``samples`` samples
     (the TCP stopped approaching), or None."""
     away = np.asarray(zeta_dot) >= 0.0
@@ -500,7 +502,7 @@ def simulate_case(case: Case, v0: float, *, meshcat=None, **overrides
     change the law's parameters (``case_params``)."""
     from pydrake.systems.analysis import Simulator
 
-    from kinteach_drake import robot, teach
+    from kinteach_drake import teach
 
     teaching = teach.MakeTeachingDiagram(
         params=case_params(case, **overrides), environment=case.environment,
@@ -549,7 +551,7 @@ def simulate_case(case: Case, v0: float, *, meshcat=None, **overrides
     }
     metrics["safe"] = (
         (outcome == "touchdown"
-         and metrics["touchdown_speed"] <= SAFE_FACTOR * abs(V_THS))
+         and metrics["touchdown_speed"] <= SAFE_SPEED_FACTOR * abs(SCENE_V_THS))
         or (outcome == "stop" and metrics["stop_gap"] <= STOP_GAP))
     step = 10
     series = {"t": t[:end:step], "zeta": zeta[:end:step],
@@ -605,7 +607,7 @@ def check_arguments(v0s, jobs, names=("v0", "jobs")) -> tuple:
     return v0s
 
 
-def run_surfaces(out_dir, *, v0s=V0S, cases=None, jobs: int = 1,
+def run_surfaces(out_dir, *, v0s=APPROACH_SPEEDS, cases=None, jobs: int = 1,
                  progress=None, meshcat=None) -> dict:
     """Runs every case at every approach speed and writes ``summary.json``
     and ``surfaces.png`` to ``out_dir``; returns the summary."""
@@ -637,14 +639,16 @@ def run_surfaces(out_dir, *, v0s=V0S, cases=None, jobs: int = 1,
                        for i, (case, v0) in enumerate(work)}
             for future in concurrent.futures.as_completed(futures):
                 collect(futures[future], *future.result())
+    from kinteach_drake.robot import FR3_TORQUE_RATE_LIMIT
+
     runs = [results[i][0] for i in range(len(work))]
     scene_runs = [r for r in runs if r["law"] == "scene"]
     summary = {
-        "setup": {"p_ths": P_THS, "plate_p_ths": PLATE_P_THS,
-                  "v_ths": V_THS, "profile": "h5", "touch_distance": TOUCH,
-                  "safe_touchdown_speed": SAFE_FACTOR * abs(V_THS),
+        "setup": {"p_ths": SCENE_P_THS, "plate_p_ths": PLATE_P_THS,
+                  "v_ths": SCENE_V_THS, "profile": "h5", "touch_distance": TOUCH_GAP,
+                  "safe_touchdown_speed": SAFE_SPEED_FACTOR * abs(SCENE_V_THS),
                   "stop_gap": STOP_GAP, "v0s": list(v0s),
-                  "torque_rate_limit": TORQUE_RATE_LIMIT,
+                  "torque_rate_limit": FR3_TORQUE_RATE_LIMIT,
                   "plate_travel": PLATE_TRAVEL},
         "runs": runs,
         "bar": {"scene_law_runs": len(scene_runs),
@@ -661,47 +665,56 @@ def run_surfaces(out_dir, *, v0s=V0S, cases=None, jobs: int = 1,
 
 
 def plot_surfaces(runs, curves, v0, path):
-    """(a) the true gap over time of every case at ``v0``; (b) touch-down
-    speed (or stop gap) of every run against the bar."""
+    """(a) the true gap over time of every case at ``v0``; (b) the
+    touch-down speed of every run that touched down, (c) the gap of every
+    run that stopped short or timed out, against the bar."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax_gap, ax_speed) = plt.subplots(1, 2, figsize=(13, 5.5))
+    fig, (ax_gap, ax_speed, ax_stop) = plt.subplots(
+        1, 3, figsize=(15, 5.5), gridspec_kw={"width_ratios": [1.3, 1, 1]})
     for name, series in curves.items():
         style = "--" if "tangent" in name else "-"
-        ax_gap.plot(series["t"], 1000 * series["zeta"], style, lw=1.1,
-                    label=name)
-    ax_gap.axhline(1.0, color="0.4", lw=0.8, ls=":")
-    ax_gap.set_yscale("symlog", linthresh=1.0)
+        ax_gap.plot(series["t"], np.maximum(1000 * series["zeta"], 0.3),
+                    style, lw=1.1, label=name)
+    ax_gap.axhline(1000 * TOUCH_GAP, color="0.4", lw=0.8, ls=":")
+    ax_gap.set_yscale("log")
     ax_gap.set_xlabel("t (s)")
     ax_gap.set_ylabel("true gap ζ (mm)")
     ax_gap.set_title(f"(a) approaches at v0 = {v0:g} m/s")
     ax_gap.legend(fontsize=6.5)
     names = list(dict.fromkeys(r["case"] for r in runs))
-    speeds = sorted({r["v0"] for r in runs})
-    width = 0.8 / len(speeds)
-    for k, v in enumerate(speeds):
-        values, colors = [], []
-        for name in names:
-            run = next(r for r in runs if r["case"] == name and r["v0"] == v)
-            if run["outcome"] == "touchdown":
-                values.append(1000 * run["touchdown_speed"])
-            else:
-                values.append(0.0)
-            colors.append("tab:green" if run["safe"] else "tab:red")
-        ax_speed.barh(np.arange(len(names)) + (k - (len(speeds) - 1) / 2)
-                      * width, values, height=width, color=colors,
-                      alpha=0.4 + 0.6 * k / max(1, len(speeds) - 1),
-                      label=f"v0 = {v:g} m/s")
-    ax_speed.axvline(1000 * SAFE_FACTOR * abs(V_THS), color="k", ls="--",
-                     lw=0.8, label="3·|v_ths|")
-    ax_speed.set_xscale("symlog", linthresh=10.0)
-    ax_speed.set_yticks(np.arange(len(names)), names, fontsize=7)
-    ax_speed.invert_yaxis()
-    ax_speed.set_xlabel("touch-down speed at ζ = 1 mm (mm/s; 0: stopped "
-                        "short)")
-    ax_speed.set_title("(b) green: safe, red: not")
+    markers = {v: m for v, m in zip(sorted({r["v0"] for r in runs}),
+                                    "o^sDv")}
+    for run in runs:
+        y = names.index(run["case"])
+        color = "tab:green" if run["safe"] else "tab:red"
+        marker = markers[run["v0"]]
+        if run["outcome"] == "touchdown":
+            ax_speed.plot(1000 * run["touchdown_speed"], y, marker,
+                          color=color)
+        else:
+            gap = run["stop_gap"] if run["outcome"] == "stop" \
+                else run["gap_min"]
+            ax_stop.plot(1000 * gap, y, marker, color=color,
+                         mfc="none" if run["outcome"] != "stop" else color)
+    for ax in (ax_speed, ax_stop):
+        ax.set_yticks(np.arange(len(names)), names if ax is ax_speed
+                      else [""] * len(names), fontsize=7)
+        ax.set_ylim(len(names) - 0.5, -0.5)
+        ax.grid(axis="y", lw=0.3)
+    ax_speed.axvline(1000 * SAFE_SPEED_FACTOR * abs(SCENE_V_THS), color="k",
+                     ls="--", lw=0.8)
+    ax_speed.set_xlim(0, 8)
+    ax_speed.set_xlabel("touch-down speed at ζ = 1 mm (mm/s)")
+    ax_speed.set_title("(b) touch-downs")
+    ax_stop.axvline(1000 * STOP_GAP, color="k", ls="--", lw=0.8)
+    ax_stop.set_xlabel("stop gap (filled), closest gap when timed out "
+                       "(open), mm")
+    ax_stop.set_title("(c) stops; green: safe, red: not")
+    for v, m in markers.items():
+        ax_speed.plot([], [], m, color="0.4", label=f"v0 = {v:g} m/s")
     ax_speed.legend(fontsize=7)
     fig.tight_layout()
     save_figure(fig, path)
@@ -709,7 +722,7 @@ def plot_surfaces(runs, curves, v0, path):
 
 def configure_parser(parser: argparse.ArgumentParser):
     parser.add_argument("--out", default="out/surfaces", help="output folder")
-    parser.add_argument("--v0", type=float, nargs="+", default=list(V0S),
+    parser.add_argument("--v0", type=float, nargs="+", default=list(APPROACH_SPEEDS),
                         help="approach speeds, m/s")
     parser.add_argument("--jobs", type=int, default=1,
                         help="parallel processes")
