@@ -454,8 +454,9 @@ def main():
         *[f"| scene query alone (`SceneQuery.evaluate`), {mode} | "
           f"{scene['query'][mode][0]:.1f} |" for mode in scene["query"]],
         *[f"| update in the teaching diagram, {mode} query, "
-          f"{'pose update done before (as in a simulation)' if warm else 'paying for the pose update'} | "
-          f"{us:.1f} |" for (mode, warm), us in scene["diagram"].items()],
+          + ("pose update done before (as in a simulation)" if warm
+             else "paying for the pose update") + f" | {us:.1f} |"
+          for (mode, warm), us in scene["diagram"].items()],
         *[f"| inside a simulation of the approach into the corner, {mode} "
           f"query (real-time factor {rtf_:.2f}) | {us:.1f} |"
           for mode, (us, rtf_) in scene["simulation"].items()],

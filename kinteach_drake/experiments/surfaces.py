@@ -551,7 +551,8 @@ def simulate_case(case: Case, v0: float, *, meshcat=None, **overrides
     }
     metrics["safe"] = (
         (outcome == "touchdown"
-         and metrics["touchdown_speed"] <= SAFE_SPEED_FACTOR * abs(SCENE_V_THS))
+         and metrics["touchdown_speed"]
+         <= SAFE_SPEED_FACTOR * abs(SCENE_V_THS))
         or (outcome == "stop" and metrics["stop_gap"] <= STOP_GAP))
     step = 10
     series = {"t": t[:end:step], "zeta": zeta[:end:step],
@@ -645,7 +646,8 @@ def run_surfaces(out_dir, *, v0s=APPROACH_SPEEDS, cases=None, jobs: int = 1,
     scene_runs = [r for r in runs if r["law"] == "scene"]
     summary = {
         "setup": {"p_ths": SCENE_P_THS, "plate_p_ths": PLATE_P_THS,
-                  "v_ths": SCENE_V_THS, "profile": "h5", "touch_distance": TOUCH_GAP,
+                  "v_ths": SCENE_V_THS, "profile": "h5",
+                  "touch_distance": TOUCH_GAP,
                   "safe_touchdown_speed": SAFE_SPEED_FACTOR * abs(SCENE_V_THS),
                   "stop_gap": STOP_GAP, "v0s": list(v0s),
                   "torque_rate_limit": FR3_TORQUE_RATE_LIMIT,
@@ -722,7 +724,8 @@ def plot_surfaces(runs, curves, v0, path):
 
 def configure_parser(parser: argparse.ArgumentParser):
     parser.add_argument("--out", default="out/surfaces", help="output folder")
-    parser.add_argument("--v0", type=float, nargs="+", default=list(APPROACH_SPEEDS),
+    parser.add_argument("--v0", type=float, nargs="+",
+                        default=list(APPROACH_SPEEDS),
                         help="approach speeds, m/s")
     parser.add_argument("--jobs", type=int, default=1,
                         help="parallel processes")

@@ -625,15 +625,23 @@ class ImpactAwareComplianceController(LeafSystem):
     ``normal_decoupling=False, hold_reaction=False`` is the paper's law.
 
     Ports: input ``fr3.state`` (q rad, v rad/s: 14); optional input
-    ``surface_offset`` (one per surface: how far it moved along its normal,
+    ``surface_offset`` (one per surface, unused for a ``SceneSurface``,
+    which moves with its body: how far it moved along its normal,
     m; unconnected = 0); output
     ``fr3.actuation`` (7 N·m, the commanded torque, held between updates);
-    ``diagnostics`` (7: ζ m, ζ̇ m/s, d* N·s/m, f_IMP N (surface force along
-    n), ϱ kg (effective inertia used), fault (1 while the state input is
-    not finite), saturated (1 when a torque hit its effort limit); named
-    by ``Diagnostics``), and ``tcp_state`` (18: p_WT m,
-    v_WT m/s, ω_WT rad/s, R_WT row-major). With several surfaces the
-    diagnostics describe the nearest one; with none, ζ is +inf.
+    ``diagnostics`` (10: ζ m, ζ̇ m/s, d* N·s/m, f_IMP N (surface force along
+    n; with several surfaces stacked, its coefficient α along n), ϱ kg
+    (effective inertia used), fault (1 while the state input is not
+    finite), saturated (1 when a torque hit its effort limit), n (3, the
+    surface's unit normal, world; NaN while none is known); named by
+    ``Diagnostics``), and ``tcp_state`` (18: p_WT m, v_WT m/s, ω_WT rad/s,
+    R_WT row-major). With several surfaces the diagnostics describe the
+    nearest one; with none, ζ is +inf. With ``SceneSurface``s (given with
+    ``scene_graph``, the SceneGraph the plant's geometry is registered
+    with, and ``scene_plant``, the plant that holds it when it is not
+    ``plant``): input ``scene_query`` (the scene's QueryObject, shared
+    query only) and ``scene_state`` (the scene plant's state, when a
+    marked body moves).
 
     The law runs as a periodic discrete update (period T, 1 kHz by default)
     with its own plant context; the torque is held in discrete state like

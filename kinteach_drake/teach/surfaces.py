@@ -198,7 +198,8 @@ class SceneSurface(Surface):
                         "(approximate a mesh by primitives)")
                 found.append(SceneGeometry(
                     geometry_id=geometry_id, name=geometry_name, shape=shape,
-                    shape_object=shape_object.Clone(), body=body, moving=moving,
+                    shape_object=shape_object.Clone(), body=body,
+                    moving=moving,
                     X_BG=inspector.GetPoseInFrame(geometry_id),
                     X_WB=X_WB, tip_radius=self.tip_radius))
         if not found:
@@ -221,10 +222,11 @@ def _instance_names(plant):
 @dataclasses.dataclass(frozen=True)
 class SceneGeometry:
     """One geometry a :class:`SceneSurface` marks: its SceneGraph id and
-    scoped name, Drake's shape type and a copy of the shape, the plant body it belongs to, whether
-    that body moves (is not welded to the world), its pose X_BG in the body
-    frame, the body's default pose X_WB (its pose, for a welded body), and
-    the tool-tip radius subtracted from its distance (m)."""
+    scoped name, Drake's shape type and a copy of the shape, the plant body
+    it belongs to, whether that body moves (is not welded to the world),
+    its pose X_BG in the body frame, the body's default pose X_WB (its
+    pose, for a welded body), and the tool-tip radius subtracted from its
+    distance (m)."""
 
     geometry_id: object
     name: str
