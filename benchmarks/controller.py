@@ -211,29 +211,37 @@ def scene_params(mode="private"):
         scene_query=mode)
 
 
-def median_diagram_update_us(teaching, states, pose_update_before):
-    """Median update (µs) of the teaching diagram's controller over
-    ``states``, set in the plant; with ``pose_update_before`` SceneGraph's
-    pose update is done before the timed update (as the plant's contact
-    step does in a simulation), else the update pays for it."""
-    plant, scene_graph = teaching.plant, teaching.scene_graph
-    root = teaching.diagram.CreateDefaultContext()
-    plant_context = plant.GetMyMutableContextFromRoot(root)
-    controller_context = teaching.controller.GetMyContextFromRoot(root)
-    query_port = scene_graph.get_query_output_port()
-    scene_context = scene_graph.GetMyContextFromRoot(root)
+def alternating_diagram_medians(variants, states, rounds=6):
+    """{name: median update µs} of the controllers of teaching diagrams,
+    ``variants`` {name: (teaching, pose_update_before)}, over ``states``
+    set in the plant, timed in alternating blocks (so that a changing
+    machine load affects them alike). With ``pose_update_before``
+    SceneGraph's pose update is done before the timed update (as the
+    plant's contact step does in a simulation), else the update pays for
+    it (when it needs it)."""
+    setup = {}
+    for name, (teaching, warm) in variants.items():
+        root = teaching.diagram.CreateDefaultContext()
+        setup[name] = (teaching, warm, root,
+                       teaching.plant.GetMyMutableContextFromRoot(root),
+                       teaching.controller.GetMyContextFromRoot(root),
+                       teaching.scene_graph.GetMyContextFromRoot(root))
+    times = {name: [] for name in variants}
     origin = np.zeros(3)
-    times = np.empty(len(states))
-    for i, x in enumerate(states):
-        plant.SetPositionsAndVelocities(plant_context, x)
-        if pose_update_before:
-            query_port.Eval(scene_context).ComputeSignedDistanceToPoint(
-                origin, 0.0)
-        start = time.perf_counter()
-        teaching.controller.EvalUniquePeriodicDiscreteUpdate(
-            controller_context)
-        times[i] = time.perf_counter() - start
-    return float(np.median(times)) * 1e6
+    for block in np.array_split(np.arange(len(states)), rounds):
+        for name, (teaching, warm, _, plant_context, controller_context,
+                   scene_context) in setup.items():
+            port = teaching.scene_graph.get_query_output_port()
+            for x in states[block]:
+                teaching.plant.SetPositionsAndVelocities(plant_context, x)
+                if warm:
+                    port.Eval(scene_context).ComputeSignedDistanceToPoint(
+                        origin, 0.0)
+                start = time.perf_counter()
+                teaching.controller.EvalUniquePeriodicDiscreteUpdate(
+                    controller_context)
+                times[name].append(time.perf_counter() - start)
+    return {name: float(np.median(t)) * 1e6 for name, t in times.items()}
 
 
 def median_query_us(teaching, states, mode):
@@ -320,13 +328,20 @@ def scene_benchmarks(n):
             arm, ImpactAwareParams(surfaces=(Hyperplane(
                 [0, 0, 1], [0, 0, 0.1]),), p_ths=0.2)),
     }, states)
-    out = {"standalone": standalone, "query": {}, "diagram": {},
+    plane_teaching = teach.MakeTeachingDiagram(
+        params=ImpactAwareParams(surfaces=walls, p_ths=0.15),
+        scene=marked_scene())
+    variants = {("the two walls as Hyperplanes", warm): (plane_teaching,
+                                                          warm)
+                for warm in (True, False)}
+    variants.update({(f"scene law, {mode} query", warm): (teaching, warm)
+                     for mode, teaching in teachings.items()
+                     for warm in (True, False)})
+    out = {"standalone": standalone, "query": {},
+           "diagram": alternating_diagram_medians(variants, states),
            "simulation": {}}
     for mode, teaching in teachings.items():
         out["query"][mode] = median_query_us(teaching, states, mode)
-        for warm in (True, False):
-            out["diagram"][(mode, warm)] = median_diagram_update_us(
-                teaching, states, warm)
         out["simulation"][mode] = corner_simulation(mode)
     return out
 
@@ -389,7 +404,10 @@ def main():
         f"{len(states)} varied states near the plane (damping active, and "
         "with it the normal decoupling of the default law), median of one "
         "update (`EvalUniquePeriodicDiscreteUpdate`, best of 3 passes). "
-        "Bars: ≤ 100 µs per update, real-time factor ≥ 3.",
+        f"Load average at the end: {load[0]:.1f} (1 min), {load[1]:.1f} "
+        f"(5 min) on {os.cpu_count()} cores: above 1, other processes "
+        "shared the cores and the times are longer than on a quiet "
+        "machine. Bars: ≤ 100 µs per update, real-time factor ≥ 3.",
         "",
         "| configuration | median update (µs) |",
         "|---|---|",
@@ -453,10 +471,10 @@ def main():
         f"| {stand['one plane']:.1f} |",
         *[f"| scene query alone (`SceneQuery.evaluate`), {mode} | "
           f"{scene['query'][mode][0]:.1f} |" for mode in scene["query"]],
-        *[f"| update in the teaching diagram, {mode} query, "
+        *[f"| update in the teaching diagram, {label}, "
           + ("pose update done before (as in a simulation)" if warm
-             else "paying for the pose update") + f" | {us:.1f} |"
-          for (mode, warm), us in scene["diagram"].items()],
+             else "pose update not done before") + f" | {us:.1f} |"
+          for (label, warm), us in scene["diagram"].items()],
         *[f"| inside a simulation of the approach into the corner, {mode} "
           f"query (real-time factor {rtf_:.2f}) | {us:.1f} |"
           for mode, (us, rtf_) in scene["simulation"].items()],

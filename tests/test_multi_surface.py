@@ -83,13 +83,19 @@ def test_constrained_inertia_against_joint_space_kkt(normals, hold_rotation,
         teach.effective_inertia(Lambda_inv, N[:, 0], S), rtol=1e-10)
 
 
-@pytest.mark.parametrize("stiffness,rotation", [
-    ((0.0, 0.0, 0.0), 10.0),       # the teaching default
-    ((1000.0, 1000.0, 0.0), 50.0),  # Experiment A's holds
-    ((0.0, 800.0, 0.0), 0.0),       # y held, rotation free
-    ((0.0, 0.0, 0.0), 0.0),         # nothing held: eq. 11's
+OBLIQUE = ((0.3, 0.1, 1.0), (1.0, -0.2, 0.4))  # not ⊥ x or y
+
+
+@pytest.mark.parametrize("stiffness,rotation,normals", [
+    ((0.0, 0.0, 0.0), 10.0, OBLIQUE),       # the teaching default
+    ((1000.0, 1000.0, 0.0), 50.0, OBLIQUE),  # Experiment A's holds
+    ((1000.0, 1000.0, 0.0), 50.0, ((0.0, 0.0, 1.0),)),  # ⊥ held axes
+    ((0.0, 800.0, 0.0), 50.0, ((0.3, 0.0, 1.0), (1.0, 0.0, 0.4))),  # ⊥ y
+    ((0.0, 800.0, 0.0), 0.0, OBLIQUE),       # y held, rotation free
+    ((0.0, 0.0, 0.0), 0.0, OBLIQUE),         # nothing held: eq. 11's
 ])
-def test_stack_inertia_and_reaction_against_kkt(stiffness, rotation):
+def test_stack_inertia_and_reaction_against_kkt(stiffness, rotation,
+                                                normals):
     """The controller's fast G = NᵀΦN and the wrenches R (Drake's order)
     against the KKT solve with the held directions projected off span N;
     R accelerates no held direction and has no force along the free
@@ -97,7 +103,7 @@ def test_stack_inertia_and_reaction_against_kkt(stiffness, rotation):
     rng = np.random.default_rng(7)
     q = Q_START + 0.1 * rng.standard_normal(7)
     _, M, J, _ = kinematics(q)
-    N = unit_columns((0.3, 0.1, 1.0), (1.0, -0.2, 0.4))  # not ⊥ x or y
+    N = unit_columns(*normals)
     controller = ImpactAwareComplianceController(PLANT, ImpactAwareParams(
         translational_stiffness=stiffness, rotational_stiffness=rotation,
         inertia="constrained"))
@@ -120,7 +126,7 @@ def test_stack_inertia_and_reaction_against_kkt(stiffness, rotation):
     np.testing.assert_allclose(G, mobility_by_kkt(M, J, N, held_rows),
                                rtol=1e-9)
     if not held_rows.shape[0]:  # nothing held: the pure forces (0, n_i)
-        np.testing.assert_allclose(R, np.vstack([np.zeros((3, 2)), N]),
+        np.testing.assert_allclose(R, np.vstack([np.zeros_like(N), N]),
                                    atol=1e-12)
         return
     assert R is not None

@@ -561,6 +561,12 @@ def _inverse3(A):
             [A02 * inv, A12 * inv, A22 * inv]]
 
 
+def _inverse2(a, b, d):
+    """The inverse of the symmetric 2×2 [[a, b], [b, d]] (nested lists)."""
+    inv = 1.0 / (a * d - b * b)
+    return [[d * inv, -b * inv], [-b * inv, a * inv]]
+
+
 def _solve_small(M, a):
     """M⁻¹a for a 2×2 or 3×3 M (nested lists of floats; the stacked
     surfaces' system, well conditioned by STACK_INDEPENDENCE), by Cramer's
@@ -716,6 +722,7 @@ class ImpactAwareComplianceController(LeafSystem):
         # Held world axes for the k×k inertia (Drake's task index 3 + axis).
         self._held_axes = self._held.trans_axes
         self._free_axes = [i for i in range(3) if i not in self._held_axes]
+        self._free_task_index = [3 + i for i in self._free_axes]
         # Right-hand sides [I | ẋ/2] of the Λ solve (Fortran order, as
         # LAPACK takes it); column 6 is set per update.
         self._rhs = np.asfortranarray(np.hstack([_EYE6, np.zeros((6, 1))]))
@@ -1191,6 +1198,26 @@ class ImpactAwareComplianceController(LeafSystem):
             Z = [_times3(Phi, n) for n in normals]
             return (_gram(normals, Z),
                     Lambda[:, 3:] if self._hold_reaction else None, Z)
+        held = self._held_axes
+        if self._held.k_rot > 0 and all(abs(n[a]) < 1e-12 for n in normals
+                                        for a in held):
+            # Held world axes ⊥ every normal (Experiment A's): U = the free
+            # world axes, 1 or 2 of them.
+            free = self._free_axes
+            L = Lambda[3:, 3:].tolist()
+            B = [[n[i] for i in free] for n in normals]  # Uᵀn per normal
+            if len(free) == 1:
+                y = 1.0 / L[free[0]][free[0]]
+                Z = [[b[0] * y] for b in B]
+            else:
+                i, j = free
+                Y_inv = _inverse2(L[i][i], L[i][j], L[j][j])
+                Z = [[Y_inv[0][0] * b[0] + Y_inv[0][1] * b[1],
+                      Y_inv[1][0] * b[0] + Y_inv[1][1] * b[1]] for b in B]
+            G = [[sum(bi * zi for bi, zi in zip(b, z)) for z in Z]
+                 for b in B]
+            return G, (Lambda[:, self._free_task_index]
+                       if self._hold_reaction else None), Z
         N = np.array(normals, dtype=float).T  # 3×k
         U_t = self._free_translations(N)  # None: all three
         if self._held.k_rot > 0:  # rotation held: U = translations only
