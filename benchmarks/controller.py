@@ -269,11 +269,11 @@ def median_query_us(teaching, states, mode):
 
 def corner_simulation(mode, v0=0.5, duration=4.0):
     """(median in-simulation update µs, real-time factor) of an approach
-    into the benchmark's corner (five marked geometries) with the default
-    law, Experiment A's holds."""
-    params = dataclasses.replace(scene_params(mode),
-                                 **surface_cases.HOLDS)
-    teaching, times = timed_teaching(params, scene=marked_scene())
+    straight down into the benchmark's corner (five marked geometries)
+    with the parameters of the standalone measurement (the teaching
+    default law)."""
+    teaching, times = timed_teaching(scene_params(mode),
+                                     scene=marked_scene())
     case = surface_cases.wedge_case(90.0, apex=CORNER_APEX)
     q0, v = surface_cases.initial_state(case, v0)
     simulator = Simulator(teaching.diagram)
@@ -495,7 +495,15 @@ def main():
         "scene's SceneGraph through its query port, which also returns the "
         "arm's own geometries near the TCP (the tool, links 6 and 7), "
         "each a pybind object to read and skip; outside a simulation it "
-        "also pays SceneGraph's pose update of every geometry.",
+        "also pays SceneGraph's pose update of every geometry. The "
+        "hyperplanes and the private query never ask for that pose "
+        "update: doing it just before their timed update only evicts the "
+        "caches, hence their slower rows with the pose update done before. "
+        "The scene law's extra cost over the same walls as hyperplanes is "
+        "the query (with its results read in Python) and the k×k "
+        "inertia of normals that change every update (no cached basis); "
+        "inside an update the query also costs more than alone, competing "
+        "for the caches with the Drake calls.",
     ]
     update_section("controller", "\n".join(lines))
     print("wrote benchmarks/RESULTS.md")
