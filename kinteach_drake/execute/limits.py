@@ -25,7 +25,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.multibody.tree import MultibodyForces
 
 from kinteach_drake import plan, robot
 from kinteach_drake.robot import NUM_JOINTS
@@ -263,23 +262,8 @@ def stream_torques(q, *, period: float = 0.001, plant=None,
     tx = t0 + h * (np.arange(x.shape[0]) - pad)
     vc = (x[2:] - x[:-2]) / (2 * h)
     acc = (x[2:] - 2 * x[1:-1] + x[:-2]) / (h * h)
-    return tx[1:-1], _inverse_dynamics(plant, x[1:-1], vc, acc)
-
-
-def _inverse_dynamics(plant, q, v, a):
-    """M(q)a + C(q, v)v − τ_g(q) per row, N·m (Drake's inverse dynamics
-    with no applied force, minus the gravity generalized force)."""
-    context = plant.CreateDefaultContext()
-    forces = MultibodyForces(plant)
-    out = np.empty_like(q)
-    state = np.hstack([q, v])
-    set_state = plant.SetPositionsAndVelocities
-    inverse = plant.CalcInverseDynamics
-    gravity = plant.CalcGravityGeneralizedForces
-    for k in range(q.shape[0]):
-        set_state(context, state[k])
-        out[k] = inverse(context, a[k], forces) - gravity(context)
-    return out
+    return tx[1:-1], robot.inverse_dynamics(x[1:-1], vc, acc, plant=plant,
+                                            damping=False)
 
 
 def _contact_speeds(plant, q, t, h, contacts):

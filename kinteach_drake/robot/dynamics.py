@@ -9,13 +9,16 @@ import numpy as np
 from kinteach_drake.robot.model import NUM_JOINTS, SharedFr3Plant
 
 
-def inverse_dynamics(q, v, vdot, *, with_tool: bool = True) -> np.ndarray:
+def inverse_dynamics(q, v, vdot, *, with_tool: bool = True, plant=None,
+                     damping: bool = True) -> np.ndarray:
     """τ = M(q)v̇ + C(q, v)v − τ_g(q) − τ_d(v) at every sample, N·m (N × 7):
     Drake's ``CalcInverseDynamics`` of the shared FR3 plant
-    (``SharedFr3Plant(with_tool)``) with its force elements applied —
-    gravity and the joints' viscous damping τ_d. ``q`` (rad), ``v``
-    (rad/s) and ``vdot`` (rad/s²) are N × 7 arrays; at v = v̇ = 0 this is
-    −τ_g(q), the torque that holds the arm against gravity."""
+    (``SharedFr3Plant(with_tool)``, or the finalized ``plant`` given) with
+    its force elements applied — gravity and the joints' viscous damping
+    τ_d; with ``damping=False`` gravity only (the rigid-body torque a
+    command stream asks for). ``q`` (rad), ``v`` (rad/s) and ``vdot``
+    (rad/s²) are N × 7 arrays; at v = v̇ = 0 this is −τ_g(q), the torque
+    that holds the arm against gravity."""
     from pydrake.multibody.tree import MultibodyForces
 
     arrays = []
@@ -33,10 +36,18 @@ def inverse_dynamics(q, v, vdot, *, with_tool: bool = True) -> np.ndarray:
         raise ValueError(
             f"v, vdot: expected the shape of q {q.shape}, got {v.shape} and "
             f"{vdot.shape}")
-    plant = SharedFr3Plant(with_tool=with_tool)
+    if plant is None:
+        plant = SharedFr3Plant(with_tool=with_tool)
     context = plant.CreateDefaultContext()
     forces = MultibodyForces(plant)
     out = np.empty_like(q)
+    if not damping:
+        state = np.hstack([q, v])
+        for k in range(q.shape[0]):
+            plant.SetPositionsAndVelocities(context, state[k])
+            out[k] = plant.CalcInverseDynamics(context, vdot[k], forces) \
+                - plant.CalcGravityGeneralizedForces(context)
+        return out
     for k in range(q.shape[0]):
         plant.SetPositions(context, q[k])
         plant.SetVelocities(context, v[k])
