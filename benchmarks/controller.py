@@ -13,16 +13,29 @@ Measures, in one process:
   * the median update cost inside a running simulation (the controller's
     caches compete with the plant's there), and the real-time factor of an
     Experiment A run (v0 = 0.5 m/s, h5, 6 s simulated), with the paper's
-    law and with the default law.
+    law and with the default law;
+  * the scene law (``teach.SceneSurface``): five marked geometries (a 90°
+    corner's two walls within p_ths of the TCP, a sphere, a box and a
+    cylinder far away), over ≥ 3000 varied states in the corner, with the
+    private query (copies of the marked geometries) and the shared one
+    (the teaching scene's SceneGraph query port) — the query path alone,
+    a standalone update, an update in the teaching diagram with SceneGraph's
+    pose update already done (as in a simulation, where the plant's contact
+    step has done it) and paying for it — inside a simulation of the corner
+    approach, and Experiment A with the plane marked as a scene geometry.
 
-Bars: ≤ 100 µs per update, real-time factor ≥ 3. Writes the "controller"
-section of benchmarks/RESULTS.md.
+Bars: hyperplane law ≤ 100 µs per update; scene law ≤ 120 µs with five
+marked geometries, two within p_ths; real-time factor of Experiment A ≥ 3
+(also with the scene law). Writes the "controller" section of
+benchmarks/RESULTS.md.
 
     .venv/bin/python benchmarks/controller.py [--updates 12000]
 """
 
 import argparse
 import dataclasses
+import math
+import os
 import time
 
 import numpy as np
@@ -31,10 +44,12 @@ from pydrake.systems.analysis import Simulator
 from results import machine, update_section  # noqa: I100 (local module)
 
 from kinteach_drake import robot, teach
-from kinteach_drake.teach import diagram  # its controller class is swapped
+from kinteach_drake.experiments import surfaces as surface_cases
 from kinteach_drake.experiments.free_motion import Method, Setup, method_params
+from kinteach_drake.robot import world
+from kinteach_drake.teach import diagram  # its controller class is swapped
 from kinteach_drake.teach import (Hyperplane, ImpactAwareComplianceController,
-                                  ImpactAwareParams)
+                                  ImpactAwareParams, SceneSurface)
 
 
 def varied_states(plant, n, rng):
@@ -97,11 +112,9 @@ def median_drake_calls_us(plant, states, bias_points=2):
     return float(np.median(times)) * 1e6
 
 
-def simulation(v0=0.5, duration=6.0, default_law=False):
-    """(median in-simulation update µs, real-time factor, controller share
-    of the wall time) of one Experiment A run (the paper's law, as the
-    experiment runs it, or with ``default_law`` the teaching default's
-    additions)."""
+def timed_teaching(params, **kwargs):
+    """(TeachingDiagram, list of update times): MakeTeachingDiagram with a
+    controller that times its updates."""
     times = []
 
     class Timed(ImpactAwareComplianceController):
@@ -110,18 +123,35 @@ def simulation(v0=0.5, duration=6.0, default_law=False):
             super()._update(context, discrete_state)
             times.append(time.perf_counter() - start)
 
-    setup = Setup()
     original = diagram.ImpactAwareComplianceController
     diagram.ImpactAwareComplianceController = Timed
     try:
-        params = method_params(setup, Method("state_dependent", profile="h5",
-                                             inertia="constrained"))
-        if default_law:
-            params = dataclasses.replace(params, normal_decoupling=True,
-                                         hold_reaction=True)
-        teaching = teach.MakeTeachingDiagram(params=params)
+        teaching = teach.MakeTeachingDiagram(params=params, **kwargs)
     finally:
         diagram.ImpactAwareComplianceController = original
+    return teaching, times
+
+
+def simulation(v0=0.5, duration=6.0, default_law=False, scene_law=False):
+    """(median in-simulation update µs, real-time factor, controller share
+    of the wall time) of one Experiment A run (the paper's law, as the
+    experiment runs it, or with ``default_law`` the teaching default's
+    additions; with ``scene_law`` the plane is a marked box of the scene,
+    its top the tip radius below the plane)."""
+    setup = Setup()
+    params = method_params(setup, Method("state_dependent", profile="h5",
+                                         inertia="constrained"))
+    if default_law:
+        params = dataclasses.replace(params, normal_decoupling=True,
+                                     hold_reaction=True)
+    scene = ()
+    if scene_law:
+        top = setup.plane_point[2] - robot.TOOL_TIP_RADIUS
+        scene = (world.box_object("floor", [0.45, 0.0, top - 0.01],
+                                  [0.6, 0.6, 0.02]),)
+        params = dataclasses.replace(params,
+                                     surfaces=(SceneSurface("floor"),))
+    teaching, times = timed_teaching(params, scene=scene)
     q0 = robot.solve_tcp_pose(teaching.plant, setup.start)
     v = robot.joint_velocity_for_tcp_velocity(teaching.plant, q0,
                                               [0.0, 0.0, -v0])
@@ -134,6 +164,186 @@ def simulation(v0=0.5, duration=6.0, default_law=False):
     wall = time.perf_counter() - start
     return float(np.median(times)) * 1e6, duration / wall, \
         float(np.sum(times)) / wall
+
+
+CORNER_APEX = (0.45, 0.0, 0.1)
+
+
+def marked_scene():
+    """Five marked geometries: a 90° corner's two walls (a V along y, apex
+    CORNER_APEX), a sphere, a box and a cylinder 0.5 m away."""
+    return (world.wedge_object("corner", CORNER_APEX, [0, 1, 0], [0, 0, 1],
+                               math.pi / 2, length=0.12, height=0.4),
+            world.sphere_object("ball", [0.45, 0.5, 0.1], 0.05),
+            world.box_object("crate", [0.0, 0.5, 0.1], [0.1, 0.1, 0.1]),
+            world.cylinder_object("post", [0.45, -0.5, 0.1], [0, 0, 1],
+                                  0.04, 0.2))
+
+
+MARKED = ("corner", "ball", "crate", "post")
+
+
+def corner_states(plant, n, rng):
+    """States with the TCP inside the corner, 3–14 cm above its apex (both
+    walls within p_ths = 0.15 m, the others beyond), moving down."""
+    states = []
+    q_seed = robot.solve_tcp_pose(plant, [CORNER_APEX[0], 0.0, 0.2])
+    context = plant.CreateDefaultContext()
+    while len(states) < n:
+        q = q_seed + 0.05 * rng.standard_normal(7)
+        plant.SetPositions(context, q)
+        p = robot.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
+        height = p[2] - CORNER_APEX[2]
+        if not (0.03 < height < 0.14
+                and abs(p[0] - CORNER_APEX[0]) < 0.6 * height):
+            continue
+        J = robot.tcp_jacobian(plant, context)
+        v = np.linalg.pinv(J) @ np.concatenate(
+            [[0.05 * rng.standard_normal(), 0.05 * rng.standard_normal(),
+              -rng.uniform(0.01, 1.0)], 0.1 * rng.standard_normal(3)])
+        states.append(np.concatenate([q, v]))
+    return np.array(states)
+
+
+def scene_params(mode="private"):
+    return ImpactAwareParams(
+        surfaces=tuple(SceneSurface(name) for name in MARKED), p_ths=0.15,
+        scene_query=mode)
+
+
+def alternating_diagram_medians(variants, states, rounds=6):
+    """{name: median update µs} of the controllers of teaching diagrams,
+    ``variants`` {name: (teaching, pose_update_before)}, over ``states``
+    set in the plant, timed in alternating blocks (so that a changing
+    machine load affects them alike). With ``pose_update_before``
+    SceneGraph's pose update is done before the timed update (as the
+    plant's contact step does in a simulation), else the update pays for
+    it (when it needs it)."""
+    setup = {}
+    for name, (teaching, warm) in variants.items():
+        root = teaching.diagram.CreateDefaultContext()
+        setup[name] = (teaching, warm, root,
+                       teaching.plant.GetMyMutableContextFromRoot(root),
+                       teaching.controller.GetMyContextFromRoot(root),
+                       teaching.scene_graph.GetMyContextFromRoot(root))
+    times = {name: [] for name in variants}
+    origin = np.zeros(3)
+    for block in np.array_split(np.arange(len(states)), rounds):
+        for name, (teaching, warm, _, plant_context, controller_context,
+                   scene_context) in setup.items():
+            port = teaching.scene_graph.get_query_output_port()
+            for x in states[block]:
+                teaching.plant.SetPositionsAndVelocities(plant_context, x)
+                if warm:
+                    port.Eval(scene_context).ComputeSignedDistanceToPoint(
+                        origin, 0.0)
+                start = time.perf_counter()
+                teaching.controller.EvalUniquePeriodicDiscreteUpdate(
+                    controller_context)
+                times[name].append(time.perf_counter() - start)
+    return {name: float(np.median(t)) * 1e6 for name, t in times.items()}
+
+
+def median_query_us(teaching, states, mode):
+    """Median cost (µs) of the scene query alone (SceneQuery.evaluate at
+    the TCP) per state, pose update done before (shared)."""
+    plant, scene_graph = teaching.plant, teaching.scene_graph
+    scene = teaching.controller._scene  # the law's own SceneQuery
+    root = teaching.diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(root)
+    scene_context = scene_graph.GetMyContextFromRoot(root)
+    tcp = robot.GetTcpFrame(plant)
+    times, counts = np.empty(len(states)), []
+    for i, x in enumerate(states):
+        plant.SetPositionsAndVelocities(plant_context, x)
+        p = tcp.CalcPoseInWorld(plant_context).translation()
+        v = tcp.CalcSpatialVelocityInWorld(plant_context).translational()
+        query = scene_graph.get_query_output_port().Eval(scene_context)
+        query.ComputeSignedDistanceToPoint(p, 0.0)  # the pose update
+        start = time.perf_counter()
+        found = scene.evaluate(p, v, query if mode == "shared" else None)
+        times[i] = time.perf_counter() - start
+        counts.append(len(found))
+    return float(np.median(times)) * 1e6, np.bincount(counts).tolist()
+
+
+def corner_simulation(mode, v0=0.5, duration=4.0):
+    """(median in-simulation update µs, real-time factor) of an approach
+    straight down into the benchmark's corner (five marked geometries)
+    with the parameters of the standalone measurement (the teaching
+    default law)."""
+    teaching, times = timed_teaching(scene_params(mode),
+                                     scene=marked_scene())
+    case = surface_cases.wedge_case(90.0, apex=CORNER_APEX)
+    q0, v = surface_cases.initial_state(case, v0)
+    simulator = Simulator(teaching.diagram)
+    context = simulator.get_mutable_context()
+    teaching.SetInitialState(context, q0, v)
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    wall = time.perf_counter() - start
+    return float(np.median(times)) * 1e6, duration / wall
+
+
+def alternating_medians(controllers, states, rounds=6):
+    """{name: median update µs} of standalone controllers timed in
+    alternating blocks of states (so that a changing machine load affects
+    them alike)."""
+    contexts = {name: c.CreateDefaultContext()
+                for name, c in controllers.items()}
+    times = {name: [] for name in controllers}
+    blocks = np.array_split(np.arange(len(states)), rounds)
+    for block in blocks:
+        for name, controller in controllers.items():
+            context, port = contexts[name], controller.get_input_port(0)
+            for x in states[block]:
+                port.FixValue(context, x)
+                start = time.perf_counter()
+                controller.EvalUniquePeriodicDiscreteUpdate(context)
+                times[name].append(time.perf_counter() - start)
+    return {name: float(np.median(t)) * 1e6 for name, t in times.items()}
+
+
+def scene_benchmarks(n):
+    """The scene law's measurements (a dict) and their table rows."""
+    rng = np.random.default_rng(1)
+    arm = robot.MakeFr3Plant()
+    states = corner_states(arm, n, rng)
+    teachings = {mode: teach.MakeTeachingDiagram(
+        params=scene_params(mode), scene=marked_scene())
+        for mode in teach.SCENE_QUERIES}
+    private = teachings["private"]
+    walls = (Hyperplane([-math.sqrt(0.5), 0.0, math.sqrt(0.5)],
+                        CORNER_APEX),
+             Hyperplane([math.sqrt(0.5), 0.0, math.sqrt(0.5)],
+                        CORNER_APEX))
+    standalone = alternating_medians({
+        "scene": ImpactAwareComplianceController(
+            private.plant, scene_params(),
+            scene_graph=private.scene_graph),
+        "two planes": ImpactAwareComplianceController(
+            arm, ImpactAwareParams(surfaces=walls, p_ths=0.15)),
+        "one plane": ImpactAwareComplianceController(
+            arm, ImpactAwareParams(surfaces=(Hyperplane(
+                [0, 0, 1], [0, 0, 0.1]),), p_ths=0.2)),
+    }, states)
+    plane_teaching = teach.MakeTeachingDiagram(
+        params=ImpactAwareParams(surfaces=walls, p_ths=0.15),
+        scene=marked_scene())
+    variants = {("the two walls as Hyperplanes", warm): (plane_teaching,
+                                                          warm)
+                for warm in (True, False)}
+    variants.update({(f"scene law, {mode} query", warm): (teaching, warm)
+                     for mode, teaching in teachings.items()
+                     for warm in (True, False)})
+    out = {"standalone": standalone, "query": {},
+           "diagram": alternating_diagram_medians(variants, states),
+           "simulation": {}}
+    for mode, teaching in teachings.items():
+        out["query"][mode] = median_query_us(teaching, states, mode)
+        out["simulation"][mode] = corner_simulation(mode)
+    return out
 
 
 def main():
@@ -175,6 +385,15 @@ def main():
     in_sim_us, rtf, share = simulation()
     in_sim_default_us, rtf_default, share_default = simulation(
         default_law=True)
+    scene_us, scene_rtf, _ = simulation(scene_law=True)
+    scene_default_us, scene_rtf_default, _ = simulation(default_law=True,
+                                                        scene_law=True)
+    scene = scene_benchmarks(max(3000, args.updates // 4))
+    load = os.getloadavg()
+    print(f"scene law: {scene}", flush=True)
+    print(f"Experiment A with the scene law: {scene_us:.1f} µs, real-time "
+          f"factor {scene_rtf:.2f}; default law {scene_default_us:.1f} µs, "
+          f"{scene_rtf_default:.2f}")
     print(f"in simulation: {in_sim_us:.1f} µs per update, real-time factor "
           f"{rtf:.2f} (controller {100 * share:.0f} % of the wall time); "
           f"default law {in_sim_default_us:.1f} µs, {rtf_default:.2f}")
@@ -185,7 +404,10 @@ def main():
         f"{len(states)} varied states near the plane (damping active, and "
         "with it the normal decoupling of the default law), median of one "
         "update (`EvalUniquePeriodicDiscreteUpdate`, best of 3 passes). "
-        "Bars: ≤ 100 µs per update, real-time factor ≥ 3.",
+        f"Load average at the end: {load[0]:.1f} (1 min), {load[1]:.1f} "
+        f"(5 min) on {os.cpu_count()} cores: above 1, other processes "
+        "shared the cores and the times are longer than on a quiet "
+        "machine. Bars: ≤ 100 µs per update, real-time factor ≥ 3.",
         "",
         "| configuration | median update (µs) |",
         "|---|---|",
@@ -221,6 +443,67 @@ def main():
         "and the hold's reaction, closed-form square roots of the 2×2/3×3 "
         "inertia blocks in plain floats, and state output ports (copied in "
         "C++) for logging.",
+    ]
+    stand = scene["standalone"]
+    counts = scene["query"]["private"][1]
+    lines += [
+        "",
+        "### Surfaces from the scene (issue 17)",
+        "",
+        f"Five marked geometries (`teach.SceneSurface`: a 90° corner's two "
+        f"walls, a sphere, a box and a cylinder 0.5 m away), "
+        f"{sum(counts)} varied states with the TCP in the corner "
+        f"({counts[2] if len(counts) > 2 else 0} of them with both walls "
+        "within p_ths = 0.15 m and the other three beyond), the teaching "
+        "default law (orientation held, translation free, ϱ_S, hold "
+        "reaction, normal decoupling); the two walls are braked together "
+        "through the 2×2 constrained inertia. Load average at the end: "
+        f"{load[0]:.1f} (1 min), {load[1]:.1f} (5 min) on "
+        f"{os.cpu_count()} cores. Bar: ≤ 120 µs per update.",
+        "",
+        "| configuration | median update (µs) |",
+        "|---|---|",
+        f"| scene law, private query, standalone update | "
+        f"**{stand['scene']:.1f}** |",
+        f"| the same two walls as `Hyperplane`s (stacked, no query) | "
+        f"{stand['two planes']:.1f} |",
+        f"| one `Hyperplane` (the teaching default above), timed alongside "
+        f"| {stand['one plane']:.1f} |",
+        *[f"| scene query alone (`SceneQuery.evaluate`), {mode} | "
+          f"{scene['query'][mode][0]:.1f} |" for mode in scene["query"]],
+        *[f"| update in the teaching diagram, {label}, "
+          + ("pose update done before (as in a simulation)" if warm
+             else "pose update not done before") + f" | {us:.1f} |"
+          for (label, warm), us in scene["diagram"].items()],
+        *[f"| inside a simulation of the approach into the corner, {mode} "
+          f"query (real-time factor {rtf_:.2f}) | {us:.1f} |"
+          for mode, (us, rtf_) in scene["simulation"].items()],
+        f"| inside Experiment A with the plane as a marked box, the "
+        f"paper's law | {scene_us:.1f} |",
+        f"| the same with the default law | {scene_default_us:.1f} |",
+        "",
+        f"Experiment A with the scene law (the plane a marked box of the "
+        f"scene): real-time factor **{scene_rtf:.2f}** with the paper's law "
+        f"as the experiment runs it, **{scene_rtf_default:.2f}** with the "
+        "default law (bar ≥ 3).",
+        "",
+        "The private query (the default) asks a SceneGraph of the law's own "
+        "that holds copies of the marked geometries only (those on moving "
+        "bodies in their body frame, queried at the TCP point moved into "
+        "it), so it needs no pose update of the teaching scene and returns "
+        "marked geometries only; the shared query asks the teaching "
+        "scene's SceneGraph through its query port, which also returns the "
+        "arm's own geometries near the TCP (the tool, links 6 and 7), "
+        "each a pybind object to read and skip; outside a simulation it "
+        "also pays SceneGraph's pose update of every geometry. The "
+        "hyperplanes and the private query never ask for that pose "
+        "update: doing it just before their timed update only evicts the "
+        "caches, hence their slower rows with the pose update done before. "
+        "The scene law's extra cost over the same walls as hyperplanes is "
+        "the query (with its results read in Python) and the k×k "
+        "inertia of normals that change every update (no cached basis); "
+        "inside an update the query also costs more than alone, competing "
+        "for the caches with the Drake calls.",
     ]
     update_section("controller", "\n".join(lines))
     print("wrote benchmarks/RESULTS.md")

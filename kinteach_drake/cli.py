@@ -56,6 +56,9 @@ EXPERIMENTS: dict[str, tuple[str, str]] = {
     "sweep": ("kinteach_drake.experiments.sweep",
               "sweep of the safe-stop law's parameters over the "
               "campaign's trials (heat maps)"),
+    "surfaces": ("kinteach_drake.experiments.surfaces",
+                 "approaches to surfaces read from the scene: curved, two "
+                 "at once, moving"),
 }
 
 

@@ -737,6 +737,86 @@ API_CASES = [
     ApiCase("operator-nan-threshold", "operator",
             _operator(contact_threshold=NAN),
             r"^contact_threshold: must be > 0"),
+    # surfaces read from the scene
+    ApiCase("scene-surface-unknown-model", "scene",
+            lambda i, o: teach.MakeTeachingDiagram(
+                params=ImpactAwareParams(
+                    surfaces=(teach.SceneSurface("pip"),)),
+                environment="pipe"),
+            r"^surfaces: SceneSurface\('pip'\) matches no model instance of "
+            r"the plant; its model instances are \[.*'pipe'"),
+    ApiCase("scene-surface-mesh", "scene",
+            lambda i, o: teach.MakeTeachingDiagram(
+                params=ImpactAwareParams(
+                    surfaces=(teach.SceneSurface("bracket"),)),
+                scene=(_mesh_object(i),)),
+            r"^surfaces: SceneSurface\('bracket'\): geometry "
+            r"'bracket::bracket_0' is a Mesh, which the scene law does not "
+            r"support"),
+    ApiCase("scene-surface-no-collision-geometry", "scene",
+            lambda i, o: teach.MakeTeachingDiagram(
+                params=ImpactAwareParams(surfaces=(
+                    teach.SceneSurface("WorldModelInstance"),))),
+            r"^surfaces: SceneSurface\('WorldModelInstance'\): the model "
+            r"instance has no collision geometry"),
+    ApiCase("scene-surface-empty-name", "scene",
+            lambda i, o: teach.SceneSurface(""),
+            r"^model_instance: expected the name of a model instance"),
+    ApiCase("scene-surface-negative-tip", "scene",
+            lambda i, o: teach.SceneSurface("pipe", tip_radius=-0.01),
+            r"^tip_radius: must be a length ≥ 0"),
+    ApiCase("scene-surface-evaluated-alone", "scene",
+            lambda i, o: teach.SceneSurface("pipe").evaluate(np.zeros(3),
+                                                             np.zeros(3)),
+            r"^SceneSurface\('pipe'\): its distance comes from SceneGraph"),
+    ApiCase("scene-query-unknown-mode", "scene",
+            _params(scene_query="magic"), r"^scene_query: must be one of"),
+    ApiCase("scene-controller-without-scene-graph", "scene",
+            lambda i, o: ImpactAwareComplianceController(
+                _plant(), ImpactAwareParams(
+                    surfaces=(teach.SceneSurface("pipe"),))),
+            r"^scene_graph: SceneSurface\('pipe'.*reads the scene"),
+    ApiCase("scene-object-non-unit-axis", "scene",
+            lambda i, o: robot.check_scene(robot.SceneObject(
+                "plate", ((_box(), _pose()),), axis=(0.0, 0.0, 2.0),
+                motion=_motion())),
+            r"^scene: 'plate': axis must be a unit 3-vector"),
+    ApiCase("scene-object-moving-without-motion", "scene",
+            lambda i, o: robot.check_scene(robot.SceneObject(
+                "plate", ((_box(), _pose()),), axis=(0.0, 0.0, 1.0))),
+            r"^scene: 'plate': a moving object needs motion"),
+    ApiCase("scene-object-duplicate-name", "scene",
+            lambda i, o: robot.check_scene(
+                (robot.sphere_object("ball", (0.5, 0, 0.1), 0.05),) * 2),
+            r"^scene: object names must be distinct"),
+    ApiCase("scene-object-named-pipe", "scene",
+            lambda i, o: teach.MakeTeachingDiagram(
+                environment="pipe",
+                scene=(robot.sphere_object("pipe", (0.5, 0, 0.1), 0.05),)),
+            r"^scene: object names must be distinct, non-empty and not "
+            r"'table' or 'pipe'"),
+    ApiCase("scene-object-not-a-shape", "scene",
+            lambda i, o: robot.check_scene(robot.SceneObject(
+                "thing", (("box", _pose()),))),
+            r"^scene: 'thing': geometries must be \(Shape, RigidTransform"),
+    ApiCase("scene-sphere-zero-radius", "scene",
+            lambda i, o: robot.sphere_object("ball", (0.5, 0, 0.1), 0.0),
+            r"^radius: must be a length > 0"),
+    ApiCase("scene-wedge-opening-along-edge", "scene",
+            lambda i, o: robot.wedge_object("v", (0.5, 0, 0.1), (0, 1, 0),
+                                            (0, 0.5, 1), 1.0),
+            r"^opening: must be perpendicular to edge_axis"),
+    ApiCase("scene-wedge-flat", "scene",
+            lambda i, o: robot.wedge_object("v", (0.5, 0, 0.1), (0, 1, 0),
+                                            (0, 0, 1), 3.5),
+            r"^angle: must be in \(0, π\) rad"),
+    ApiCase("surface-normals-shape", "scene",
+            lambda i, o: record.with_surface_normals((), [0.0, 0.001],
+                                                     np.zeros((3, 3))),
+            r"^normals: expected one unit 3-vector per sample time"),
+    ApiCase("surface-normals-not-teaching", "scene",
+            lambda i, o: record.surface_normals_from_teaching("run", None),
+            r"^teaching: expected a TeachingDiagram"),
     # experiments (argument checks before any simulation)
     ApiCase("free-motion-negative-v0", "experiment",
             lambda i, o: _experiments().free_motion.run_free_motion(
@@ -821,6 +901,13 @@ API_CASES = [
                 o / "w", setup=_experiments().wiping.WipingSetup(n_points=2),
                 progress=lambda message: None),
             r"^n_points: expected an integer ≥ 4, got 2"),
+    ApiCase("surfaces-negative-v0", "experiment",
+            lambda i, o: _experiments().surfaces.run_surfaces(
+                o / "s", v0s=(-0.5,)),
+            r"^v0: approach speeds must be in \(0, 1\.5\] m/s"),
+    ApiCase("surfaces-unknown-case-recipe", "experiment",
+            lambda i, o: _experiments().surfaces.rebuild(("cube_case", ())),
+            r"^recipe: unknown case factory 'cube_case'"),
     ApiCase("wiping-infinite-contact-speed", "experiment",
             lambda i, o: _experiments().wiping.run_wiping(
                 o / "w", setup=_experiments().wiping.WipingSetup(
@@ -922,11 +1009,11 @@ def _experiments():
 
     from kinteach_drake.experiments import (comparison, damping_law,
                                             free_motion, runner, safety,
-                                            sweep, wiping)
+                                            surfaces, sweep, wiping)
     return types.SimpleNamespace(
         comparison=comparison, damping_law=damping_law,
-        free_motion=free_motion, runner=runner, safety=safety, sweep=sweep,
-        wiping=wiping)
+        free_motion=free_motion, runner=runner, safety=safety,
+        surfaces=surfaces, sweep=sweep, wiping=wiping)
 
 
 def _write(path: pathlib.Path, text: str) -> pathlib.Path:
@@ -939,6 +1026,32 @@ def _set_params(params):
     controller = ImpactAwareComplianceController(
         _plant(), ImpactAwareParams(surfaces=(teach.table_surface(),)))
     controller.SetParams(controller.CreateDefaultContext(), params)
+
+
+def _mesh_object(folder):
+    """A scene object whose one geometry is a mesh (a tetrahedron OBJ)."""
+    from pydrake.geometry import Mesh
+    from pydrake.math import RigidTransform
+    mesh = folder / "tetra.obj"
+    mesh.write_text("v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\n"
+                    "f 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
+    return robot.SceneObject("bracket", ((Mesh(str(mesh)), RigidTransform()),),
+                             RigidTransform([0.5, 0.0, 0.1]))
+
+
+def _box():
+    from pydrake.geometry import Box
+    return Box(0.2, 0.2, 0.02)
+
+
+def _pose():
+    from pydrake.math import RigidTransform
+    return RigidTransform()
+
+
+def _motion():
+    from pydrake.trajectories import PiecewisePolynomial
+    return PiecewisePolynomial.FirstOrderHold([0.0, 1.0], [[0.0, 0.1]])
 
 
 # numpy ≥ 2 scalar reprs ("np.float64(0.5)") do not belong in a message.
@@ -1257,6 +1370,10 @@ CLI_CASES = [
             lambda f, out: ["experiment", "sweep", "--out", out / "run",
                             "--grid", out / "missing.json"],
             r"missing\.json: cannot read the grid \(No such file"),
+    CliCase("cli-surfaces-fast-v0", "experiment",
+            lambda f, out: ["experiment", "surfaces", "--out", out / "run",
+                            "--v0", "2.5"],
+            r"--v0: approach speeds must be in \(0, 1\.5\] m/s"),
     CliCase("cli-wiping-too-few-points", "experiment",
             lambda f, out: ["experiment", "wiping", "--out", out / "run",
                             "--points", "2"],

@@ -85,3 +85,48 @@ def test_slider_hand_pulls_with_the_impedance_law(meshcat):
     finally:
         for name, _, _ in teach.SLIDERS:
             meshcat.DeleteSlider(name)
+
+
+def test_teaching_on_the_pipes_real_geometry(meshcat):
+    """The browser's default surface (``kinteach teach``): the pipe's
+    cylinder read from SceneGraph. The hand pushes down off the top line
+    (3 cm toward the robot, where the tangent plane at the top is 9 mm
+    above the pipe); the law brakes toward the real surface, the contact
+    carries the pipe's gradient there, not +z."""
+    from kinteach_drake.record import (surface_normals_from_teaching,
+                                       with_surface_normals)
+    from kinteach_drake.robot import (PIPE_AXIS_POINT, PIPE_RADIUS,
+                                      TOOL_TIP_RADIUS)
+
+    start = np.array([0.47, -0.1, 0.42])
+    low = np.array([0.47, -0.1, 0.20])
+
+    def drive(time, mc):
+        target = start if time < 0.3 else low
+        if time >= 3.0:
+            press_button(mc, teach.STOP_BUTTON)
+            return
+        for (name, _, _), value in zip(teach.SLIDERS, target):
+            mc.SetSliderValue(name, float(value))
+
+    params = teach.ImpactAwareParams(surfaces=(teach.pipe_scene_surface(),),
+                                     p_ths=0.15, v_ths=-0.002, profile="h5")
+    session = teach.TeachInteractively(
+        meshcat, params=params, start=start, realtime_rate=0.0,
+        max_duration=10.0, on_chunk=drive, log=lambda *_: None)
+    demo = record.demonstration_from_teaching(*session)
+    contacts = with_surface_normals(
+        detect_contacts(demo), *surface_normals_from_teaching(
+            session.teaching, session.root_context))
+    touch = next(c for c in contacts if c.kind == "touchdown")
+    # The pipe's outward normal at the touched point: from its axis to the
+    # TCP (the tip sphere's centre) at the contact's time.
+    t_tcp, tcp = session.teaching.logs(session.root_context)["tcp_state"]
+    p = tcp[int(np.argmin(np.abs(t_tcp - touch.time))), :3]
+    radial = p - np.asarray(PIPE_AXIS_POINT)
+    radial[1] = 0.0  # the axis runs along y
+    assert np.linalg.norm(radial) == pytest.approx(
+        PIPE_RADIUS + TOOL_TIP_RADIUS, abs=3e-3)
+    expected = radial / np.linalg.norm(radial)
+    np.testing.assert_allclose(touch.normal, expected, atol=0.02)
+    assert touch.normal[0] < -0.3  # leans toward the robot, unlike +z

@@ -12,6 +12,11 @@ def configure_parser(parser):
                              "simulation; on by default)")
     parser.add_argument("--environment", choices=("pipe", "table"),
                         default="pipe", help="the rigid surface to teach on")
+    parser.add_argument("--surface", choices=("scene", "tangent-plane"),
+                        default="scene",
+                        help="what the law brakes toward: the environment's "
+                             "real geometry read from SceneGraph, or the "
+                             "paper's plane tangent to its top")
     parser.add_argument("--p-ths", type=float, default=0.15,
                         help="damping region thickness p_ths, m (> 0)")
     parser.add_argument("--v-ths", type=float, default=-0.002,
@@ -24,7 +29,9 @@ def configure_parser(parser):
 
 def run(args):
     from kinteach_drake import record, robot, teach
-    from kinteach_drake.record import detect_contacts
+    from kinteach_drake.record import (detect_contacts,
+                                       surface_normals_from_teaching,
+                                       with_surface_normals)
     from kinteach_drake.teach import ImpactAwareParams, StartMeshcatWithCamera
 
     out = pathlib.Path(args.out)
@@ -35,8 +42,11 @@ def run(args):
         raise ValueError(f"--out: folder {out.parent} does not exist")
     if args.max_duration is not None and not args.max_duration > 0:
         raise ValueError("--max-duration: must be > 0 s")
-    surface = teach.pipe_surface() if args.environment == "pipe" else \
-        teach.table_surface()
+    if args.surface == "scene":
+        surface = teach.SceneSurface(args.environment)
+    else:
+        surface = teach.pipe_surface() if args.environment == "pipe" else \
+            teach.table_surface()
     params = ImpactAwareParams(
         surfaces=(surface,), p_ths=args.p_ths, v_ths=args.v_ths,
         profile=args.profile,
@@ -46,7 +56,10 @@ def run(args):
         meshcat, params=params, environment=args.environment,
         max_duration=args.max_duration)
     demo = record.demonstration_from_teaching(*session)
-    demo = demo.with_contacts(detect_contacts(demo))
+    # Each contact carries the normal of the surface the law logged there.
+    demo = demo.with_contacts(with_surface_normals(
+        detect_contacts(demo), *surface_normals_from_teaching(
+            session.teaching, session.root_context)))
     demo.save(out)
     print(f"wrote {out}: {demo.duration:.1f} s, {len(demo.contacts)} "
           "contact transitions")

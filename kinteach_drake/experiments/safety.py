@@ -15,6 +15,21 @@ Each seeded trial draws
   * a smooth profile h2–h5 and p_ths ∈ {0.05, 0.10, 0.15, 0.20, 0.25} m;
   * for the "pushing" campaign, a constant operator force of 0–30 N
     toward the surface (along −n) applied from the start.
+With ``scenes`` > 0 the campaign also draws that many *scene trials*
+(surfaces read from SceneGraph, ``teach.SceneSurface``; issue 17), from a
+stream of its own (seed, 1), so the plane trials stay the same: the kinds
+SCENE_KINDS in turn, each a seeded ``experiments.surfaces.draw_case``
+(a sphere with its centre line off the approach, the pipe's cylinder at
+0–60° from its top line, a box edge, a 90° corner of two walls, a plate
+rising toward the tool at 0.05–0.2 m/s), approached straight down at
+0.1–0.8 m/s (SCENE_SPEEDS) from 0.2 m (0.15 m for the plates) before the
+touch-down point, with the default law only (h5, p_ths 0.15 m, 0.1 m for
+the plates; x, y and the orientation held as in Experiment A). They are
+measured on the true geometry (``experiments.surfaces.simulate_case``)
+and are *safe* as the plane trials are (a touch-down at no more than
+3·|v_ths|, or none); the summary also gives the fraction that meets the
+surfaces experiment's stricter bar (or a stop within 5 mm). Limited
+trials are counted as for the planes.
 There is no operator force otherwise. The teaching default law
 (state-dependent damping with the constrained inertia, orientation held,
 translation free, with the hold's reaction and the normal decoupling;
@@ -90,6 +105,9 @@ LAWS = {
 }
 OURS = ("state_dependent", "state_dependent_paper")
 JOINT_LIMIT_MARGIN = 1e-3  # rad: closer than this counts as at the limit
+SCENE_KINDS = ("sphere", "cylinder", "box_edge", "corner", "moving_plate")
+SCENE_SPEEDS = (0.1, 0.8)  # m/s, the scene trials' approach speeds
+SCENE_TRIALS = 100  # the command line's default number of scene trials
 TORQUE_RATE_LIMIT = 1000.0  # N·m/s, the FR3's (the controller applies it)
 
 
@@ -400,12 +418,115 @@ def campaign_tasks(trials, laws=tuple(LAWS), *, seed: int = 0,
             for trial in trials for law in laws]
 
 
-def check_arguments(n, jobs, push_max, names=("n", "jobs", "push_max")):
+def draw_scene_trials(n: int, seed: int = 0) -> list:
+    """The campaign's ``n`` scene trials (seed ``seed``, their own stream):
+    dicts {"index", "kind", "recipe", "speed"}, the kinds SCENE_KINDS in
+    turn; ``recipe`` rebuilds the case (``experiments.surfaces.rebuild``)
+    in any process."""
+    from kinteach_drake.experiments import surfaces
+
+    rng = np.random.default_rng([seed, 1])
+    trials = []
+    for index in range(n):
+        kind = SCENE_KINDS[index % len(SCENE_KINDS)]
+        case = surfaces.draw_case(kind, rng)
+        trials.append({"index": index, "kind": kind, "case": case.name,
+                       "recipe": case.recipe,
+                       "speed": float(rng.uniform(*SCENE_SPEEDS))})
+    return trials
+
+
+def scene_trial(trial: dict, meshcat=None) -> dict:
+    """One scene trial with the default law: the row of
+    :func:`campaign_trial`'s form from ``experiments.surfaces``'
+    simulate_case on the trial's case (its metrics under "scene")."""
+    from kinteach_drake.experiments import surfaces
+
+    case = surfaces.rebuild(trial["recipe"])
+    metrics = surfaces.simulate_case(case, trial["speed"],
+                                     meshcat=meshcat)["metrics"]
+    return {
+        "trial": trial, "method": "state_dependent", "scene": True,
+        "reachable": True, "approach_speed": trial["speed"],
+        "touchdown_speed": metrics["touchdown_speed"],
+        "zeta_min": metrics["gap_min"],
+        "stopped_short": metrics["outcome"] == "stop",
+        "timed_out": metrics["outcome"] == "timed out",
+        "stop_gap": metrics["stop_gap"],
+        "peak_torque_ratio": metrics["peak_torque_ratio"],
+        "peak_torque_rate": metrics["peak_torque_rate"],
+        "saturated": metrics["saturated"],
+        "joint_limit_margin": metrics["joint_limit_margin"],
+        "joint_limited": metrics["joint_limit_margin"] < JOINT_LIMIT_MARGIN,
+        # The campaign's bar, as for the planes; and the surfaces
+        # experiment's stricter one (a stop within 5 mm).
+        "safe": (metrics["touchdown_speed"] is None
+                 or metrics["touchdown_speed"]
+                 <= SAFE_FACTOR * abs(V_THS)),
+        "safe_within_5mm": metrics["safe"], "duration": metrics["time"],
+        "surface_speed_at_end": metrics["surface_speed_at_end"],
+    }
+
+
+def scene_tasks(trials, *, seed: int = 0, meshcat=None) -> list:
+    """The runner's tasks of the scene trials (after the plane trials')."""
+    function = (scene_trial if meshcat is None
+                else functools.partial(scene_trial, meshcat=meshcat))
+    return [runner.Task(key=f"scene{trial['index']}/state_dependent",
+                        function=function, args=(trial,),
+                        params={"seed": seed, "law": "state_dependent",
+                                "trial": trial})
+            for trial in trials]
+
+
+def summarize_scenes(rows) -> dict:
+    """The scene trials' safe fractions, per kind and over all of them
+    ("all"): within the FR3's limits (the bar), and over every trial,
+    with the limited ones counted; the worst touch-down."""
+    out = {}
+    for name in ("all", *SCENE_KINDS):
+        group = [r for r in rows
+                 if name == "all" or r["trial"]["kind"] == name]
+        limited = [r for r in group if is_limited(r)]
+        within = [r for r in group if not is_limited(r)]
+        touched = [r["touchdown_speed"] for r in within
+                   if r["touchdown_speed"] is not None]
+        gaps = [r["stop_gap"] for r in within if r["stopped_short"]]
+        out[name] = {
+            "trials": len(group),
+            "within_limits": len(within),
+            "safe_fraction": _fraction(within),
+            "safe_fraction_all_trials": _fraction(group),
+            "touched": len(touched),
+            "stopped_short": sum(r["stopped_short"] for r in group),
+            "timed_out": sum(r["timed_out"] for r in group),
+            "touchdown_speed_max": max(touched) if touched else None,
+            "stop_gap_max": max(gaps) if gaps else None,
+            "safe_within_5mm_fraction": (
+                sum(r["safe_within_5mm"] for r in within) / len(within)
+                if within else None),
+            "torque_limited": sum(r["saturated"] for r in group),
+            "rate_limited": sum(_rate_limited(r) for r in group),
+            "joint_limited": sum(r["joint_limited"] for r in group),
+            "limited_safe_fraction": _fraction(limited),
+        }
+    touched = [r for r in rows if not is_limited(r)
+               and r["touchdown_speed"] is not None]
+    if touched:
+        out["worst_case"] = max(touched, key=lambda r: r["touchdown_speed"])
+    return out
+
+
+def check_arguments(n, jobs, push_max, names=("n", "jobs", "push_max"),
+                    scenes=0):
     """ValueError (naming the argument) for a bad campaign size, number of
-    processes or push (N)."""
+    processes, push (N) or number of scene trials (``names[3]``)."""
     if not isinstance(n, int) or n < 1:
         raise ValueError(f"{names[0]}: must be a positive number of trials, "
                          f"got {n!r}")
+    if not isinstance(scenes, int) or scenes < 0:
+        raise ValueError(f"{(names + ('scenes',))[3]}: must be a number of "
+                         f"scene trials ≥ 0, got {scenes!r}")
     if not isinstance(jobs, int) or jobs < 1:
         raise ValueError(f"{names[1]}: must be a positive integer, got "
                          f"{jobs!r}")
@@ -426,7 +547,8 @@ def _check_laws(laws) -> tuple:
 def run_safety(out_dir, *, n: int = 1000, seed: int = 0, jobs: int = 1,
                push_max: float = 0.0, progress=None, meshcat=None,
                executor: str = "local", scheduler: str | None = None,
-               resume: bool = False, laws=tuple(LAWS)) -> dict:
+               resume: bool = False, laws=tuple(LAWS),
+               scenes: int = 0) -> dict:
     """Runs the campaign and writes ``summary.json``, ``trials.json`` and
     ``touchdown.png`` (and, with ``push_max`` > 0, ``push.png``); every
     finished trial is streamed to ``trials.jsonl`` (``resume``: continue
@@ -434,9 +556,10 @@ def run_safety(out_dir, *, n: int = 1000, seed: int = 0, jobs: int = 1,
 
     ``executor``, ``jobs``, ``scheduler``: where the trials run
     (``runner.Runner``); the results do not depend on it. ``laws``: the
-    labels of LAWS to run. ``progress(done, total, row)`` after each
-    trial."""
-    check_arguments(n, jobs, push_max)
+    labels of LAWS to run. ``scenes``: the number of scene trials (the
+    module docstring; run with the default law, ``summary["scene"]``,
+    ``scenes.png``). ``progress(done, total, row)`` after each trial."""
+    check_arguments(n, jobs, push_max, scenes=scenes)
     laws = _check_laws(laws)
     made = {}
 
@@ -444,27 +567,38 @@ def run_safety(out_dir, *, n: int = 1000, seed: int = 0, jobs: int = 1,
         made["trials"], made["draws"] = draw_trials(n, seed,
                                                     push_max=push_max)
         made["started"] = time.perf_counter()
-        return campaign_tasks(made["trials"], laws, seed=seed,
-                              meshcat=meshcat)
+        made["scene_trials"] = draw_scene_trials(scenes, seed)
+        return (campaign_tasks(made["trials"], laws, seed=seed,
+                               meshcat=meshcat)
+                + scene_tasks(made["scene_trials"], seed=seed,
+                              meshcat=meshcat))
 
     outcomes = runner.run_experiment(
         out_dir, make_tasks, experiment="safety",
         campaign={"n": n, "seed": seed, "push_max": push_max,
-                  "laws": list(laws)},
+                  "laws": list(laws), "scenes": scenes},
         executor=executor, jobs=jobs, scheduler=scheduler, resume=resume,
         progress=progress, in_process=meshcat is not None)
     out_dir = ensure_output_dir(out_dir)
-    rows = [o.result for o in outcomes if o.ok]
+    rows = [o.result for o in outcomes if o.ok
+            and not o.result.get("scene")]
+    scene_rows = [o.result for o in outcomes if o.ok
+                  and o.result.get("scene")]
     summary = summarize(rows)
+    if scenes:
+        summary["scene"] = summarize_scenes(scene_rows)
     failed = runner.failure_rows(outcomes)
-    summary.update({"n": n, "seed": seed, "push_max_N": push_max,
+    summary.update({"n": n, "scenes": scenes, "seed": seed,
+                    "push_max_N": push_max,
                     "draws_for_reachability": made["draws"],
                     "v_ths": V_THS, "safe_factor": SAFE_FACTOR,
                     "failed": len(failed), "failed_trials": failed,
                     "wall_time_s": time.perf_counter() - made["started"]})
     write_json(out_dir / "summary.json", summary)
-    write_json(out_dir / "trials.json", rows)
+    write_json(out_dir / "trials.json", rows + scene_rows)
     plot_touchdown(rows, out_dir / "touchdown.png")
+    if scenes:
+        plot_scenes(scene_rows, out_dir / "scenes.png")
     if push_max:
         plot_push(rows, out_dir / "push.png")
     return summary
@@ -577,6 +711,40 @@ def plot_touchdown(rows, path):
     save_figure(fig, path)
 
 
+def plot_scenes(rows, path):
+    """The scene trials: touch-down speed (or the stop gap) versus the
+    approach speed, per kind."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_speed, ax_gap) = plt.subplots(1, 2, figsize=(11, 4.5))
+    for kind, marker in zip(SCENE_KINDS, "osD^v"):
+        mine = [r for r in rows if r["trial"]["kind"] == kind]
+        touched = [r for r in mine if r["touchdown_speed"] is not None]
+        stopped = [r for r in mine if r["touchdown_speed"] is None]
+        ax_speed.scatter([r["approach_speed"] for r in touched],
+                         [1e3 * r["touchdown_speed"] for r in touched],
+                         s=14, marker=marker,
+                         label=f"{kind} ({len(touched)}/{len(mine)})")
+        ax_gap.scatter([r["approach_speed"] for r in stopped],
+                       [1e3 * r["zeta_min"] for r in stopped], s=14,
+                       marker=marker, label=kind)
+    ax_speed.axhline(1e3 * SAFE_FACTOR * abs(V_THS), color="k", ls="--",
+                     lw=1, label="3·|v_ths| (safe)")
+    ax_speed.set_xlabel("approach speed (m/s)")
+    ax_speed.set_ylabel("touch-down speed at ζ = 1 mm (mm/s)")
+    ax_speed.set_title("scene trials: touch-downs (touched/trials)")
+    ax_speed.legend(fontsize=7)
+    ax_gap.axhline(5.0, color="k", ls="--", lw=1, label="5 mm (safe)")
+    ax_gap.set_xlabel("approach speed (m/s)")
+    ax_gap.set_ylabel("closest gap (mm)")
+    ax_gap.set_title("scene trials that stopped short")
+    ax_gap.legend(fontsize=7)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
 def plot_push(rows, path):
     """Touch-down speed versus the operator's constant push."""
     import matplotlib
@@ -611,6 +779,10 @@ def configure_parser(parser: argparse.ArgumentParser):
     runner.add_arguments(parser)
     parser.add_argument("--meshcat", action="store_true",
                         help="show the trials live in Meshcat (one process)")
+    parser.add_argument("--scenes", type=int, default=SCENE_TRIALS,
+                        help="scene trials besides the planes (spheres, "
+                             "cylinders, box edges, corners, moving "
+                             "plates; the default law only)")
     parser.add_argument("--push", type=float, default=0.0,
                         help="largest constant operator push toward the "
                              "surface, N (0: no operator force)")
@@ -621,7 +793,9 @@ def describe_row(row) -> str:
     record), for the progress line."""
     if "error" in row:
         return f"trial {row['key']} failed: {row['error']}"
-    head = f"trial {row['trial']['index']} {row['method']}"
+    head = (f"scene trial {row['trial']['index']} ({row['trial']['kind']})"
+            if row.get("scene") else
+            f"trial {row['trial']['index']} {row['method']}")
     if not row["reachable"]:
         return f"{head}: start out of reach"
     if row["touchdown_speed"] is not None:
@@ -631,7 +805,8 @@ def describe_row(row) -> str:
 
 def run(args) -> int:
     check_arguments(args.n, args.jobs, args.push,
-                    names=("--n", "--jobs", "--push"))
+                    names=("--n", "--jobs", "--push", "--scenes"),
+                    scenes=args.scenes)
     runner.check_args(args)
     line = runner.ProgressLine(every=5.0)
 
@@ -644,7 +819,8 @@ def run(args) -> int:
         meshcat = StartMeshcatWithCamera()
     with runner.flag_errors():
         summary = run_safety(args.out, n=args.n, seed=args.seed,
-                             push_max=args.push, progress=progress,
+                             push_max=args.push, scenes=args.scenes,
+                             progress=progress,
                              meshcat=meshcat,
                              **runner.run_options(args, meshcat))
     for law in OURS:
@@ -655,9 +831,14 @@ def run(args) -> int:
                   f"rate-, {row['joint_limited']} joint-limited")
     for law in ("free", "constant"):
         print(f"{law}: safe {summary[law]['all']['safe_fraction']}")
+    if args.scenes:
+        row = summary["scene"]["all"]
+        print(f"scene trials (default law): safe {row['safe_fraction']} of "
+              f"{row['within_limits']} within the limits; "
+              f"{row['trials'] - row['within_limits']} limited")
     if summary["failed"]:
         print(f"{summary['failed']} trial run(s) failed (listed in "
               "summary.json)")
     print(f"wrote {args.out}/summary.json, trials.json, trials.jsonl, "
-          "touchdown.png")
+          f"touchdown.png{', scenes.png' if args.scenes else ''}")
     return 0

@@ -4,9 +4,15 @@ contact transitions, then execute it time-optimally.
 1. Teaching: the simulated operator wipes the top of the pipe in three
    strokes (touch down, press, wipe 10 cm along the pipe, lift), guided by
    the impact-aware controller (h5, v_ths = −0.002 m/s, p_ths = 0.15 m,
-   orientation held, torque-rate limit 1000 N·m/s), recorded at 1 kHz.
+   orientation held, torque-rate limit 1000 N·m/s) braking toward the
+   pipe's real geometry, its cylinder read from SceneGraph
+   (``teach.pipe_scene_surface``; the paper used the plane tangent to the
+   pipe's top, ``teach.pipe_surface``), recorded at 1 kHz.
 2. Contacts: detected from the derivative of the TCP contact force
-   (``record.detect_contacts``), surface normal +z.
+   (``record.detect_contacts``, normal +z), then each given the normal of
+   the surface the controller logged at its time
+   (``record.with_surface_normals``): the pipe's gradient at the touched
+   point.
 3. Path: 350 knots (``plan.extract_path``).
 4. TOPP: the ``fr3`` limit set by default (everything the FR3 model
    holds: position, position-dependent velocity, acceleration, jerk,
@@ -141,7 +147,7 @@ def teach_wiping(setup: WipingSetup, *, meshcat=None,
     participant = experiment_participant()
     script = three_strokes_script(participant, setup)
     params = ImpactAwareParams(
-        surfaces=(teach.pipe_surface(),), p_ths=setup.p_ths,
+        surfaces=(teach.pipe_scene_surface(),), p_ths=setup.p_ths,
         v_ths=setup.v_ths, profile=setup.profile, torque_rate_limit=1000.0)
     teaching = teach.MakeTeachingDiagram(
         params=params, environment="pipe", meshcat=meshcat,
@@ -164,9 +170,23 @@ def teach_wiping(setup: WipingSetup, *, meshcat=None,
             break
     demo = record.demonstration_from_teaching(teaching, context, meta={
         "source": "kinteach experiment wiping (simulated operator)",
+        "surface": "pipe (SceneGraph)",
         "p_ths": setup.p_ths, "v_ths": setup.v_ths,
         "profile": setup.profile})
-    return demo, teaching.logs(context), teaching.plant
+    logs = teaching.logs(context)
+    logs["surface_normal"] = record.surface_normals_from_teaching(teaching,
+                                                                  context)
+    return demo, logs, teaching.plant
+
+
+def detect_wiping_contacts(demo, teaching_logs) -> tuple:
+    """The demonstration's contact transitions (``record.detect_contacts``,
+    normal +z), each with the normal of the surface the controller logged
+    at its time (``record.with_surface_normals``)."""
+    from kinteach_drake.record import detect_contacts, with_surface_normals
+
+    return with_surface_normals(detect_contacts(demo, normal=NORMAL),
+                                *teaching_logs["surface_normal"])
 
 
 def run_wiping(out_dir, *, setup: WipingSetup = WipingSetup(),
@@ -179,7 +199,6 @@ def run_wiping(out_dir, *, setup: WipingSetup = WipingSetup(),
     in sequence) and published as one animation."""
     from kinteach_drake import execute
     from kinteach_drake.plan import extract_path
-    from kinteach_drake.record import detect_contacts
 
     check_setup(setup)
     out_dir = ensure_output_dir(out_dir)
@@ -192,7 +211,7 @@ def run_wiping(out_dir, *, setup: WipingSetup = WipingSetup(),
                                            threshold=0.5)
     progress(f"  recorded {demo.duration:.1f} s at {demo.rate_hz:.0f} Hz; "
              "detecting contacts ...")
-    found = detect_contacts(demo, normal=NORMAL)
+    found = detect_wiping_contacts(demo, teaching_logs)
     demo = demo.with_contacts(found)
     demo.save(out_dir / "recording.npz")
     touchdowns_found = [c for c in found if c.kind == "touchdown"]
@@ -233,8 +252,16 @@ def run_wiping(out_dir, *, setup: WipingSetup = WipingSetup(),
         **{k: v for k, v in plan_.items() if not k.startswith("_")},
         "contacts_true": int(len(true_touch)),
         "contacts_detected": int(len(touchdowns_found)),
-        "transitions_detected": [{"time_s": c.time, "kind": c.kind}
-                                 for c in found],
+        "transitions_detected": [{"time_s": c.time, "kind": c.kind,
+                                  "normal": c.normal} for c in found],
+        # What `kinteach check trajectory.csv` reads beside the file.
+        "contacts": [{"kind": mark.kind, "s": c.s, "knot": c.index,
+                      "normal": c.normal, "trajectory_time_s": mark.time}
+                     for c, mark in zip(path.contacts,
+                                        execute.contacts_of(path, result))],
+        "limits": {"preset": setup.limit_set,
+                   "contact_speed_mps": setup.contact_speed,
+                   "contact_limit_at": setup.contact_limit_at},
         "touchdowns": [
             {"approach_speed_teaching_mps": a["approach_speed_mps"],
              "peak_force_teaching_N": a["peak_force_N"],
@@ -330,13 +357,12 @@ def run_variants(out_dir, *, setup: WipingSetup = WipingSetup(),
     ``variants.json``; returns {"paper/all": {...}, ...}."""
     from kinteach_drake import execute
     from kinteach_drake.plan import extract_path
-    from kinteach_drake.record import detect_contacts
 
     check_setup(setup)
     out_dir = ensure_output_dir(out_dir)
     progress("teaching the wiping task (simulated operator) ...")
-    demo, _, _ = teach_wiping(setup)
-    demo = demo.with_contacts(detect_contacts(demo, normal=NORMAL))
+    demo, teaching_logs, _ = teach_wiping(setup)
+    demo = demo.with_contacts(detect_wiping_contacts(demo, teaching_logs))
     path = extract_path(demo, n_points=setup.n_points)
     moving = path.sample_index
     teaching = float(demo.t[moving[-1]] - demo.t[moving[0]])

@@ -1,6 +1,7 @@
 """Recording (paper §V-A): the demonstration type and its file formats
 (.npz, CSV, ROS 2 bags), contact-transition detection and manual
-annotation, the signal filter.
+annotation, the touched surface's normal at each contact, the signal
+filter.
 """
 
 from kinteach_drake._exports import lazy_exports
@@ -19,4 +20,6 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "bag": (
         "BAG_TOPICS", "JOINT_STATE_TYPE", "WRENCH_TYPE", "is_bag",
         "read_bag"),
+    "surface_normals": (
+        "surface_normals_from_teaching", "with_surface_normals"),
 })

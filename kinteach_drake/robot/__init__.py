@@ -21,8 +21,12 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "dynamics": (
         "inverse_dynamics",),
     "world": (
-        "ENVIRONMENTS", "PIPE_AXIS_POINT", "PIPE_RADIUS", "TABLE_CENTER",
-        "TABLE_TOP_HEIGHT", "TOOL_TIP_RADIUS", "AddEnvironment",
-        "AddToolContactWrench", "AddWorld", "ToolContactWrench",
-        "check_period", "read_logs"),
+        "ENVIRONMENTS", "PIPE_AXIS_POINT", "PIPE_RADIUS", "SCENE_CONTACT",
+        "SCENE_TRACKING_OMEGA", "TABLE_CENTER", "TABLE_TOP_HEIGHT",
+        "TOOL_TIP_RADIUS", "AddEnvironment", "AddSceneObject",
+        "AddToolContactWrench", "AddWorld", "PrescribedMotion",
+        "SceneObject", "SetSceneState", "ToolContactWrench", "box_object",
+        "check_period", "check_scene", "cylinder_object",
+        "moving_plate_object", "read_logs", "sphere_object",
+        "wedge_object"),
 })

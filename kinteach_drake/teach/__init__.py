@@ -10,8 +10,9 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
         "PROFILES", "ForceProfile", "arrival_time", "arrival_time_bound",
         "closed_loop_damping", "damping_coefficient"),
     "surfaces": (
-        "Hyperplane", "Surface", "pipe_surface", "table_surface",
-        "tangent_plane_above_cylinder"),
+        "SCENE_QUERIES", "SCENE_SHAPES", "Hyperplane", "SceneGeometry",
+        "SceneQuery", "SceneSurface", "Surface", "pipe_scene_surface",
+        "pipe_surface", "table_surface", "tangent_plane_above_cylinder"),
     "controller": (
         "DIAGNOSTICS", "INERTIA_MODELS", "METHODS", "PER_CONTEXT_PARAMS",
         "TASK_INERTIA_DAMPING",

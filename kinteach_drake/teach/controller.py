@@ -16,6 +16,7 @@ import math
 import numpy as np
 from pydrake.common.containers import namedview
 from pydrake.common.value import AbstractValue
+from pydrake.geometry import QueryObject
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
@@ -25,7 +26,7 @@ from kinteach_drake.robot import (NUM_JOINTS, Fr3Limits, GetTcpFrame,
                                   MakeWeldMergedPlant, is_real)
 from kinteach_drake.teach.damping import (PROFILES, ForceProfile,
                                           closed_loop_damping)
-from kinteach_drake.teach.surfaces import Surface
+from kinteach_drake.teach.surfaces import SCENE_QUERIES, SceneQuery, Surface
 
 METHODS = ("free", "constant", "potential_field", "state_dependent")
 INERTIA_MODELS = ("paper", "constrained")
@@ -38,15 +39,22 @@ PER_CONTEXT_PARAMS = ("surfaces", "profile", "p_ths", "v_ths", "eps",
 
 # Layout of the diagnostics vector held in discrete state.
 DIAGNOSTICS = ("zeta", "zeta_dot", "d_star", "f_imp", "rho", "fault",
-               "saturated")
+               "saturated", "n_x", "n_y", "n_z")
 # The diagnostics vector (or a logged row of it) by name:
 # Diagnostics(values).f_imp.
 Diagnostics = namedview("Diagnostics", DIAGNOSTICS)
 _DIAG = {name: i for i, name in enumerate(DIAGNOSTICS)}
 # The entries a surface fills (ζ, ζ̇, d*, f_IMP, ϱ: contiguous, in order).
 _SURFACE_DIAG = slice(_DIAG["zeta"], _DIAG["rho"] + 1)
+# The nearest surface's normal n (world; NaN while no surface is known).
+_NORMAL_DIAG = slice(_DIAG["n_x"], _DIAG["n_z"] + 1)
 TCP_STATE_SIZE = 18  # p_WT (3), v_WT (3), ω_WT (3), R_WT row-major (9)
-_NO_SURFACE = [math.inf] + [0.0] * (len(DIAGNOSTICS) - 1)
+_NO_SURFACE = [math.inf] + [0.0] * (_DIAG["n_x"] - 1) + [math.nan] * 3
+# Several surfaces within p_ths are stacked (their normals braked together
+# through the k×k constrained inertia) when each normal is at least this
+# far (sin 30°) from the span of the nearer stacked ones; a normal closer
+# to it is nearly redundant and would make the k×k problem ill-posed.
+STACK_INDEPENDENCE = 0.5
 # Drake's spatial vectors are (rotation, translation); the paper's task
 # vectors are (translation, rotation).
 _PAPER_ORDER = np.array([3, 4, 5, 0, 1, 2])
@@ -64,7 +72,9 @@ class ImpactAwareParams:
             ``"free"`` (gravity compensation only, no surface term).
         profile: force profile h (a ``ForceProfile`` or a key of
             ``PROFILES``); h5 is the paper's choice.
-        surfaces: the surfaces to protect (``surfaces.Surface``), world frame.
+        surfaces: the surfaces to protect (``surfaces.Surface``), world
+            frame: analytic ones (``Hyperplane``) and ``SceneSurface``s,
+            geometries of the scene read through SceneGraph.
         p_ths: distance threshold, m (> 0); the law acts for ζ ≤ p_ths.
         v_ths: speed threshold, m/s (< 0); target approach speed at contact,
             and the law acts only while ζ̇ < v_ths.
@@ -114,8 +124,18 @@ class ImpactAwareParams:
             paper's pure force (False) deflects the compliant hold, whose
             spring then pushes the TCP on toward the surface. Normal
             decoupling with the constrained inertia needs it.
+        scene_query: how ``SceneSurface``s are queried (``SCENE_QUERIES``):
+            ``"private"`` (copies of the marked geometries, default; the
+            cheaper) or ``"shared"`` (the teaching scene's SceneGraph query
+            port); see ``surfaces.SceneQuery``.
         For eq. 3 and eq. 13 exactly as in the paper, set
         ``normal_decoupling=False, hold_reaction=False`` (Experiment A does).
+
+    With several surfaces within p_ths, the default law (state-dependent,
+    normal decoupling) brakes their normals together: each normal follows
+    its own 1-D analysis, through the k×k constrained inertia of the
+    stacked normals (``constrained_inertia``; see the README). With one it
+    is the law above, exactly.
     """
 
     method: str = "state_dependent"
@@ -138,6 +158,7 @@ class ImpactAwareParams:
     period: float = 0.001
     normal_decoupling: bool = True
     hold_reaction: bool = True
+    scene_query: str = "private"
 
     def validated(self) -> "ImpactAwareParams":
         """Checks every field; returns a copy with the profile resolved and
@@ -218,6 +239,10 @@ class ImpactAwareParams:
             raise ValueError("normal_decoupling: must be True or False")
         if not isinstance(self.hold_reaction, bool):
             raise ValueError("hold_reaction: must be True or False")
+        if self.scene_query not in SCENE_QUERIES:
+            raise ValueError(
+                f"scene_query: must be one of {SCENE_QUERIES}, got "
+                f"{self.scene_query!r}")
         if (self.normal_decoupling and not self.hold_reaction
                 and self.method == "state_dependent"
                 and (self.inertia == "constrained"
@@ -488,6 +513,27 @@ def effective_inertia(Lambda_inv, n, S=None) -> float:
     return 1.0 / inverse
 
 
+def constrained_inertia(Lambda_inv, N, S=None) -> np.ndarray:
+    """The k×k constrained task inertia Λ_N (kg) of the unit translational
+    directions N (3×k, linearly independent; the normals of k surfaces)
+    while the virtual constraints hold ``S`` (6×m, orthonormal columns
+    orthogonal to every (n_i, 0); None: nothing held). Task order (v; ω).
+
+    A wrench F on the task coordinates, with the rigid constraints' reaction
+    Sλ keeping Sᵀẍ = 0, accelerates them by ẍ = Φ_S F,
+    Φ_S = Λ⁻¹ − Λ⁻¹S(SᵀΛ⁻¹S)⁻¹SᵀΛ⁻¹, so forces α (k) along the normals give
+    normal accelerations ζ̈ = NᵀΦ_S N·α (N as (n_i, 0)): Λ_N = (NᵀΦ_S N)⁻¹.
+    For k = 1 it is ϱ_S of ``effective_inertia`` (eq. 11 without ``S``).
+    """
+    N = np.asarray(N, dtype=float).reshape(3, -1)
+    N6 = np.vstack([N, np.zeros_like(N)])
+    Phi = np.array(Lambda_inv, dtype=float)
+    if S is not None and S.shape[1]:
+        L_S = Lambda_inv @ S
+        Phi = Phi - L_S @ np.linalg.solve(S.T @ L_S, L_S.T)
+    return np.linalg.inv(N6.T @ Phi @ N6)
+
+
 def _schur_inertia(G) -> float:
     """ϱ_S of :func:`effective_inertia` from G = PᵀΛP (flattened column by
     column; a list of floats), with
@@ -495,6 +541,59 @@ def _schur_inertia(G) -> float:
     (``_free_basis``): by the block-inverse identity, ϱ_S = Λ_nn −
     Λ_nQ Λ_QQ⁻¹ Λ_Qn (``_schur_and_coefficients``)."""
     return _schur_and_coefficients(G)[0]
+
+
+def _times3(A, x):
+    """A·x for a 3×3 A and a 3-vector x (nested lists, tuples)."""
+    x0, x1, x2 = x
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = A
+    return [a00 * x0 + a01 * x1 + a02 * x2, a10 * x0 + a11 * x1 + a12 * x2,
+            a20 * x0 + a21 * x1 + a22 * x2]
+
+
+def _gram(N, Z):
+    """[[n_iᵀz_j]] for 3-vectors n_i, z_j."""
+    return [[n[0] * z[0] + n[1] * z[1] + n[2] * z[2] for z in Z] for n in N]
+
+
+def _inverse3(A):
+    """The inverse of a symmetric positive definite 3×3 A (nested lists),
+    by its adjugate."""
+    (a, b, c), (_, d, e), (_, _, f) = A
+    A00, A01, A02 = d * f - e * e, c * e - b * f, b * e - c * d
+    A11, A12, A22 = a * f - c * c, b * c - a * e, a * d - b * b
+    inv = 1.0 / (a * A00 + b * A01 + c * A02)
+    return [[A00 * inv, A01 * inv, A02 * inv],
+            [A01 * inv, A11 * inv, A12 * inv],
+            [A02 * inv, A12 * inv, A22 * inv]]
+
+
+def _inverse2(a, b, d):
+    """The inverse of the symmetric 2×2 [[a, b], [b, d]] (nested lists)."""
+    inv = 1.0 / (a * d - b * b)
+    return [[d * inv, -b * inv], [-b * inv, a * inv]]
+
+
+def _solve_small(M, a):
+    """M⁻¹a for a 2×2 or 3×3 M (nested lists of floats; the stacked
+    surfaces' system, well conditioned by STACK_INDEPENDENCE), by Cramer's
+    rule: numpy's solve costs several µs at this size."""
+    if len(a) == 2:
+        (m00, m01), (m10, m11) = M
+        det = m00 * m11 - m01 * m10
+        return [(m11 * a[0] - m01 * a[1]) / det,
+                (m00 * a[1] - m10 * a[0]) / det]
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = M
+    c00, c01, c02 = (m11 * m22 - m12 * m21, m12 * m20 - m10 * m22,
+                     m10 * m21 - m11 * m20)
+    det = m00 * c00 + m01 * c01 + m02 * c02
+    a0, a1, a2 = a
+    return [(a0 * c00 + a1 * (m02 * m21 - m01 * m22)
+             + a2 * (m01 * m12 - m02 * m11)) / det,
+            (a0 * c01 + a1 * (m00 * m22 - m02 * m20)
+             + a2 * (m02 * m10 - m00 * m12)) / det,
+            (a0 * c02 + a1 * (m01 * m20 - m00 * m21)
+             + a2 * (m00 * m11 - m01 * m10)) / det]
 
 
 def _schur_and_coefficients(G):
@@ -539,15 +638,23 @@ class ImpactAwareComplianceController(LeafSystem):
     ``normal_decoupling=False, hold_reaction=False`` is the paper's law.
 
     Ports: input ``fr3.state`` (q rad, v rad/s: 14); optional input
-    ``surface_offset`` (one per surface: how far it moved along its normal,
+    ``surface_offset`` (one per surface, unused for a ``SceneSurface``,
+    which moves with its body: how far it moved along its normal,
     m; unconnected = 0); output
     ``fr3.actuation`` (7 N·m, the commanded torque, held between updates);
-    ``diagnostics`` (7: ζ m, ζ̇ m/s, d* N·s/m, f_IMP N (surface force along
-    n), ϱ kg (effective inertia used), fault (1 while the state input is
-    not finite), saturated (1 when a torque hit its effort limit); named
-    by ``Diagnostics``), and ``tcp_state`` (18: p_WT m,
-    v_WT m/s, ω_WT rad/s, R_WT row-major). With several surfaces the
-    diagnostics describe the nearest one; with none, ζ is +inf.
+    ``diagnostics`` (10: ζ m, ζ̇ m/s, d* N·s/m, f_IMP N (surface force along
+    n; with several surfaces stacked, its coefficient α along n), ϱ kg
+    (effective inertia used), fault (1 while the state input is not
+    finite), saturated (1 when a torque hit its effort limit), n (3, the
+    surface's unit normal, world; NaN while none is known); named by
+    ``Diagnostics``), and ``tcp_state`` (18: p_WT m, v_WT m/s, ω_WT rad/s,
+    R_WT row-major). With several surfaces the diagnostics describe the
+    nearest one; with none, ζ is +inf. With ``SceneSurface``s (given with
+    ``scene_graph``, the SceneGraph the plant's geometry is registered
+    with, and ``scene_plant``, the plant that holds it when it is not
+    ``plant``): input ``scene_query`` (the scene's QueryObject, shared
+    query only) and ``scene_state`` (the scene plant's state, when a
+    marked body moves).
 
     The law runs as a periodic discrete update (period T, 1 kHz by default)
     with its own plant context; the torque is held in discrete state like
@@ -557,7 +664,7 @@ class ImpactAwareComplianceController(LeafSystem):
 
     def __init__(self, plant: MultibodyPlant,
                  params: ImpactAwareParams = ImpactAwareParams(), *,
-                 tcp_frame=None):
+                 tcp_frame=None, scene_graph=None, scene_plant=None):
         LeafSystem.__init__(self)
         if not isinstance(plant, MultibodyPlant) or not plant.is_finalized():
             raise ValueError("plant: must be a finalized MultibodyPlant")
@@ -610,6 +717,19 @@ class ImpactAwareComplianceController(LeafSystem):
                           else params.torque_rate_limit * params.period)
         self._needs_hold = self._held.any or self._null_stiffness > 0
         self._surfaces = params.surfaces
+        # Analytic surfaces (index in params.surfaces, surface) and the
+        # scene's (SceneSurface: one query for all of them).
+        self._analytic = [i for i, surface in enumerate(params.surfaces)
+                          if not surface.from_scene]
+        self._scene = self._scene_query(params, plant, scene_graph,
+                                        scene_plant)
+        # Several surfaces within p_ths are braked together by the default
+        # law (the k×k generalization of ϱ_S and the decoupling).
+        self._stacking = self._decouple
+        # Held world axes for the k×k inertia (Drake's task index 3 + axis).
+        self._held_axes = self._held.trans_axes
+        self._free_axes = [i for i in range(3) if i not in self._held_axes]
+        self._free_task_index = [3 + i for i in self._free_axes]
         # Right-hand sides [I | ẋ/2] of the Λ solve (Fortran order, as
         # LAPACK takes it); column 6 is set per update.
         self._rhs = np.asfortranarray(np.hstack([_EYE6, np.zeros((6, 1))]))
@@ -627,6 +747,15 @@ class ImpactAwareComplianceController(LeafSystem):
         self._offset_port = (self.DeclareVectorInputPort(
             "surface_offset", len(params.surfaces)) if params.surfaces
             else None)
+        # The teaching scene's QueryObject (SceneSurfaces, shared query) and
+        # the plant's state (SceneSurfaces on moving bodies).
+        self._query_port = (self.DeclareAbstractInputPort(
+            "scene_query", AbstractValue.Make(QueryObject()))
+            if self._scene is not None and self._scene.mode == "shared"
+            else None)
+        self._scene_state_port = (self.DeclareVectorInputPort(
+            "scene_state", self._scene.num_states)
+            if self._scene is not None and self._scene.moves else None)
         tau = self.DeclareDiscreteState(NUM_JOINTS)
         diag = self.DeclareDiscreteState(len(DIAGNOSTICS))
         tcp_state = self.DeclareDiscreteState(TCP_STATE_SIZE)
@@ -646,6 +775,24 @@ class ImpactAwareComplianceController(LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0,
                                                 self._update)
+
+    @staticmethod
+    def _scene_query(params, plant, scene_graph, scene_plant):
+        """The SceneQuery of the params' SceneSurfaces (None without)."""
+        marked = [s for s in params.surfaces if s.from_scene]
+        if not marked:
+            return None
+        if scene_graph is None:
+            raise ValueError(
+                f"scene_graph: {marked[0]!r} reads the scene; give the "
+                "SceneGraph the plant's geometry is registered with")
+        scene_plant = plant if scene_plant is None else scene_plant
+        if not isinstance(scene_plant, MultibodyPlant) or \
+                not scene_plant.is_finalized():
+            raise ValueError("scene_plant: must be a finalized "
+                             "MultibodyPlant (the teaching plant)")
+        return SceneQuery(scene_plant, scene_graph, marked, params.p_ths,
+                          mode=params.scene_query)
 
     def SetHeldPose(self, context, X_WT, q_posture=None):
         """Sets the TCP pose X_WT the virtual stiffness K holds (and the
@@ -688,6 +835,17 @@ class ImpactAwareComplianceController(LeafSystem):
                 f"surfaces: this controller was built for "
                 f"{len(self.params.surfaces)} surface(s), got "
                 f"{len(params.surfaces)}")
+        for mine, theirs in zip(self.params.surfaces, params.surfaces):
+            if (mine.from_scene or theirs.from_scene) and mine != theirs:
+                raise ValueError(
+                    f"surfaces: {theirs!r} in place of {mine!r}; the scene's "
+                    "surfaces are read by this controller's SceneQuery and "
+                    "cannot change per context (build another controller)")
+        if self._scene is not None and params.p_ths > self.params.p_ths:
+            raise ValueError(
+                f"p_ths: {params.p_ths} m exceeds the {self.params.p_ths} m "
+                "this controller's scene query looks within; build the "
+                "controller with the largest p_ths")
         context.get_mutable_abstract_parameter(self._law_params).set_value(
             params)
 
@@ -705,7 +863,8 @@ class ImpactAwareComplianceController(LeafSystem):
                                X_WT.rotation().matrix().ravel(), q])
         discrete_state.set_value(self._hold, hold)
         self._store(discrete_state, None, *self._law(
-            q, x[NUM_JOINTS:], hold, self._surface_params(context)))
+            q, x[NUM_JOINTS:], hold, self._surface_params(context), None,
+            self._scene_inputs(context)))
 
     def _update(self, context, discrete_state):
         x = self._state.Eval(context)
@@ -718,11 +877,23 @@ class ImpactAwareComplianceController(LeafSystem):
             offsets = (self._offset_port.Eval(context).tolist()
                        if self._offset_port is not None
                        and self._offset_port.HasValue(context) else None)
+            scene = (self._scene_inputs(context) if self._scene is not None
+                     else None)
             self._store(discrete_state, tau_prev,
                         *self._law(x[:NUM_JOINTS], x[NUM_JOINTS:], hold,
-                                   self._surface_params(context), offsets))
+                                   self._surface_params(context), offsets,
+                                   scene))
         else:
             self._store_fault(context, discrete_state, tau_prev, x)
+
+    def _scene_inputs(self, context):
+        """(QueryObject or None, plant state or None) for the SceneQuery."""
+        if self._scene is None:
+            return None
+        return ((self._query_port.Eval(context)
+                 if self._query_port is not None else None),
+                (self._scene_state_port.Eval(context)
+                 if self._scene_state_port is not None else None))
 
     def _store(self, discrete_state, tau_prev, tau, diag, tcp_state, tau_g):
         discrete_state.set_value(self._tau, self._clip(tau, tau_prev, diag))
@@ -737,7 +908,8 @@ class ImpactAwareComplianceController(LeafSystem):
         memory = context.get_discrete_state(self._memory).value()
         v = np.where(np.isfinite(x[NUM_JOINTS:]), x[NUM_JOINTS:], 0.0)
         tau = -memory - self._null_damping * v  # g(q) − D·v
-        diag = [math.nan, math.nan, 0.0, 0.0, math.nan, 1.0, 0.0]
+        diag = [math.nan, math.nan, 0.0, 0.0, math.nan, 1.0, 0.0,
+                math.nan, math.nan, math.nan]
         discrete_state.set_value(self._tau, self._clip(tau, tau_prev, diag))
         discrete_state.set_value(self._diag, diag)
         discrete_state.set_value(self._tcp_state,
@@ -752,7 +924,7 @@ class ImpactAwareComplianceController(LeafSystem):
             return None
         return context.get_abstract_parameter(self._law_params).get_value()
 
-    def _law(self, q, v, hold, params, offsets=None):
+    def _law(self, q, v, hold, params, offsets=None, scene=None):
         """Eq. 3 at (q, v) with the surface term of ``params`` (the
         context's, see ``SetParams``); returns (τ (N·m, before clipping),
         diagnostics (list), TCP state (18), τ_g(q) = −g(q)).
@@ -809,7 +981,8 @@ class ImpactAwareComplianceController(LeafSystem):
             # so far is the command without it (for the decoupling).
             wrench = self._surface_force(
                 params, X_WT[:, 3], xdot[3:], Lambda_inv, Lambda, diag,
-                (tau, M_inv_Jt, v) if self._decouple else None, offsets)
+                (tau, M_inv_Jt, v) if self._decouple else None, offsets,
+                scene)
             if wrench is not None:
                 tau += np.dot(wrench, J)
         tau -= tau_g
@@ -860,65 +1033,299 @@ class ImpactAwareComplianceController(LeafSystem):
         return b1, A1
 
     def _surface_force(self, params, p_WT, v_WT, Lambda_inv, Lambda, diag,
-                       unforced=None, offsets=None):
+                       unforced=None, offsets=None, scene=None):
         """F_IMP = −D_IMP·ẋ = −d*·n nᵀẋ (eq. 13), or the baseline's force,
         summed over the surfaces, as a task wrench (6 values, Drake order:
         moment N·m, then force N, world frame; with ``hold_reaction`` it
         includes the held directions' reaction), or None when no surface
         pushes; fills the diagnostics of the nearest surface. ``unforced``
         (normal decoupling) holds the arguments of
-        ``_unforced_acceleration``."""
-        method = params.method
-        F = None
-        acceleration = None
-        for i, surface in enumerate(params.surfaces):
+        ``_unforced_acceleration``; ``scene`` the SceneQuery's inputs.
+
+        The default law brakes several surfaces within p_ths together
+        (``_stacked_force``); every other surface, and every surface of
+        the other laws, gets its own force (``_single_force``)."""
+        # (ζ, ζ̇, n, from the scene): n an array (analytic surfaces, whose
+        # inertia basis is cached per normal) or a tuple (the scene's).
+        entries = []
+        for i in self._analytic:
+            surface = params.surfaces[i]
             zeta, zeta_dot, n = surface.evaluate(p_WT, v_WT)
             if offsets is not None:
                 zeta -= offsets[i]
-            d_star = f = 0.0
+            entries.append((zeta, zeta_dot, n, False))
+        if self._scene is not None:
+            for zeta, zeta_dot, n in self._scene.evaluate(p_WT, v_WT,
+                                                          *scene):
+                entries.append((zeta, zeta_dot, n, True))
+        cache = [None]  # the unforced acceleration, computed once
+        F = None
+        stacked = ()
+        if self._stacking and len(entries) > 1:
+            stacked = self._stack_members(params, entries)
+            if len(stacked) > 1:
+                F = self._stacked_force(params, entries, stacked,
+                                        Lambda_inv, Lambda, diag, unforced,
+                                        cache)
+            else:
+                stacked = ()
+            if len(stacked) == len(entries):
+                return F
+        for j, entry in enumerate(entries):
+            if j in stacked:
+                continue
+            F = self._single_force(params, entry, Lambda_inv, Lambda, diag,
+                                   unforced, cache, F)
+        return F
+
+    def _single_force(self, params, entry, Lambda_inv, Lambda, diag, unforced,
+                      cache, F):
+        """F plus the force of one surface (eq. 13, with the default law's
+        additions; or the baseline's); updates the nearest surface's
+        diagnostics."""
+        method = params.method
+        zeta, zeta_dot, n, from_scene = entry
+        d_star = f = 0.0
+        if from_scene:
+            rho, reaction = self._scene_inertia(Lambda_inv, Lambda, n)
+        else:
             rho, reaction = self._effective_inertia(Lambda_inv, Lambda, n)
-            if method == "potential_field":
-                f = self._potential_field(params, zeta)
-            elif method != "free":
-                if method == "state_dependent":
-                    d_star = closed_loop_damping(
-                        zeta, zeta_dot, rho, params.p_ths, params.v_ths,
-                        params.profile, eps=params.eps, d_max=params.d_max)
-                elif zeta <= params.p_ths and zeta_dot < params.v_ths:
-                    d_star = params.constant_damping
-                f = -d_star * zeta_dot
-                if unforced is not None and zeta <= params.p_ths and \
-                        zeta_dot < 0.0:
-                    # Normal decoupling: cancel what else accelerates the
-                    # TCP toward the surface, so that ϱ ζ̈ = −d*ζ̇ (the 1-D
-                    # analysis). Blended in over the first tenth of the
-                    # region (a smooth step, no force jump at the entry)
-                    # and by the approach speed up to |v_ths|.
-                    y = min(10.0 * (params.p_ths - zeta) / params.p_ths, 1.0)
-                    blend = y * y * (3.0 - 2.0 * y) * min(
-                        1.0, zeta_dot / params.v_ths)
-                    if acceleration is None:
-                        acceleration = self._unforced_acceleration(
-                            *unforced)
-                    zeta_ddot = float(np.dot(acceleration, n))
-                    if zeta_ddot < 0.0 and blend > 0.0:
-                        f -= blend * rho * zeta_ddot
-            if f != 0.0:
-                if reaction is not None:  # f·(n₆ + r): force and reaction
+        if method == "potential_field":
+            f = self._potential_field(params, zeta)
+        elif method != "free":
+            if method == "state_dependent":
+                d_star = closed_loop_damping(
+                    zeta, zeta_dot, rho, params.p_ths, params.v_ths,
+                    params.profile, eps=params.eps, d_max=params.d_max)
+            elif zeta <= params.p_ths and zeta_dot < params.v_ths:
+                d_star = params.constant_damping
+            f = -d_star * zeta_dot
+            if unforced is not None and zeta <= params.p_ths and \
+                    zeta_dot < 0.0:
+                f = self._decoupled(params, f, zeta, zeta_dot, n, rho,
+                                    unforced, cache)
+        if f != 0.0:
+            if reaction is not None:  # f·(n₆ + r): force and reaction
+                if from_scene:
+                    LU, z = reaction
+                    wrench = np.dot(LU, [f * c for c in z])
+                else:
                     weights, rows = reaction
                     wrench = np.dot(weights, rows)
                     wrench *= f
-                    F = wrench if F is None else F + wrench
+                F = wrench if F is None else F + wrench
+            else:
+                nx, ny, nz = n.tolist() if not from_scene else n
+                if F is None:
+                    F = [0.0, 0.0, 0.0, f * nx, f * ny, f * nz]
                 else:
-                    nx, ny, nz = n.tolist()
-                    if F is None:
-                        F = [0.0, 0.0, 0.0, f * nx, f * ny, f * nz]
-                    else:
-                        F = F + np.array([0.0, 0.0, 0.0, f * nx, f * ny,
-                                          f * nz])
-            if zeta < diag[_SURFACE_DIAG.start]:  # the nearest surface
-                diag[_SURFACE_DIAG] = zeta, zeta_dot, d_star, f, rho
+                    F = F + np.array([0.0, 0.0, 0.0, f * nx, f * ny,
+                                      f * nz])
+        if zeta < diag[_SURFACE_DIAG.start]:  # the nearest surface
+            diag[_SURFACE_DIAG] = zeta, zeta_dot, d_star, f, rho
+            diag[_NORMAL_DIAG] = n if from_scene else n.tolist()
         return F
+
+    def _decoupled(self, params, f, zeta, zeta_dot, n, rho, unforced,
+                   cache):
+        """f with the normal decoupling (while approaching within p_ths):
+        minus what else accelerates the TCP toward the surface, so that
+        ϱ ζ̈ = −d*ζ̇ (the 1-D analysis). Blended in over the first tenth of
+        the region (a smooth step, no force jump at the entry) and by the
+        approach speed up to |v_ths|."""
+        y = min(10.0 * (params.p_ths - zeta) / params.p_ths, 1.0)
+        blend = y * y * (3.0 - 2.0 * y) * min(1.0, zeta_dot / params.v_ths)
+        if cache[0] is None:
+            cache[0] = self._unforced_acceleration(*unforced)
+        zeta_ddot = float(np.dot(cache[0], n))
+        if zeta_ddot < 0.0 and blend > 0.0:
+            f -= blend * rho * zeta_ddot
+        return f
+
+    def _stack_members(self, params, entries):
+        """Indices of the entries within p_ths whose normals are stacked:
+        nearest first, each at least STACK_INDEPENDENCE from the span of
+        the nearer ones (Gram–Schmidt on 3-vectors, at most three)."""
+        p_ths = params.p_ths
+        active = [(entry[0], j) for j, entry in enumerate(entries)
+                  if entry[0] <= p_ths]
+        if len(active) < 2:
+            return ()
+        if len(active) == 2:  # the common case: |n₁ × n₂| ≥ STACK_…
+            (_, i), (_, j) = active
+            a, b = entries[i][2], entries[j][2]
+            ax, ay, az = a if entries[i][3] else a.tolist()
+            bx, by, bz = b if entries[j][3] else b.tolist()
+            c = ax * bx + ay * by + az * bz
+            if 1.0 - c * c < STACK_INDEPENDENCE * STACK_INDEPENDENCE:
+                return ()
+            return (i, j) if active[0][0] <= active[1][0] else (j, i)
+        active.sort()
+        members, basis = [], []
+        for _, j in active:
+            n = entries[j][2]
+            rx, ry, rz = n if entries[j][3] else n.tolist()
+            for ex, ey, ez in basis:
+                c = ex * rx + ey * ry + ez * rz
+                rx, ry, rz = rx - c * ex, ry - c * ey, rz - c * ez
+            norm = math.sqrt(rx * rx + ry * ry + rz * rz)
+            if norm >= STACK_INDEPENDENCE:
+                members.append(j)
+                basis.append((rx / norm, ry / norm, rz / norm))
+                if len(basis) == 3:
+                    break
+        return members
+
+    def _stacked_force(self, params, entries, members, Lambda_inv, Lambda,
+                       diag, unforced, cache):
+        """The default law's force for k ≥ 2 stacked surfaces (task wrench,
+        Drake order).
+
+        With G = NᵀΦN (k×k, the inverse of the constrained inertia Λ_N of
+        ``constrained_inertia``) and ϱ_i = 1/G_ii (surface i's ϱ_S), each
+        surface's force f_i is the single-surface law's (eq. 13 with ϱ_i,
+        and the decoupling); its target normal acceleration is a_i =
+        f_i/ϱ_i. Forces α along the normals, applied with the hold's
+        reaction, give ζ̈ = Gα, so α = G⁻¹a makes every normal the 1-D
+        system ϱ_i ζ̈_i = f_i. A surface entering the region is blended in
+        by w_i (a smooth step over the first tenth, as the decoupling):
+        row i of [W G + (I − W) diag(G_ii)]·α = a asks ζ̈_i = a_i for
+        w_i = 1 and α_i = f_i (its own force alone, as with one surface)
+        for w_i = 0, continuously in between."""
+        p_ths = params.p_ths
+        normals = [entries[j][2] if entries[j][3] else entries[j][2].tolist()
+                   for j in members]
+        G, LU, Z = self._stack_inertia(Lambda_inv, Lambda, normals)
+        a, M, rows = [], [], []
+        for i, j in enumerate(members):
+            zeta, zeta_dot, n, _ = entries[j]
+            g_ii = G[i][i]
+            rho = 1.0 / g_ii
+            d_star = closed_loop_damping(
+                zeta, zeta_dot, rho, p_ths, params.v_ths, params.profile,
+                eps=params.eps, d_max=params.d_max)
+            f = -d_star * zeta_dot
+            if unforced is not None and zeta_dot < 0.0:
+                f = self._decoupled(params, f, zeta, zeta_dot, normals[i],
+                                    rho, unforced, cache)
+            a.append(f * g_ii)
+            y = min(10.0 * (p_ths - zeta) / p_ths, 1.0)
+            w = y * y * (3.0 - 2.0 * y)
+            row = [w * g for g in G[i]]
+            row[i] += (1.0 - w) * g_ii
+            M.append(row)
+            rows.append((zeta, zeta_dot, d_star, rho))
+        alpha = _solve_small(M, a)
+        for i, j in enumerate(members):
+            zeta, zeta_dot, d_star, rho = rows[i]
+            if zeta < diag[_SURFACE_DIAG.start]:
+                diag[_SURFACE_DIAG] = zeta, zeta_dot, d_star, alpha[i], rho
+                diag[_NORMAL_DIAG] = normals[i]
+        if LU is None:  # forces along the normals alone
+            force = np.dot(alpha, normals)
+            return np.concatenate([np.zeros(3), force])
+        # R·α = LU·(Z α)
+        u = [0.0] * len(Z[0])
+        for a_j, z in zip(alpha, Z):
+            for r, c in enumerate(z):
+                u[r] += a_j * c
+        return np.dot(LU, u)
+
+    def _scene_inertia(self, Lambda_inv, Lambda, n):
+        """(ϱ, (LU, z) or None) for a scene surface's normal n (a tuple; it
+        changes every update, so nothing is cached): ``_stack_inertia``
+        with k = 1, the ϱ and reaction of ``_effective_inertia``; the
+        wrench per newton is LU·z."""
+        G, LU, Z = self._stack_inertia(Lambda_inv, Lambda, [n])
+        return 1.0 / G[0][0], (None if LU is None else (LU, Z[0]))
+
+    def _stack_inertia(self, Lambda_inv, Lambda, normals):
+        """(G, LU, Z) for the unit normals (k 3-vectors, world): G = NᵀΦN
+        (k×k nested lists, 1/kg), the normal accelerations per newton along
+        each normal, and the task wrenches per newton along each normal
+        with the hold's reaction, R = LU·Z (Drake order; LU 6×m, Z its k
+        columns of m floats; LU None: the pure forces (0, n_i)).
+
+        Φ = Λ⁻¹ for eq. 11's free directions; with the virtual constraints
+        holding S' (the held directions with span N projected out),
+        Φ = U(UᵀΛU)⁻¹Uᵀ for a basis U of S'^⊥, and R = ΛΦN, so that R·α
+        has no component along the free directions besides N and
+        accelerates no held direction. The teaching default (orientation
+        held, translation free: U the translations) is done in floats."""
+        if not self._use_constrained:  # eq. 11: every other direction free
+            Z = [_times3(Lambda_inv[3:, 3:].tolist(), n) for n in normals]
+            return _gram(normals, Z), None, None
+        if self._held.k_rot > 0 and not self._held_axes:
+            # Φ_vv = (Λ_vv)⁻¹: U = the three translations.
+            Phi = _inverse3(Lambda[3:, 3:].tolist())
+            Z = [_times3(Phi, n) for n in normals]
+            return (_gram(normals, Z),
+                    Lambda[:, 3:] if self._hold_reaction else None, Z)
+        held = self._held_axes
+        if self._held.k_rot > 0 and all(abs(n[a]) < 1e-12 for n in normals
+                                        for a in held):
+            # Held world axes ⊥ every normal (Experiment A's): U = the free
+            # world axes, 1 or 2 of them.
+            free = self._free_axes
+            L = Lambda[3:, 3:].tolist()
+            B = [[n[i] for i in free] for n in normals]  # Uᵀn per normal
+            if len(free) == 1:
+                y = 1.0 / L[free[0]][free[0]]
+                Z = [[b[0] * y] for b in B]
+            else:
+                i, j = free
+                Y_inv = _inverse2(L[i][i], L[i][j], L[j][j])
+                Z = [[Y_inv[0][0] * b[0] + Y_inv[0][1] * b[1],
+                      Y_inv[1][0] * b[0] + Y_inv[1][1] * b[1]] for b in B]
+            G = [[sum(bi * zi for bi, zi in zip(b, z)) for z in Z]
+                 for b in B]
+            return G, (Lambda[:, self._free_task_index]
+                       if self._hold_reaction else None), Z
+        N = np.array(normals, dtype=float).T  # 3×k
+        U_t = self._free_translations(N)  # None: all three
+        if self._held.k_rot > 0:  # rotation held: U = translations only
+            B = np.dot(U_t.T, N)
+            Y = np.dot(U_t.T, np.dot(Lambda[3:, 3:], U_t))
+            LU = np.dot(Lambda[:, 3:], U_t)
+        else:  # rotation free: U = [rotations | translations U_t]
+            U = np.zeros((6, 3 + (3 if U_t is None else U_t.shape[1])))
+            U[:3, :3] = np.eye(3)
+            U[3:, 3:] = np.eye(3) if U_t is None else U_t
+            B = np.dot(U[3:].T, N)
+            Y = np.dot(U.T, np.dot(Lambda, U))
+            LU = np.dot(Lambda, U)
+        Z = _spd_solve(np.asfortranarray(Y), B, "UᵀΛU")
+        G = np.dot(B.T, Z).tolist()
+        return G, (LU if self._hold_reaction else None), Z.T.tolist()
+
+    def _free_translations(self, N):
+        """A basis (3×m, not necessarily orthonormal: Φ depends only on its
+        span) of the translations not held once the held world axes are
+        projected off span N: span N plus the complement of span(N, held
+        axes). None when no axis is held (all three)."""
+        axes = self._held_axes
+        if not axes:
+            return None
+        overlap = np.dot(N.T, np.eye(3)[:, axes])
+        if not np.any(np.abs(overlap) > 1e-12):  # held axes ⊥ every normal
+            return np.eye(3)[:, self._free_axes]
+        # An orthonormal basis of span(N, held axes), Gram–Schmidt.
+        basis = []
+        for vector in [*N.T.tolist(), *np.eye(3)[axes].tolist()]:
+            rx, ry, rz = vector
+            for ex, ey, ez in basis:
+                c = ex * rx + ey * ry + ez * rz
+                rx, ry, rz = rx - c * ex, ry - c * ey, rz - c * ez
+            norm = math.sqrt(rx * rx + ry * ry + rz * rz)
+            if norm > 1e-9:
+                basis.append((rx / norm, ry / norm, rz / norm))
+        if len(basis) == 3:
+            return N
+        if len(basis) == 2:
+            return np.column_stack([N, np.cross(*basis)])
+        e = np.array(basis[0])
+        other = np.cross(e, np.eye(3)[int(np.argmin(np.abs(e)))])
+        return np.column_stack([N, other, np.cross(e, other)])
 
     def _potential_field(self, params, zeta):
         """Khatib's FIRAS repulsion η(1/ζ − 1/p_ths)/ζ², capped (N)."""

@@ -1,6 +1,8 @@
 """The teaching diagram (paper §IV, §VI): the shared world (FR3, wiping
-tool, optional rigid environment, SceneGraph), the impact-aware controller,
-the operator's hand, an optional state sensor, loggers and optional Meshcat.
+tool, optional rigid environment and scene objects, SceneGraph), the
+impact-aware controller (wired to SceneGraph when it marks scene
+geometries), the operator's hand, an optional state sensor, loggers and
+optional Meshcat.
 """
 
 from __future__ import annotations
@@ -11,7 +13,8 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
-from kinteach_drake.robot import NUM_JOINTS, world
+from kinteach_drake.robot import (FR3_MODEL_NAME, NUM_JOINTS,
+                                  SharedFr3Plant, world)
 from kinteach_drake.teach.controller import (DIAGNOSTICS,
                                              ImpactAwareComplianceController,
                                              ImpactAwareParams)
@@ -39,10 +42,14 @@ def _AddTeachingVisuals(builder, scene_graph, controller, meshcat,
                 meshcat, surface, params.p_ths, center=center,
                 path=f"/damping_region/{i}")
     if params.surfaces and params.method != "free":
+        # Drawn along the nearest surface's normal (from the diagnostics);
+        # the first analytic surface's normal until one is known.
+        first = next((s for s in params.surfaces if not s.from_scene), None)
+        normal = (first.evaluate(np.zeros(3), np.zeros(3))[2]
+                  if first is not None else np.array([0.0, 0.0, 1.0]))
         arrow = builder.AddNamedSystem(
             "damping_force_arrow", visualization.DampingForceArrow(
-                meshcat, params.surfaces[0].evaluate(
-                    np.zeros(3), np.zeros(3))[2], period=period))
+                meshcat, normal, period=period))
         builder.Connect(controller.GetOutputPort("diagnostics"),
                         arrow.GetInputPort("diagnostics"))
         builder.Connect(controller.GetOutputPort("tcp_state"),
@@ -130,11 +137,13 @@ class TeachingDiagram:
     """Handles to the parts of a teaching diagram.
 
     ``loggers`` maps a signal name to its ``VectorLogSink``: ``state``
-    (q, v), ``torque`` (commanded, N·m), ``tcp_state`` (p_WT m, v_WT m/s,
-    ω_WT rad/s, R_WT row-major), ``diagnostics`` (ζ, ζ̇, d*, f_IMP, ϱ,
-    fault, saturated; see the controller), ``wrench`` (contact wrench on the tool, world
-    frame, force first), ``hand_force`` (operator force, N, when an operator
-    is present).
+    (the FR3's q, v), ``torque`` (commanded, N·m), ``tcp_state`` (p_WT m,
+    v_WT m/s, ω_WT rad/s, R_WT row-major), ``diagnostics`` (ζ, ζ̇, d*,
+    f_IMP, ϱ, fault, saturated, and the nearest surface's normal n; see
+    the controller), ``wrench`` (contact wrench on the tool, world frame,
+    force first), ``hand_force`` (operator force, N, when an operator is
+    present), ``plant_state`` (the whole plant's state, when scene objects
+    move). ``scene`` holds the diagram's scene objects.
     """
 
     diagram: object
@@ -145,6 +154,7 @@ class TeachingDiagram:
     loggers: dict
     meshcat: object | None = None
     visualizer: object | None = None
+    scene: tuple = ()
 
     def logs(self, root_context) -> dict:
         """{name: (t (N,), data (N, n))} of every logger; the diagnostics
@@ -166,14 +176,21 @@ class TeachingDiagram:
             raise ValueError(
                 "q, v: expected 7 finite values each (rad, rad/s)")
         plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
-        self.plant.SetPositions(plant_context, q)
-        self.plant.SetVelocities(plant_context, v)
+        if self.plant.num_positions() == NUM_JOINTS:
+            self.plant.SetPositions(plant_context, q)
+            self.plant.SetVelocities(plant_context, v)
+        else:  # moving scene objects: the FR3's part, and their motion
+            fr3 = self.plant.GetModelInstanceByName(FR3_MODEL_NAME)
+            self.plant.SetPositions(plant_context, fr3, q)
+            self.plant.SetVelocities(plant_context, fr3, v)
+            world.SetSceneState(self.plant, plant_context, self.scene,
+                                root_context.get_time())
 
 
 def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
                         environment: str | None = None,
                         operator=None, hand_force=None, sensor=None,
-                        surface_motion=None,
+                        surface_motion=None, scene=(),
                         meshcat=None, meshcat_period: float = 1 / 64,
                         time_step: float = 0.001,
                         log_period: float = 0.001) -> TeachingDiagram:
@@ -195,8 +212,14 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
             controller (input ``state``, output ``measured``, 14 each; e.g.
             ``StateSensor`` for noise, quantization and faults).
         surface_motion: optional ``t -> offsets`` (m, one per surface): how
-            far each surface has moved along its normal at time t (s),
-            wired to the controller's ``surface_offset`` input.
+            far each analytic surface has moved along its normal at time t
+            (s), wired to the controller's ``surface_offset`` input (a
+            ``SceneSurface`` moves with its body instead).
+        scene: scene objects (``robot.SceneObject``s, e.g. from
+            ``robot.sphere_object``) added to the world; mark them for the
+            controller with ``teach.SceneSurface(name)`` in ``params``.
+            Moving ones follow their prescribed motion (and the plant then
+            has more than the FR3's degrees of freedom).
         meshcat: a ``pydrake.geometry.Meshcat`` to visualise in, or None.
         meshcat_period: Meshcat publishing (and recording) period, s.
         time_step: plant step, s (discrete plant; 1 ms like the FR3 loop).
@@ -205,19 +228,31 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
     if operator is not None and hand_force is not None:
         raise ValueError("operator, hand_force: give at most one of them")
     builder = DiagramBuilder()
+    scene = world.check_scene(scene)
     plant, scene_graph = world.AddWorld(builder, environment,
                                         time_step=time_step,
-                                        log_period=log_period)
-
+                                        log_period=log_period, scene=scene)
+    extra = plant.num_positions() != NUM_JOINTS  # moving scene objects
+    # The FR3's own state; the controller's model is the FR3 alone (the
+    # same model as the plant's arm) when the plant holds more.
+    arm_state = (plant.get_state_output_port(
+        plant.GetModelInstanceByName(FR3_MODEL_NAME)) if extra
+        else plant.get_state_output_port())
     controller = builder.AddNamedSystem(
-        "controller", ImpactAwareComplianceController(plant, params))
-    if sensor is None:
+        "controller", ImpactAwareComplianceController(
+            SharedFr3Plant() if extra else plant, params,
+            scene_graph=scene_graph, scene_plant=plant))
+    if controller.HasInputPort("scene_query"):
+        builder.Connect(scene_graph.get_query_output_port(),
+                        controller.GetInputPort("scene_query"))
+    if controller.HasInputPort("scene_state"):
         builder.Connect(plant.get_state_output_port(),
-                        controller.GetInputPort("fr3.state"))
+                        controller.GetInputPort("scene_state"))
+    if sensor is None:
+        builder.Connect(arm_state, controller.GetInputPort("fr3.state"))
     else:
         builder.AddNamedSystem("sensor", sensor)
-        builder.Connect(plant.get_state_output_port(),
-                        sensor.GetInputPort("state"))
+        builder.Connect(arm_state, sensor.GetInputPort("state"))
         builder.Connect(sensor.GetOutputPort("measured"),
                         controller.GetInputPort("fr3.state"))
     builder.Connect(controller.GetOutputPort("fr3.actuation"),
@@ -231,8 +266,7 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
                         controller.GetInputPort("surface_offset"))
 
     loggers = {
-        "state": LogVectorOutput(plant.get_state_output_port(), builder,
-                                 log_period),
+        "state": LogVectorOutput(arm_state, builder, log_period),
         "torque": LogVectorOutput(controller.GetOutputPort("fr3.actuation"),
                                   builder, log_period),
         "tcp_state": LogVectorOutput(controller.GetOutputPort("tcp_state"),
@@ -240,6 +274,9 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
     }
     loggers["diagnostics"] = LogVectorOutput(
         controller.GetOutputPort("diagnostics"), builder, log_period)
+    if extra:
+        loggers["plant_state"] = LogVectorOutput(
+            plant.get_state_output_port(), builder, log_period)
 
     wrench = world.AddToolContactWrench(builder, plant)
     loggers["wrench"] = LogVectorOutput(wrench.GetOutputPort("wrench"),
@@ -273,4 +310,4 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
     return TeachingDiagram(diagram=diagram, plant=plant,
                            scene_graph=scene_graph, controller=controller,
                            operator=source, loggers=loggers, meshcat=meshcat,
-                           visualizer=visualizer)
+                           visualizer=visualizer, scene=scene)

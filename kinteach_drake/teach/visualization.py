@@ -61,9 +61,10 @@ def DrawDampingRegion(meshcat, surface, p_ths: float, *, center=None,
 
 class DampingForceArrow(LeafSystem):
     """Draws f_IMP as an arrow at the TCP along the surface normal while the
-    damping acts (hidden otherwise); 1 N ↦ ``scale`` m. Reads the
-    controller's ``diagnostics`` and ``tcp_state``; publishes at ``period``
-    s, into the Meshcat recording when one is running."""
+    damping acts (hidden otherwise); 1 N ↦ ``scale`` m. The normal is the
+    nearest surface's from the diagnostics (``normal`` until one is known).
+    Reads the controller's ``diagnostics`` and ``tcp_state``; publishes at
+    ``period`` s, into the Meshcat recording when one is running."""
 
     def __init__(self, meshcat, normal, *, scale: float = 0.01,
                  period: float = 1 / 30, path: str = "/damping_force"):
@@ -90,8 +91,11 @@ class DampingForceArrow(LeafSystem):
         self._meshcat.SetProperty(self._path, "visible", visible, t)
         if visible:
             length = max(force * self._scale, 1e-3)
+            n = np.array([diag.n_x, diag.n_y, diag.n_z])
+            R = self._R if not np.all(np.isfinite(n)) else \
+                RotationMatrix.MakeFromOneVector(n, 2)
             # Scale the unit arrow along its axis; thinner with length.
-            X = RigidTransform(self._R, tcp[:3])
+            X = RigidTransform(R, tcp[:3])
             self._meshcat.SetTransform(self._path, X, t)
             self._meshcat.SetProperty(f"{self._path}/arrow", "scale",
                                       [0.2, 0.2, length], t)
