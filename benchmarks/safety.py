@@ -10,6 +10,10 @@ docs/.
 
     .venv/bin/python benchmarks/safety.py [--n 300] [--n-push 100]
         [--jobs 2] [--seed 0] [--out out/safety]
+
+With ``--scenes N`` it runs, instead, N scene trials (surfaces read from
+SceneGraph: spheres, cylinders, box edges, corners, moving plates; the
+default law) and writes the "safety-scenes" section and docs/safety_scenes.png.
 """
 
 import argparse
@@ -126,6 +130,72 @@ def _progress(done, total, row):
         print(f"[{done}/{total}] trial runs", file=sys.stderr, flush=True)
 
 
+def scene_section(args, out):
+    """The scene trials (``--scenes``): run, or with ``--report-only`` read
+    back, and written to the "safety-scenes" section."""
+    folder = out / "scenes"
+    if args.report_only:
+        summary = json.loads((folder / "summary.json").read_text())
+    else:
+        summary = safety.run_safety(folder, n=0, scenes=args.scenes,
+                                    seed=args.seed, jobs=args.jobs,
+                                    laws=("state_dependent",),
+                                    progress=_progress)
+    rows = [r for r in json.loads((folder / "trials.json").read_text())
+            if r.get("scene")]
+    DOCS.mkdir(exist_ok=True)
+    shutil.copyfile(folder / "scenes.png", DOCS / "safety_scenes.png")
+    pct = (lambda f: "—" if f is None else f"{100 * f:.1f} %")
+    lines = [
+        "## Safe-stop campaign on surfaces from the scene (issue 17, item 6)",
+        "",
+        f"Measured {machine()}; `benchmarks/safety.py --scenes "
+        f"{summary['scenes']} --jobs {args.jobs} --seed {summary['seed']}` "
+        f"(`kinteach experiment safety --n 0 --scenes {summary['scenes']}` "
+        f"underneath), in {summary['wall_time_s'] / 60:.1f} min. Seeded "
+        "scene trials, the kinds in turn (`experiments.surfaces.draw_case`): "
+        "a sphere of radius 3–10 cm approached 0–2.5 cm off its centre "
+        "line, the pipe's cylinder 0–60° from its top line, the top edge of "
+        "a box, a 90° corner of two walls, a plate rising toward the tool "
+        "at 0.05–0.2 m/s; straight down at 0.1–0.8 m/s with the tool "
+        "pointing down, x, y and the orientation held as in Experiment A, "
+        "the default law (h5, p_ths 0.15 m, 0.1 m for the plates, v_ths = "
+        "−2 mm/s, torque-rate limit 1000 N·m/s). Measured on the true "
+        "geometry (closed forms). Safe as for the planes: no touch-down "
+        "faster than 3·|v_ths| = 6 mm/s at a true gap of 1 mm; the column "
+        "*safe, stops within 5 mm* applies the surfaces experiment's "
+        "stricter bar.",
+        "",
+        "| kind | trials | within limits | safe (within) | safe (all "
+        "trials) | safe, stops within 5 mm | touched | stopped short | "
+        "timed out | max touch-down (mm/s) | largest stop gap (mm) | "
+        "effort- / rate- / joint-limited |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for kind, row in summary["scene"].items():
+        if kind == "worst_case":
+            continue
+        lines.append(
+            f"| {kind} | {row['trials']} | {row['within_limits']} | "
+            f"{pct(row['safe_fraction'])} | "
+            f"{pct(row['safe_fraction_all_trials'])} | "
+            f"{pct(row['safe_within_5mm_fraction'])} | {row['touched']} | "
+            f"{row['stopped_short']} | {row['timed_out']} | "
+            f"{_fmt(row['touchdown_speed_max'], 1e3)} | "
+            f"{_fmt(row['stop_gap_max'], 1e3)} | {row['torque_limited']} / "
+            f"{row['rate_limited']} / {row['joint_limited']} |")
+    far = sorted((r for r in rows if r["stopped_short"]
+                  and r["stop_gap"] > 5e-3), key=lambda r: -r["stop_gap"])
+    lines += ["", f"Stops farther than 5 mm: {len(far)}" +
+              (":" if far else ".")]
+    lines += [f"- {r['trial']['case']} at {r['approach_speed']:.2f} m/s: "
+              f"{1e3 * r['stop_gap']:.1f} mm short" for r in far[:8]]
+    lines += ["", "![scene trials](../docs/safety_scenes.png)"]
+    update_section("safety-scenes", "\n".join(lines))
+    print("\n".join(lines))
+    print("wrote benchmarks/RESULTS.md")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="out/safety")
@@ -136,8 +206,13 @@ def main():
     parser.add_argument("--report-only", action="store_true",
                         help="rewrite the section from the files of an "
                         "earlier run in --out (no simulation)")
+    parser.add_argument("--scenes", type=int, default=0,
+                        help="run this many scene trials instead (the "
+                             "safety-scenes section)")
     args = parser.parse_args()
     out = pathlib.Path(args.out)
+    if args.scenes:
+        return scene_section(args, out)
 
     if args.report_only:
         # Summaries and figures again from the saved trials (the campaign's

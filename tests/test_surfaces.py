@@ -258,3 +258,32 @@ def test_unknown_model_and_unsupported_shape_are_refused(tmp_path):
         SceneSurface("pipe", tip_radius=-0.01)
     with pytest.raises(ValueError, match="scene_graph"):
         SceneSurface("pipe").evaluate(np.zeros(3), np.zeros(3))
+
+
+def test_scene_regions_are_drawn_around_the_marked_geometries():
+    """With Meshcat, each marked geometry at rest gets its damping region:
+    the pipe's cylinder grown by p_ths plus the tip radius; a geometry on a
+    moving body gets none (it would have to follow the body)."""
+    from pydrake.geometry import Meshcat
+
+    from kinteach_drake.teach import DrawSceneRegion
+
+    meshcat = Meshcat()
+    params = teach.ImpactAwareParams(surfaces=(teach.pipe_scene_surface(),),
+                                     p_ths=0.15)
+    teaching = teach.MakeTeachingDiagram(params=params, environment="pipe",
+                                         meshcat=meshcat)
+    assert meshcat.HasPath("/damping_region/0/0")
+    (pipe,) = teach.pipe_scene_surface().geometries(teaching.plant,
+                                                    teaching.scene_graph)
+    assert pipe.shape == "Cylinder"
+    plate = robot.moving_plate_object(
+        "plate", (0.45, 0.0, 0.05), (0.0, 0.0, 1.0), (0.2, 0.2),
+        cases.plate_motion(0.1))
+    moving = teach.MakeTeachingDiagram(
+        params=teach.ImpactAwareParams(surfaces=(teach.SceneSurface("plate"),),
+                                       p_ths=0.1), scene=(plate,))
+    (geometry,) = teach.SceneSurface("plate").geometries(moving.plant,
+                                                         moving.scene_graph)
+    assert not DrawSceneRegion(meshcat, geometry, 0.1, path="/plate")
+    assert not meshcat.HasPath("/plate")

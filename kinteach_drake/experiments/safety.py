@@ -521,12 +521,12 @@ def check_arguments(n, jobs, push_max, names=("n", "jobs", "push_max"),
                     scenes=0):
     """ValueError (naming the argument) for a bad campaign size, number of
     processes, push (N) or number of scene trials (``names[3]``)."""
-    if not isinstance(n, int) or n < 1:
-        raise ValueError(f"{names[0]}: must be a positive number of trials, "
-                         f"got {n!r}")
     if not isinstance(scenes, int) or scenes < 0:
         raise ValueError(f"{(names + ('scenes',))[3]}: must be a number of "
                          f"scene trials ≥ 0, got {scenes!r}")
+    if not isinstance(n, int) or n < (0 if scenes else 1):
+        raise ValueError(f"{names[0]}: must be a positive number of trials "
+                         f"(0 only with scene trials), got {n!r}")
     if not isinstance(jobs, int) or jobs < 1:
         raise ValueError(f"{names[1]}: must be a positive integer, got "
                          f"{jobs!r}")

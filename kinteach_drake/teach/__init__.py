@@ -28,7 +28,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
         "MakeTeachingDiagram", "StateSensor", "TeachingDiagram"),
     "visualization": (
         "FORCE_COLOR", "NORMAL_COLOR", "REGION_COLOR", "DampingForceArrow",
-        "DrawDampingRegion"),
+        "DrawDampingRegion", "DrawSceneRegion"),
     "replay": (
         "CAMERA_POSITION", "CAMERA_TARGET", "MAX_REPLAY_BYTES",
         "SetDefaultCamera", "StartMeshcatWithCamera", "WriteReplayHtml"),

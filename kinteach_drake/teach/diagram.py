@@ -22,10 +22,11 @@ from kinteach_drake.teach.hand import TcpForceSource
 from kinteach_drake.teach.surfaces import Hyperplane
 
 
-def _AddTeachingVisuals(builder, scene_graph, controller, meshcat,
+def _AddTeachingVisuals(builder, plant, scene_graph, controller, meshcat,
                         environment, period):
-    """MeshcatVisualizer, the damping region and normal of each plane, and
-    the damping-force arrow."""
+    """MeshcatVisualizer, the damping region and normal of each plane, the
+    damping region of each marked scene geometry at rest, and the
+    damping-force arrow."""
     from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 
     from kinteach_drake.teach import visualization
@@ -41,6 +42,12 @@ def _AddTeachingVisuals(builder, scene_graph, controller, meshcat,
             visualization.DrawDampingRegion(
                 meshcat, surface, params.p_ths, center=center,
                 path=f"/damping_region/{i}")
+        elif surface.from_scene:
+            for j, geometry in enumerate(surface.geometries(plant,
+                                                            scene_graph)):
+                visualization.DrawSceneRegion(
+                    meshcat, geometry, params.p_ths,
+                    path=f"/damping_region/{i}/{j}")
     if params.surfaces and params.method != "free":
         # Drawn along the nearest surface's normal (from the diagnostics);
         # the first analytic surface's normal until one is known.
@@ -303,8 +310,9 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
 
     visualizer = None
     if meshcat is not None:
-        visualizer = _AddTeachingVisuals(builder, scene_graph, controller,
-                                         meshcat, environment, meshcat_period)
+        visualizer = _AddTeachingVisuals(builder, plant, scene_graph,
+                                         controller, meshcat, environment,
+                                         meshcat_period)
     diagram = builder.Build()
     diagram.set_name("teaching")
     return TeachingDiagram(diagram=diagram, plant=plant,

@@ -6,7 +6,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.geometry import Box, Cylinder, MeshcatCone, Rgba
+from pydrake.geometry import (Box, Capsule, Cylinder, Ellipsoid,
+                              MeshcatCone, Rgba, Sphere)
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
@@ -57,6 +58,37 @@ def DrawDampingRegion(meshcat, surface, p_ths: float, *, center=None,
     _set_arrow(meshcat, f"{path}/normal", 0.12, 0.004, NORMAL_COLOR)
     meshcat.SetTransform(f"{path}/normal",
                          X.multiply(RigidTransform([0.45 * extent, 0, 0])))
+
+
+def DrawSceneRegion(meshcat, geometry, p_ths: float, *,
+                    path: str = "/damping_region/scene") -> bool:
+    """The damping region of a marked scene geometry (a
+    ``teach.SceneGeometry`` of a body welded to the world): where the TCP
+    is within p_ths (m) of the surface, the shape grown by p_ths plus the
+    tool tip's radius, drawn translucent at its pose. Returns False (and
+    draws nothing) for a geometry on a moving body or a half space, whose
+    regions are not drawn."""
+    if geometry.moving or geometry.shape == "HalfSpace":
+        return False
+    grow = p_ths + geometry.tip_radius
+    shape = geometry.shape_object
+    if geometry.shape == "Sphere":
+        region = Sphere(shape.radius() + grow)
+    elif geometry.shape == "Cylinder":
+        region = Cylinder(shape.radius() + grow, shape.length() + 2 * grow)
+    elif geometry.shape == "Capsule":
+        region = Capsule(shape.radius() + grow, shape.length())
+    elif geometry.shape == "Box":
+        region = Box(shape.width() + 2 * grow, shape.depth() + 2 * grow,
+                     shape.height() + 2 * grow)
+    elif geometry.shape == "Ellipsoid":  # a close outer envelope
+        region = Ellipsoid(shape.a() + grow, shape.b() + grow,
+                           shape.c() + grow)
+    else:
+        return False
+    meshcat.SetObject(path, region, REGION_COLOR)
+    meshcat.SetTransform(path, geometry.X_WB.multiply(geometry.X_BG))
+    return True
 
 
 class DampingForceArrow(LeafSystem):
