@@ -248,7 +248,7 @@ def median_query_us(teaching, states, mode):
     """Median cost (µs) of the scene query alone (SceneQuery.evaluate at
     the TCP) per state, pose update done before (shared)."""
     plant, scene_graph = teaching.plant, teaching.scene_graph
-    scene = teaching.controller._scene  # the law's own SceneQuery
+    scene = teaching.controller.scene_query  # the law's own
     root = teaching.diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(root)
     scene_context = scene_graph.GetMyContextFromRoot(root)

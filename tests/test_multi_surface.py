@@ -373,7 +373,7 @@ def test_drawn_cases_touch_at_their_target(kind):
     teaching = teach.MakeTeachingDiagram(
         params=cases.case_params(case), environment=case.environment,
         scene=case.scene)
-    assert teaching.controller._scene is not None
+    assert teaching.controller.scene_query is not None
     with pytest.raises(ValueError, match="^kind"):
         cases.draw_case("torus", rng)
 

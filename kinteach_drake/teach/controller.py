@@ -794,6 +794,12 @@ class ImpactAwareComplianceController(LeafSystem):
         return SceneQuery(scene_plant, scene_graph, marked, params.p_ths,
                           mode=params.scene_query)
 
+    @property
+    def scene_query(self):
+        """The law's ``SceneQuery`` of its SceneSurfaces (ζ, n, ζ̇ of the
+        marked geometries), or None when it has none."""
+        return self._scene
+
     def SetHeldPose(self, context, X_WT, q_posture=None):
         """Sets the TCP pose X_WT the virtual stiffness K holds (and the
         posture the null-space stiffness pulls toward, rad) in this
