@@ -6,7 +6,7 @@ Stages, upstream first (a module may import from its own stage and from
 the stages before it):
 
     foundation (errors, fileio, _exports) → robot → teach → record →
-    plan → execute → experiments → commands and cli
+    plan → execute → hardware → experiments → commands and cli
 """
 
 import ast
@@ -17,9 +17,10 @@ import pytest
 
 PACKAGE = pathlib.Path(__file__).resolve().parents[1] / "kinteach_drake"
 STAGES = ("foundation", "robot", "teach", "record", "plan", "execute",
-          "experiments", "cli")
+          "hardware", "experiments", "cli")
 FOUNDATION = {"__init__", "errors", "fileio", "_exports"}
-PUBLIC_PACKAGES = ("robot", "teach", "record", "plan", "execute")
+PUBLIC_PACKAGES = ("robot", "teach", "record", "plan", "execute",
+                   "hardware")
 
 
 def _module_name(path: pathlib.Path) -> str:

@@ -11,7 +11,8 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "pdplus": (
         "DEFAULT_KP", "JointPdPlusController", "matched_damping"),
     "limits": (
-        "QUANTITIES", "StreamCheck", "StreamContact", "check_command_stream",
+        "MOTION_QUANTITIES", "QUANTITIES", "StreamCheck", "StreamChecker",
+        "StreamContact", "StreamViolation", "check_command_stream",
         "check_trajectory", "contacts_of", "stream_torques"),
     "diagram": (
         "ExecutionDiagram", "MakeExecutionDiagram", "SimulateExecution",

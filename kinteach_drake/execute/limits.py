@@ -158,6 +158,31 @@ def _ratio(value, limit):
     return np.where((value == 0) & (limit == 0), 0.0, out)
 
 
+def _position_ratio(q, position):
+    """(|q − center|/half-range, the limit on the side q is on) for the
+    (2, 7) position limits: 1 at either limit."""
+    lower, upper = position
+    center, half = 0.5 * (lower + upper), 0.5 * (upper - lower)
+    # the value reported: the position; the limit: the side it nears
+    return np.abs(q - center) / half, np.where(q >= center, upper, lower)
+
+
+def _velocity_limit(limits, x_from, x_to, v):
+    """The velocity limit of the steps x_from → x_to with velocity v (rad/s,
+    shapes alike): the constant limit, and with the position-dependent
+    formula the smaller of its values at both ends, on the side of v's
+    sign."""
+    up = np.broadcast_to(limits.velocity, v.shape)
+    down = up
+    if limits.velocity_formula is not None:
+        formula = limits.velocity_formula
+        up = np.minimum(up, np.minimum(formula.upper(x_from),
+                                       formula.upper(x_to)))
+        down = np.minimum(down, -np.maximum(formula.lower(x_from),
+                                            formula.lower(x_to)))
+    return np.where(v >= 0, up, down)
+
+
 def check_command_stream(q, limits, *, period: float = 0.001, plant=None,
                          contacts=(), t0: float = 0.0) -> StreamCheck:
     """Checks the joint position commands ``q`` (N, 7) rad, one every
@@ -199,23 +224,11 @@ def check_command_stream(q, limits, *, period: float = 0.001, plant=None,
             r, tt, v, lim)
 
     if limits.position is not None:
-        lower, upper = limits.position
-        center, half = 0.5 * (lower + upper), 0.5 * (upper - lower)
-        r = np.abs(q - center) / half
-        # the value reported: the position; the limit: the side it nears
-        side = np.where(q >= center, upper, lower)
+        r, side = _position_ratio(q, limits.position)
         store("position", r, t, q, side)
     v = np.diff(x, axis=0) / h            # step k-1 → k, at tx[1:]
     tv = tx[1:]
-    up = np.broadcast_to(limits.velocity, v.shape)
-    down = up
-    if limits.velocity_formula is not None:
-        formula = limits.velocity_formula
-        up = np.minimum(up, np.minimum(formula.upper(x[:-1]),
-                                       formula.upper(x[1:])))
-        down = np.minimum(down, -np.maximum(formula.lower(x[:-1]),
-                                            formula.lower(x[1:])))
-    lim_v = np.where(v >= 0, up, down)
+    lim_v = _velocity_limit(limits, x[:-1], x[1:], v)
     store("velocity", _ratio(v, lim_v), tv, v, lim_v)
     acc = np.diff(v, axis=0) / h
     ta = tx[1:-1]
@@ -308,3 +321,109 @@ def contacts_of(path, result) -> list:
     return [StreamContact(float(np.interp(contact.s, result.s, result.t)),
                           contact.normal, contact.kind)
             for contact in path.contacts]
+
+
+# The quantities a motion generator's commands are checked for, one command
+# at a time (StreamChecker); the torques are the controller's business.
+MOTION_QUANTITIES = ("position", "velocity", "acceleration", "jerk")
+
+
+@dataclasses.dataclass(frozen=True)
+class StreamViolation:
+    """The first limit a command exceeds: ``quantity`` (one of
+    MOTION_QUANTITIES), ``joint`` (1-based), ``ratio`` |value|/limit > 1,
+    the ``value`` and the ``limit`` (units of ``UNITS[quantity]``)."""
+
+    quantity: str
+    joint: int
+    ratio: float
+    value: float
+    limit: float
+
+
+class StreamChecker:
+    """``check_command_stream``, one command at a time: what a robot that
+    receives the stream at 1 kHz can check (the simulated FR3 does, on
+    every joint-position command).
+
+    The same limits (a ``plan.TOPPLimits``) and the same arithmetic: the
+    robot rests at ``q0`` (rad) before the first command; velocity,
+    acceleration and jerk are backward differences at ``period`` s; the
+    velocity limit is the position-dependent one at both ends of the step;
+    every ratio |value|/limit must be ≤ 1 (no tolerance). The motion
+    quantities only (MOTION_QUANTITIES): torques depend on the controller
+    that follows the commands. ``worst`` holds the largest ratio per
+    quantity and joint so far; pushing a stream and then ``finish()``
+    gives the ratios of ``check_command_stream`` (tests compare them).
+    """
+
+    def __init__(self, limits, q0, *, period: float = 0.001):
+        if not isinstance(limits, plan.TOPPLimits):
+            raise ValueError(f"limits: expected a plan.TOPPLimits, got "
+                             f"{type(limits).__name__}")
+        q0 = np.asarray(q0, dtype=float)
+        if q0.shape != (NUM_JOINTS,) or not np.all(np.isfinite(q0)):
+            raise ValueError("q0: expected 7 finite joint positions (rad)")
+        if not (robot.is_real(period) and np.isfinite(period) and period > 0):
+            raise ValueError(f"period: must be a finite time > 0 s, got "
+                             f"{period!r}")
+        self.limits, self.period = limits, float(period)
+        self._x = q0.copy()                 # the last command
+        self._v = np.zeros(NUM_JOINTS)      # its velocity
+        self._a = np.zeros(NUM_JOINTS)      # its acceleration
+        self.worst = {name: np.zeros(NUM_JOINTS) for name in
+                      MOTION_QUANTITIES if name in ("position", "velocity")
+                      or getattr(limits, name) is not None}
+        if limits.position is None:
+            self.worst.pop("position")
+        self.commands = 0
+
+    @property
+    def last(self) -> np.ndarray:
+        """The last command (rad; a copy)."""
+        return self._x.copy()
+
+    def push(self, q) -> StreamViolation | None:
+        """Checks the next command ``q`` (7, rad); returns the first limit
+        it exceeds (position, velocity, acceleration, jerk, in this order;
+        the worst joint), or None."""
+        q = np.asarray(q, dtype=float)
+        h = self.period
+        v = (q - self._x) / h
+        a = (v - self._v) / h
+        found = None
+        checks = []
+        if "position" in self.worst:
+            r, side = _position_ratio(q, self.limits.position)
+            checks.append(("position", r, q, side))
+        lim_v = _velocity_limit(self.limits, self._x, q, v)
+        checks.append(("velocity", _ratio(v, lim_v), v, lim_v))
+        if self.limits.acceleration is not None:
+            checks.append(("acceleration",
+                           _ratio(a, self.limits.acceleration), a,
+                           self.limits.acceleration))
+        if self.limits.jerk is not None:
+            jerk = (a - self._a) / h
+            checks.append(("jerk", _ratio(jerk, self.limits.jerk), jerk,
+                           self.limits.jerk))
+        for name, r, value, limit in checks:
+            np.maximum(self.worst[name], r, out=self.worst[name])
+            if found is None:
+                i = int(np.argmax(r))
+                if r[i] > 1.0:
+                    found = StreamViolation(
+                        name, i + 1, float(r[i]), float(value[i]),
+                        float(np.broadcast_to(limit, r.shape)[i]))
+        self._x, self._v, self._a = q.copy(), v, a
+        self.commands += 1
+        return found
+
+    def finish(self) -> StreamViolation | None:
+        """The robot comes to rest at the last command: pushes it
+        REST_COMMANDS times (as ``check_command_stream`` pads the end);
+        returns the first violation, or None."""
+        found = None
+        for _ in range(REST_COMMANDS):
+            violation = self.push(self._x)
+            found = found or violation
+        return found
