@@ -13,4 +13,8 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
         "RobotError", "RobotState", "Torques"),
     "stepper": ("SystemStepper",),
     "simulated": ("DEFAULT_JOINT_IMPEDANCE", "SimulatedFr3"),
+    "loops": (
+        "COMMAND_TORQUE_RATE", "EXECUTE_THRESHOLD_SCALE",
+        "TEACH_THRESHOLD_SCALE", "BlendIn", "LoopResult", "TeachingLaw",
+        "blend_in", "execute_loop", "teach_loop"),
 })

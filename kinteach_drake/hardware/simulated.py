@@ -6,9 +6,8 @@ with the robot's own behaviour around the command:
   the plant (arm and tool: the "configured load") before applying it;
 - **joint impedance** (position and velocity commands): the robot's
   internal joint controller, modelled as PD+ (``execute.JointPdPlusController``
-  with the joint stiffness of ``set_joint_impedance``, libfranka's default
-  3000/2500/2000 N·m/rad, matched damping, feed-forward from the
-  commands' finite differences);
+  with the joint stiffness DEFAULT_JOINT_IMPEDANCE, matched damping,
+  feed-forward from the commands' finite differences);
 - **checks on every command**, stopping the motion with libfranka's error:
   the motion generator's position, velocity, acceleration and jerk
   (``execute.StreamChecker``: the same limits and arithmetic as ``kinteach
@@ -17,6 +16,11 @@ with the robot's own behaviour around the command:
   joint positions and velocities → ``joint_position_limits_violation``,
   ``joint_velocity_violation``; the external wrench or joint torques above
   the collision thresholds → ``cartesian_reflex``, ``joint_reflex``;
+- **no latency**: a command acts over the 1 ms that follow the state it
+  was computed from. A real FCI loop adds about a cycle; with it, PD+ at
+  Franka's example gains oscillates on our model's joint 7 (0.003 kg·m²
+  with the tool, no rotor inertia or friction), which the real joint
+  tolerates;
 - **lost commands**: a command that arrives late is replaced by the
   constant-acceleration extrapolation of the previous ones (the FCI's
   model; a torque command is held); more than TOLERATED_LOST_COMMANDS in a
@@ -53,9 +57,12 @@ from kinteach_drake.hardware.contract import (
 from kinteach_drake.hardware.stepper import SystemStepper
 from kinteach_drake.robot import NUM_JOINTS
 
-# libfranka's default joint stiffness (set_joint_impedance), N·m/rad.
-DEFAULT_JOINT_IMPEDANCE = (3000.0, 3000.0, 3000.0, 2500.0, 2500.0, 2000.0,
-                           2000.0)
+# The joint stiffness of the simulated joint impedance, N·m/rad: Franka's
+# joint-impedance example values (execute.DEFAULT_KP). libfranka's default
+# (3000, 3000, 3000, 2500, 2500, 2000, 2000) is not stable on our model at
+# 1 kHz: the real joints add the rotor inertia the URDF lacks (joint 7 with
+# the tool is ≈ 0.003 kg·m² here), and their controller runs faster.
+DEFAULT_JOINT_IMPEDANCE = execute.DEFAULT_KP
 _SUCCESS_WINDOW = 100  # cycles over which control_command_success_rate runs
 
 
@@ -280,6 +287,7 @@ class SimulatedFr3:
                                               period=CYCLE)
         self._q_d = q.copy()
         self._tau_d = np.zeros(NUM_JOINTS)
+        self._reference = np.concatenate([q, np.zeros(2 * NUM_JOINTS)])
         self._torque_history = collections.deque(
             [np.zeros(NUM_JOINTS)] * 3, maxlen=3)
         self._wall_start = (wall.perf_counter(), self.time)
@@ -329,7 +337,6 @@ class SimulatedFr3:
                            f"commanded torque rate {rate[j]:.4g} N·m/s "
                            f"above {MAX_TORQUE_RATE:.4g}")
             self._tau_d = tau
-            applied = tau + self._gravity()
         else:
             if late:
                 q_d = self._extrapolated_position()
@@ -345,7 +352,13 @@ class SimulatedFr3:
                            f"{violation.value:.4g} of the limit "
                            f"{violation.limit:.4g} "
                            f"{UNITS[violation.quantity]}")
-            applied = self._joint_impedance(q_d)
+            self._reference_from(q_d)
+        # The command acts over the cycle that follows its state (no
+        # latency; see the module docstring).
+        if session.kind == "torque":
+            applied = self._tau_d + self._gravity()
+        else:
+            applied = self._joint_impedance(self._reference)
             self._tau_d = applied - self._gravity()
         self._apply(applied)
         self._measured_checks()
@@ -361,20 +374,23 @@ class SimulatedFr3:
     def _extrapolated_torque(self):
         return self._torque_history[-1].copy()
 
-    def _joint_impedance(self, q_d):
-        """The internal joint controller's torque (gravity included) for
-        the position command q_d: PD+ toward q_d with the commands' backward
-        differences as q̇_d and q̈_d."""
+    def _reference_from(self, q_d):
+        """The joint controller's reference (q_d, q̇_d, q̈_d) for the
+        position command q_d: the commands' backward differences."""
         h = CYCLE
         q1, q2 = self._history[2], self._history[1]
-        dq_d = (q_d - q1) / h
-        ddq_d = (q_d - 2.0 * q1 + q2) / (h * h)
+        self._reference[:NUM_JOINTS] = q_d
+        self._reference[NUM_JOINTS:2 * NUM_JOINTS] = (q_d - q1) / h
+        self._reference[2 * NUM_JOINTS:] = (q_d - 2.0 * q1 + q2) / (h * h)
         self._history.append(q_d)
         self._q_d = q_d
+
+    def _joint_impedance(self, reference):
+        """The internal joint controller's torque (gravity included): PD+
+        toward ``reference`` (q_d, q̇_d, q̈_d) from the current state."""
         x = self.plant.GetPositionsAndVelocities(self._plant_context)
-        return self._impedance.step(
-            **{"fr3.state": x,
-               "reference": np.concatenate([q_d, dq_d, ddq_d])})
+        return self._impedance.step(**{"fr3.state": x,
+                                       "reference": reference})
 
     def _gravity(self):
         """g(q) = −τ_g(q), N·m, at the current state (the plant's own
