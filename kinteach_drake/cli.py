@@ -58,6 +58,16 @@ EXPERIMENTS: dict[str, tuple[str, str]] = {
               "campaign's trials (heat maps)"),
 }
 
+# `kinteach robot NAME`: name -> (module, one-line help).
+ROBOT_COMMANDS = {
+    "teach": ("kinteach_drake.commands.robot_teach",
+              "teach with the impact-aware law on an FR3 (--robot IP) or "
+              "the simulated one (--robot sim)"),
+    "execute": ("kinteach_drake.commands.robot_execute",
+                "run a checked plan on an FR3 (--robot IP) or the simulated "
+                "one (--robot sim)"),
+}
+
 
 class _OneLineParser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line (no usage block)."""
@@ -103,6 +113,15 @@ def build_parser() -> argparse.ArgumentParser:
                                       parser_class=_OneLineParser)
     names.required = True
     _add_commands(names, EXPERIMENTS)
+    on_robot = subparsers.add_parser(
+        "robot", help="teach or execute on an FR3 or the simulated one",
+        description="The 1 kHz teaching and execution loops on a real FR3 "
+                    "(pylibfranka) or on the simulated FR3.",
+        formatter_class=_formatter)
+    names = on_robot.add_subparsers(dest="robot_command", metavar="NAME",
+                                    parser_class=_OneLineParser)
+    names.required = True
+    _add_commands(names, ROBOT_COMMANDS)
     return parser
 
 

@@ -1,0 +1,109 @@
+"""``kinteach robot teach --robot sim|IP --surfaces FILE --out RECORDING``:
+teaching with the impact-aware law in torque control on an FR3 or on the
+simulated FR3 (``hardware.teach_loop``). The robot compensates gravity, so
+the law's g(q) term is left out of the command. With ``--robot sim`` a
+person teaches through Meshcat (sliders or keys, as ``kinteach teach``).
+Ctrl-C or the *Stop teaching* button ends it and saves the recording (every
+channel: q, dq, tau_J, O_F_ext_hat_K, tau_ext_hat_filtered); a robot error
+is reported in one line (exit 1), and what was recorded is saved too."""
+
+import pathlib
+
+from kinteach_drake.commands.robot_options import (add_robot_arguments,
+                                                   check_robot_argument,
+                                                   collision_thresholds,
+                                                   real_robot,
+                                                   report_robot_error)
+
+
+def configure_parser(parser):
+    from kinteach_drake.hardware.loops import TEACH_THRESHOLD_SCALE
+
+    add_robot_arguments(parser, threshold_scale=TEACH_THRESHOLD_SCALE)
+    parser.add_argument("--surfaces", required=True, metavar="FILE",
+                        help='surfaces JSON, base frame, m: {"surfaces": '
+                             '[{"kind": "hyperplane", "normal": [..], '
+                             '"point": [..]}]}')
+    parser.add_argument("--out", required=True,
+                        help="recording to write (.npz or .csv)")
+    parser.add_argument("--p-ths", type=float, default=0.15,
+                        help="damping region thickness p_ths, m (> 0)")
+    parser.add_argument("--v-ths", type=float, default=-0.002,
+                        help="touch-down speed v_ths, m/s (< 0)")
+    parser.add_argument("--profile", default="h5",
+                        help="force profile h1..h5")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="stop after this many seconds (default: the "
+                             "Stop button or Ctrl-C)")
+    parser.add_argument("--environment", choices=("pipe", "table", "none"),
+                        default="pipe",
+                        help="--robot sim: the rigid world simulated")
+    parser.add_argument("--start", type=float, nargs=3, default=None,
+                        metavar=("X", "Y", "Z"),
+                        help="--robot sim: the TCP's start position, m "
+                             "(default 0.5 -0.2 0.42)")
+
+
+def run(args):
+    from kinteach_drake import hardware, robot
+    from kinteach_drake.hardware import load_surfaces
+    from kinteach_drake.teach import ImpactAwareParams
+
+    address = check_robot_argument(args.robot)
+    out = pathlib.Path(args.out)
+    if out.suffix not in (".npz", ".csv"):
+        raise ValueError(f"--out: the recording must end in .npz or .csv, "
+                         f"got {out.name!r}")
+    if not out.parent.is_dir():
+        raise ValueError(f"--out: folder {out.parent} does not exist")
+    if args.duration is not None and not args.duration > 0:
+        raise ValueError("--duration: must be > 0 s")
+    surfaces = load_surfaces(args.surfaces)
+    thresholds = collision_thresholds(args)
+    try:
+        params = ImpactAwareParams(
+            surfaces=surfaces, p_ths=args.p_ths, v_ths=args.v_ths,
+            profile=args.profile,
+            torque_rate_limit=hardware.COMMAND_TORQUE_RATE).validated()
+    except ValueError as error:
+        raise ValueError(f"--{str(error).replace('_', '-', 1)}") from None
+    should_stop, meshcat = None, None
+    if address == "sim":
+        from kinteach_drake.teach import (STOP_BUTTON, MeshcatHand,
+                                          StartMeshcatWithCamera)
+
+        start = (0.5, -0.2, 0.42) if args.start is None else args.start
+        environment = None if args.environment == "none" else \
+            args.environment
+        plant = robot.SharedFr3Plant(with_tool=True)
+        q0 = robot.solve_tcp_pose(plant, start)
+        meshcat = StartMeshcatWithCamera()
+        meshcat.AddButton(STOP_BUTTON)
+        on_robot = hardware.SimulatedFr3(
+            environment=environment, q0=q0, meshcat=meshcat,
+            realtime_rate=1.0,
+            operator=lambda p: MeshcatHand(p, meshcat, start))
+        print(f"teaching on the simulated FR3: move the hand with the "
+              f"sliders or keys (A/D, S/W, Q/E) at {meshcat.web_url()}; "
+              f"'{STOP_BUTTON}' or Ctrl-C ends it", flush=True)
+
+        def should_stop():
+            return meshcat.GetButtonClicks(STOP_BUTTON) > 0
+    else:
+        on_robot = real_robot(address)
+        print(f"teaching on the {on_robot.name}: guide the arm; Ctrl-C ends "
+              "it (keep the user stop in hand)", flush=True)
+    result = hardware.teach_loop(
+        on_robot, params, thresholds=thresholds, duration=args.duration,
+        should_stop=should_stop, meta={"robot": on_robot.name})
+    if meshcat is not None:
+        meshcat.DeleteButton(STOP_BUTTON)
+    if result.recording is not None:
+        result.recording.save(out)
+        print(f"wrote {out}: {result.recording.duration:.2f} s, "
+              f"{result.cycles} cycles ({result.ended})")
+    else:
+        print(f"nothing recorded ({result.cycles} cycles)")
+    if result.error is not None:
+        return report_robot_error(result.error)
+    return 0
