@@ -153,6 +153,8 @@ def _worst(ratio, t, value, limit):
 
 def _ratio(value, limit):
     """|value|/limit, 0 where both are 0, inf where only the limit is."""
+    if np.all(limit > 0):  # the usual case, without errstate's cost
+        return np.abs(value) / limit
     with np.errstate(divide="ignore", invalid="ignore"):
         out = np.abs(value) / limit
     return np.where((value == 0) & (limit == 0), 0.0, out)

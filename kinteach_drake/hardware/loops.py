@@ -31,6 +31,8 @@ import time as wall
 import numpy as np
 
 from kinteach_drake import execute, robot
+from kinteach_drake.errors import KinteachError
+from kinteach_drake.execute.limits import REST_COMMANDS
 from kinteach_drake.hardware.contract import (CYCLE, MAX_TORQUE_RATE,
                                               CollisionThresholds,
                                               JointPositions, RobotError,
@@ -314,8 +316,13 @@ def blend_in(q_start, q_goal, dq_goal=None, ddq_goal=None, *,
     (ruckig) under ``limits``, its duration a whole number of cycles. The
     first sample is ``q_start``; the goal is the sample after the last
     (the plan's first). Empty arrays when already there at rest."""
-    from ruckig import (DurationDiscretization, InputParameter, Result,
-                        Ruckig, Trajectory)
+    try:
+        from ruckig import (DurationDiscretization, InputParameter, Result,
+                            Ruckig, Trajectory)
+    except ImportError:
+        raise KinteachError(
+            "blend-in: needs the ruckig package (pip install "
+            "'kinteach-drake[robot]')") from None
 
     q_start = np.asarray(q_start, dtype=float)
     q_goal = np.asarray(q_goal, dtype=float)
@@ -345,7 +352,10 @@ def blend_in(q_start, q_goal, dq_goal=None, ddq_goal=None, *,
     inp.max_jerk = (limits.jerk_scale * fr3.jerk).tolist()
     inp.duration_discretization = DurationDiscretization.Discrete
     trajectory = Trajectory(NUM_JOINTS)
-    result = generator.calculate(inp, trajectory)
+    try:
+        result = generator.calculate(inp, trajectory)
+    except RuntimeError as error:  # ruckig.RuckigError
+        raise ValueError(f"blend-in: {str(error).strip()}") from None
     if result not in (Result.Working, Result.Finished):
         raise ValueError(f"blend-in: ruckig found no motion to the plan's "
                          f"first sample ({result})")
@@ -362,8 +372,9 @@ def execute_loop(robot_, trajectory, *, mode: str = "position",
                  kp=execute.DEFAULT_KP, normal=(0.0, 0.0, 1.0),
                  meta=None) -> LoopResult:
     """Executes ``trajectory`` (a ``plan.Trajectory`` at 1 kHz) on
-    ``robot_``: the blend-in from the current pose to its first sample
-    (``blend_in``), then the plan, then ``settle`` s holding its last
+    ``robot_``: the blend-in from the current pose to rest at its first
+    sample (``blend_in``; the start ``kinteach check`` assumes, held for
+    REST_COMMANDS cycles), then the plan, then ``settle`` s holding its last
     sample; as joint positions (``mode="position"``, joint impedance) or
     as PD+ torques (``mode="torque"``, gains ``kp``, without gravity; the
     torque rate of the PD+ command is clipped to COMMAND_TORQUE_RATE, a
@@ -391,8 +402,12 @@ def execute_loop(robot_, trajectory, *, mode: str = "position",
         thresholds = CollisionThresholds().scaled(EXECUTE_THRESHOLD_SCALE)
     robot_.set_collision_behavior(thresholds)
     q_now = robot_.read_once().q
-    bq, bdq, bddq = blend_in(q_now, trajectory.q[0], trajectory.dq[0],
-                             trajectory.ddq[0], limits=blend)
+    # To rest at the first sample, and REST_COMMANDS cycles there: the
+    # start that kinteach check assumes (execute.check_command_stream).
+    bq, bdq, bddq = blend_in(q_now, trajectory.q[0], limits=blend)
+    rest = np.repeat(trajectory.q[:1], REST_COMMANDS, 0)
+    bq, bdq, bddq = (np.vstack([bq, rest]), np.vstack([bdq, 0 * rest]),
+                     np.vstack([bddq, 0 * rest]))
     hold = int(round(settle / CYCLE))
     last = trajectory.q[-1:]
     zeros = np.zeros((hold, NUM_JOINTS))
