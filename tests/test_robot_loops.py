@@ -2,6 +2,8 @@
 against SimulatedFr3; pylibfranka only as an installed package whose types
 and fields Fr3Robot uses (no robot is contacted)."""
 
+import warnings
+
 import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
@@ -348,7 +350,9 @@ def demo_plan(tmp_path_factory):
     from kinteach_drake.experiments.wiping import run_wiping
 
     out = tmp_path_factory.mktemp("demo")
-    run_wiping(out, progress=lambda message: None)
+    with warnings.catch_warnings():  # the demo's own detection notes
+        warnings.simplefilter("ignore", UserWarning)
+        run_wiping(out, progress=lambda message: None)
     trajectory = plan.load_trajectory_csv(out / "trajectory.csv")
     logs = execute.SimulateExecution(trajectory, environment="pipe")
     return trajectory, execute.tracking_error(logs), execute.touchdowns(

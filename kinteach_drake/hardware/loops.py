@@ -118,11 +118,13 @@ def _sigint_flag():
 
 class _Gravity:
     """g(q) = −τ_g(q) (N·m) of our FR3 model with the tool, with one
-    context made once."""
+    context made once, on the weld-merged copy of the plant (the same
+    dynamics, fewer bodies: ``robot.MakeWeldMergedPlant``)."""
 
     def __init__(self, plant):
-        self._plant = plant
-        self._context = plant.CreateDefaultContext()
+        self._plant, _ = robot.MakeWeldMergedPlant(plant,
+                                                   robot.GetTcpFrame(plant))
+        self._context = self._plant.CreateDefaultContext()
 
     def __call__(self, q):
         self._plant.SetPositions(self._context, q)
