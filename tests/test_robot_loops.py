@@ -378,3 +378,40 @@ def test_executing_the_demo_plan_on_the_simulated_fr3(demo_plan, mode):
     # cycle late (its zero-order hold), the loop the current sample.
     assert 0 < result.extra["tracking"]["rms_rad"] <= tracking["rms_rad"]
     assert result.extra["tracking"]["max_rad"] <= 1.05 * tracking["max_rad"]
+
+
+# -- ending a session --------------------------------------------------------
+
+def test_a_stop_request_ends_teaching_cleanly_and_keeps_the_log():
+    sim = SimulatedFr3()
+    polls = []
+
+    def should_stop():
+        polls.append(sim.time)
+        return sim.time >= 0.2
+
+    result = hardware.teach_loop(sim, teach.ImpactAwareParams(),
+                                 should_stop=should_stop)
+    assert result.ended == "stopped" and result.error is None
+    assert result.recording.duration == pytest.approx(0.2, abs=0.021)
+    assert result.recording.meta["ended"] == "stopped"
+    # the session is over: the robot takes a new one
+    sim.start_torque_control()
+
+
+def test_ctrl_c_ends_a_loop_at_a_cycle_boundary():
+    import os
+    import signal
+
+    sim = SimulatedFr3()
+
+    def press_ctrl_c():
+        if sim.time >= 0.1:
+            os.kill(os.getpid(), signal.SIGINT)
+        return False
+
+    result = hardware.teach_loop(sim, teach.ImpactAwareParams(),
+                                 should_stop=press_ctrl_c, duration=5.0)
+    assert result.ended == "stopped" and result.error is None
+    assert result.recording.duration < 0.2
+    sim.start_torque_control()  # ended with motion_finished, no error

@@ -24,6 +24,7 @@ from kinteach_drake.commands.robot_options import (add_robot_arguments,
                                                    check_robot_argument,
                                                    collision_thresholds,
                                                    real_robot,
+                                                   recover_if_asked,
                                                    report_robot_error)
 
 
@@ -100,6 +101,7 @@ def run(args):
             if answer.strip().lower() != "yes":
                 print("not executed")
                 return 1
+    recover_if_asked(args, on_robot)
     print(f"2.–4. blend-in, then the plan in {args.mode} mode", flush=True)
     result = hardware.execute_loop(
         on_robot, trajectory, mode=args.mode, settle=args.settle,

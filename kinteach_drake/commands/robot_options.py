@@ -17,6 +17,9 @@ def add_robot_arguments(parser, *, threshold_scale: float):
                         default=threshold_scale, metavar="X",
                         help="collision thresholds: libfranka's example "
                              "values (20 N, 20–12 N·m) times X")
+    parser.add_argument("--recover", action="store_true",
+                        help="clear a reflex left from before "
+                             "(automatic_error_recovery) before starting")
 
 
 def collision_thresholds(args):
@@ -43,6 +46,13 @@ def real_robot(address: str):
     from kinteach_drake.hardware import Fr3Robot
 
     return Fr3Robot(address)
+
+
+def recover_if_asked(args, on_robot) -> None:
+    """``--recover``: automatic_error_recovery() on ``on_robot``."""
+    if args.recover:
+        on_robot.automatic_error_recovery()
+        print(f"{on_robot.name}: error recovery done", flush=True)
 
 
 def report_robot_error(error) -> int:

@@ -13,6 +13,7 @@ from kinteach_drake.commands.robot_options import (add_robot_arguments,
                                                    check_robot_argument,
                                                    collision_thresholds,
                                                    real_robot,
+                                                   recover_if_asked,
                                                    report_robot_error)
 
 
@@ -93,6 +94,7 @@ def run(args):
         on_robot = real_robot(address)
         print(f"teaching on the {on_robot.name}: guide the arm; Ctrl-C ends "
               "it (keep the user stop in hand)", flush=True)
+    recover_if_asked(args, on_robot)
     result = hardware.teach_loop(
         on_robot, params, thresholds=thresholds, duration=args.duration,
         should_stop=should_stop, meta={"robot": on_robot.name})

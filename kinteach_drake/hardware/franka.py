@@ -113,31 +113,46 @@ class Fr3Robot:
                 "address, that the robot is on and FCI is active in Desk, "
                 "or use --robot sim") from None
 
+    def _call(self, name, *args):
+        """``self._robot.name(*args)``; a pylibfranka exception becomes a
+        one-line KinteachError naming the call."""
+        try:
+            return getattr(self._robot, name)(*args)
+        except Exception as error:
+            first = str(error).strip().splitlines()[0] if str(error).strip() \
+                else type(error).__name__
+            raise KinteachError(f"{self.name}: {name}() failed: {first}") \
+                from None
+
     def read_once(self) -> RobotState:
-        return _state(self._robot.read_once())
+        return _state(self._call("read_once"))
 
     def set_collision_behavior(self, thresholds: CollisionThresholds
                                ) -> None:
-        self._robot.set_collision_behavior(
-            list(thresholds.lower_torque), list(thresholds.upper_torque),
-            list(thresholds.lower_force), list(thresholds.upper_force))
+        self._call("set_collision_behavior",
+                   list(thresholds.lower_torque),
+                   list(thresholds.upper_torque),
+                   list(thresholds.lower_force),
+                   list(thresholds.upper_force))
 
     def start_torque_control(self):
-        return _Session(self, self._robot.start_torque_control())
+        return _Session(self, self._call("start_torque_control"))
 
     def start_joint_position_control(self):
-        return _Session(self, self._robot.start_joint_position_control(
+        return _Session(self, self._call(
+            "start_joint_position_control",
             self._lib.ControllerMode.JointImpedance))
 
     def start_joint_velocity_control(self):
-        return _Session(self, self._robot.start_joint_velocity_control(
+        return _Session(self, self._call(
+            "start_joint_velocity_control",
             self._lib.ControllerMode.JointImpedance))
 
     def automatic_error_recovery(self) -> None:
-        self._robot.automatic_error_recovery()
+        self._call("automatic_error_recovery")
 
     def stop(self) -> None:
-        self._robot.stop()
+        self._call("stop")
 
     def _robot_error(self, error) -> RobotError:
         """RobotError of a pylibfranka exception: the error flag of the
