@@ -415,3 +415,127 @@ def test_ctrl_c_ends_a_loop_at_a_cycle_boundary():
     assert result.ended == "stopped" and result.error is None
     assert result.recording.duration < 0.2
     sim.start_torque_control()  # ended with motion_finished, no error
+
+
+# -- Fr3Robot's own logic, over a stand-in for pylibfranka -------------------
+
+class _FakeLibfranka:
+    """pylibfranka's surface as Fr3Robot uses it (names from the installed
+    package's stub), backed by a SimulatedFr3: commands and states pass
+    through Fr3Robot's conversions, errors through its error mapping."""
+
+    class ControllerMode:
+        JointImpedance = "JointImpedance"
+
+    class Duration:
+        def __init__(self, seconds):
+            self._s = seconds
+
+        def to_sec(self):
+            return self._s
+
+    class ControlException(RuntimeError):
+        pass
+
+    def __init__(self, **sim_options):
+        lib = self
+
+        def command_type(field):
+            class Command:
+                def __init__(self, values):
+                    setattr(self, field, list(values))
+                    self.motion_finished = False
+            return Command
+
+        self.Torques = command_type("tau_J")
+        self.JointPositions = command_type("q")
+        self.JointVelocities = command_type("dq")
+
+        class Errors:
+            def __init__(self, name=None):
+                for flag in hardware.ERROR_NAMES:
+                    setattr(self, flag, flag == name)
+
+        class State:
+            def __init__(self, state, error):
+                for name in hardware.STATE_FIELDS:
+                    value = getattr(state, name)
+                    setattr(self, name, value if np.isscalar(value)
+                            else list(value))
+                self.time = lib.Duration(state.time)
+                self.last_motion_errors = Errors(error)
+
+        class Active:
+            def __init__(self, robot_, session):
+                self._robot, self._session = robot_, session
+
+            def readOnce(self):
+                state, period = self._session.readOnce()
+                return State(state, None), lib.Duration(period)
+
+            def writeOnce(self, command):
+                ours = {lib.Torques: (Torques, "tau_J"),
+                        lib.JointPositions: (JointPositions, "q")}
+                kind, field = ours[type(command)]
+                try:
+                    self._session.writeOnce(kind(
+                        getattr(command, field), command.motion_finished))
+                except RobotError as error:
+                    self._robot.error = error.name
+                    raise lib.ControlException(
+                        f"libfranka: Move command aborted: motion aborted by "
+                        f"reflex! [\"{error.name}\"]") from None
+
+        class Robot:
+            def __init__(self, ip):
+                self.sim = SimulatedFr3(**sim_options)
+                self.error = None
+                lib.robot = self
+
+            def read_once(self):
+                return State(self.sim.read_once(), self.error)
+
+            def set_collision_behavior(self, *thresholds):
+                self.sim.set_collision_behavior(CollisionThresholds(
+                    *thresholds))
+
+            def start_torque_control(self):
+                return Active(self, self.sim.start_torque_control())
+
+            def start_joint_position_control(self, mode):
+                assert mode == lib.ControllerMode.JointImpedance
+                return Active(self, self.sim.start_joint_position_control())
+
+            def automatic_error_recovery(self):
+                self.sim.automatic_error_recovery()
+                self.error = None
+
+            def stop(self):
+                self.sim.stop()
+
+        self.Robot = Robot
+
+
+def test_fr3robot_runs_the_loops_and_reports_libfranka_errors(monkeypatch):
+    from kinteach_drake.hardware import franka
+
+    plan_ = smooth_plan(0.5, 0.1)
+    fake = _FakeLibfranka(q0=plan_.q[0])
+    monkeypatch.setattr(franka, "import_pylibfranka", lambda: fake)
+    arm = hardware.Fr3Robot("192.0.2.1")  # nothing is contacted
+    result = hardware.execute_loop(arm, plan_)
+    assert result.error is None
+    assert result.extra["tracking"]["rms_rad"] < 1e-3
+    np.testing.assert_allclose(fake.robot.sim.read_once().q, plan_.q[-1],
+                               atol=1e-3)
+    # a push above the thresholds: the error comes back by libfranka's name
+    fake = _FakeLibfranka(push=lambda t: np.array([0.0, 0.0, -90.0]))
+    monkeypatch.setattr(franka, "import_pylibfranka", lambda: fake)
+    arm = hardware.Fr3Robot("192.0.2.1")
+    result = hardware.teach_loop(arm, teach.ImpactAwareParams(),
+                                 duration=1.0)
+    assert result.error.name == "cartesian_reflex"
+    assert result.error.joint is None
+    assert "motion aborted by reflex" in result.error.line()
+    arm.automatic_error_recovery()
+    assert arm.read_once().q.shape == (7,)
