@@ -539,3 +539,38 @@ def test_fr3robot_runs_the_loops_and_reports_libfranka_errors(monkeypatch):
     assert "motion aborted by reflex" in result.error.line()
     arm.automatic_error_recovery()
     assert arm.read_once().q.shape == (7,)
+
+
+def test_bad_arguments_name_themselves():
+    sim = SimulatedFr3()
+    cases = [
+        (lambda: SimulatedFr3(q0=[0.0] * 6), "q0"),
+        (lambda: SimulatedFr3(push=3.0), "push"),
+        (lambda: SimulatedFr3(realtime_rate=-1.0), "realtime_rate"),
+        (lambda: SimulatedFr3(late_commands=["x"]), "late_commands"),
+        (lambda: Torques([0.0] * 6), "tau_J"),
+        (lambda: JointPositions([float("nan")] * 7), "q"),
+        (lambda: CollisionThresholds(upper_force=(1.0,) * 5), "upper_force"),
+        (lambda: CollisionThresholds(lower_torque=(30.0,) * 7),
+         "lower_torque"),
+        (lambda: CollisionThresholds().scaled(0.0), "factor"),
+        (lambda: hardware.BlendIn(jerk_scale=2.0), "jerk_scale"),
+        (lambda: hardware.blend_in(np.zeros(6), np.zeros(7)), "q_start"),
+        (lambda: hardware.teach_loop(sim, teach.ImpactAwareParams(),
+                                     duration=-1.0), "duration"),
+        (lambda: hardware.TeachingLaw("h5"), "params"),
+        (lambda: hardware.execute_loop(sim, smooth_plan(), mode="fast"),
+         "mode"),
+        (lambda: hardware.execute_loop(sim, np.zeros((3, 7))), "trajectory"),
+        (lambda: hardware.execute_loop(sim, smooth_plan(), settle=-1.0),
+         "settle"),
+        (lambda: sim.set_collision_behavior((1, 2)), "thresholds"),
+        (lambda: execute.StreamChecker(plan.TOPPLimits.preset("fr3"),
+                                       [0.0] * 3), "q0"),
+    ]
+    for call, name in cases:
+        with pytest.raises(ValueError, match=name):
+            call()
+    control = sim.start_torque_control()
+    with pytest.raises(ValueError, match="command"):
+        control.writeOnce(JointPositions(sim.read_once().q))

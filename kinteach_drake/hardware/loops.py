@@ -396,6 +396,10 @@ def execute_loop(robot_, trajectory, *, mode: str = "position",
                          f"{mode!r}")
     if not (robot.is_real(settle) and math.isfinite(settle) and settle >= 0):
         raise ValueError(f"settle: must be a time ≥ 0 s, got {settle!r}")
+    if not all(hasattr(trajectory, name) for name in ("t", "q", "dq",
+                                                       "ddq")):
+        raise ValueError(f"trajectory: expected a plan.Trajectory (t, q, dq, "
+                         f"ddq), got {type(trajectory).__name__}")
     t = np.asarray(trajectory.t, dtype=float)
     if t.size < 2 or np.max(np.abs(np.diff(t) - CYCLE)) > 1e-9:
         raise ValueError(f"trajectory: must be sampled every {CYCLE} s (the "
