@@ -36,6 +36,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bad_input.py
 	$(PY) benchmarks/safety.py
 	$(PY) benchmarks/sweeps.py
+	$(PY) benchmarks/robot_loop.py
 
 clean:
 	rm -rf $(VENV) out .pytest_cache
