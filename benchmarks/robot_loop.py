@@ -6,16 +6,18 @@ itself. Bars: ≤ 150 µs median, ≤ 300 µs at p99 (the FR3's 1 ms cycle then
 leaves room for communication). Writes the "robot_loop" section of
 benchmarks/RESULTS.md.
 
-The run: the teaching defaults of ``kinteach robot teach`` (h5, p_ths 0.15
-m, the table's plane) while a scripted hand throws the TCP at the table,
-holds it there and lifts it, over and over (the law's damping, normal
-decoupling and contact all in play).
+The run: the demo's teaching (Experiment C: the simulated person of
+``experiments.wiping`` wipes the pipe in three strokes, approaching fast,
+pressing, wiping, lifting) through ``teach_loop`` on the simulated FR3
+with the pipe, the law's damping, normal decoupling and contact all in
+play.
 
     .venv/bin/python benchmarks/robot_loop.py [--duration 20] [--repeats 3]
 """
 
 import argparse
 import os
+import sys
 import time
 
 import numpy as np
@@ -23,64 +25,129 @@ from results import machine, update_section  # noqa: I100 (local module)
 
 from kinteach_drake import hardware, robot, teach
 
-PERIOD = 3.5  # s, one throw–hold–lift cycle of the scripted hand
-
-
-def hand(t):
-    """The scripted hand (N, world): a 15 N throw down for 0.25 s, a 1 N
-    hold until 2.5 s, a 15 N lift for 0.3 s, then nothing."""
-    phase = t % PERIOD
-    if phase < 0.25:
-        return np.array([0.0, 0.0, -15.0])
-    if phase < 2.5:
-        return np.array([0.0, 0.0, -1.0])
-    if phase < 2.8:
-        return np.array([0.0, 0.0, 15.0])
-    return np.zeros(3)
-
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 def run_once(duration):
+    from kinteach_drake.experiments import wiping
+
+    setup = wiping.WipingSetup()
+    participant = wiping.experiment_participant()
+    script = wiping.three_strokes_script(participant, setup)
     plant = robot.SharedFr3Plant(with_tool=True)
-    q0 = robot.solve_tcp_pose(plant, (0.5, 0.0, 0.30))
-    sim = hardware.SimulatedFr3(environment="table", q0=q0, push=hand)
+    q0 = robot.solve_tcp_pose(plant, wiping.START)
+    sim = hardware.SimulatedFr3(
+        environment="pipe", q0=q0,
+        operator=lambda p: teach.SimulatedOperator(
+            p, script, participant, normal=wiping.NORMAL,
+            start=wiping.START))
     params = teach.ImpactAwareParams(
-        surfaces=(teach.table_surface(),), p_ths=0.15,
+        surfaces=(teach.pipe_surface(),), p_ths=setup.p_ths,
+        v_ths=setup.v_ths, profile=setup.profile,
         torque_rate_limit=hardware.COMMAND_TORQUE_RATE)
     started = time.perf_counter()
-    cpu = time.process_time()
     result = hardware.teach_loop(sim, params, duration=duration)
     wall = time.perf_counter() - started
-    cpu = time.process_time() - cpu
     if result.error is not None:
         raise SystemExit(f"the run stopped: {result.error.line()}")
-    compute = result.compute_s * 1e6
     diag = result.extra["diagnostics"]
-    active = float(np.mean(diag[:, 2] > 0))  # d* > 0: the damping acts
+    row = summarize(result, wall)
+    row["damping_active"] = float(np.mean(diag[:, 2] > 0))  # d* > 0
+    row["in_contact"] = float(np.mean(
+        np.abs(result.recording.wrench[:, 2]) > 2.0))
+    replay = hardware.teach_loop(ReplayRobot(result.recording), params,
+                                 duration=duration - 0.002)
+    replay_row = summarize(replay, 0.0)
+    replay_row.update(damping_active=row["damping_active"],
+                      in_contact=row["in_contact"])
+    return row, replay_row
+
+
+class ReplayRobot:
+    """A robot that plays back the states of a recorded run and takes any
+    command: the teaching loop computes exactly what it computed on the
+    simulated FR3, without the simulation in the process (as on a real
+    FR3, whose loop process only waits for the network in between)."""
+
+    name = "replay"
+
+    def __init__(self, demo):
+        self._demo = demo
+
+    def set_collision_behavior(self, thresholds):
+        pass
+
+    def stop(self):
+        pass
+
+    def start_torque_control(self):
+        demo, zeros = self._demo, np.zeros(7)
+        states = iter(range(demo.num_samples))
+
+        class Session:
+            def readOnce(self):
+                k = next(states)
+                return hardware.RobotState(
+                    q=demo.q[k], dq=demo.dq[k], q_d=demo.q[k],
+                    tau_J=demo.tau[k], tau_J_d=zeros,
+                    tau_ext_hat_filtered=demo.tau_ext[k],
+                    O_F_ext_hat_K=demo.wrench[k], O_T_EE=np.eye(4).ravel(),
+                    control_command_success_rate=1.0,
+                    time=float(demo.t[k])), 0.001
+
+            def writeOnce(self, command):
+                pass
+
+        return Session()
+
+
+def summarize(result, wall):
+    compute = result.compute_s * 1e6
+    cpu = result.compute_cpu_s * 1e6
     return {"cycles": result.cycles, "median_us": float(np.median(compute)),
             "p99_us": float(np.percentile(compute, 99)),
             "p999_us": float(np.percentile(compute, 99.9)),
-            "max_us": float(compute.max()), "wall_s": wall,
-            "cpu_s": cpu, "damping_active": active}
+            "max_us": float(compute.max()),
+            "cpu_median_us": float(np.median(cpu)),
+            "cpu_p99_us": float(np.percentile(cpu, 99)), "wall_s": wall}
+
+
+def law_alone_us(n=3000):
+    """The law's update alone (benchmarks/controller.py's method and
+    states, the teaching default), µs median: the load's yardstick."""
+    import controller as controller_benchmark
+
+    plant = robot.MakeFr3Plant()
+    states = controller_benchmark.varied_states(
+        plant, n, np.random.default_rng(0))
+    law = teach.ImpactAwareComplianceController(plant, teach.ImpactAwareParams(
+        surfaces=(teach.Hyperplane([0, 0, 1], [0, 0, 0.1]),), p_ths=0.2))
+    return controller_benchmark.median_update_us(law, states, repeats=1)
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--duration", type=float, default=20.0,
+    parser.add_argument("--duration", type=float, default=17.0,
                         help="robot time per run, s")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--no-write", action="store_true")
     args = parser.parse_args(argv)
-    runs = []
+    calibration = law_alone_us()
+    runs, replays = [], []
     for k in range(args.repeats):
-        runs.append(run_once(args.duration))
-        print(f"run {k + 1}: " + ", ".join(
-            f"{name} {value:.4g}" for name, value in runs[-1].items()),
-            flush=True)
+        row, replay = run_once(args.duration)
+        runs.append(row)
+        replays.append(replay)
+        for what, r in (("simulated FR3", row), ("replay", replay)):
+            print(f"run {k + 1}, {what}: " + ", ".join(
+                f"{name} {value:.4g}" for name, value in r.items()),
+                flush=True)
     load = os.getloadavg()
     best = min(runs, key=lambda r: r["median_us"])
     worst = max(runs, key=lambda r: r["p99_us"])
     passed = max(r["median_us"] for r in runs) <= 150 and \
         max(r["p99_us"] for r in runs) <= 300
+    cpu_passed = max(r["cpu_median_us"] for r in runs) <= 150 and \
+        max(r["cpu_p99_us"] for r in runs) <= 300
     lines = [
         "## The teaching loop on the simulated FR3 (issue 19)", "",
         f"Measured {machine()}; `benchmarks/robot_loop.py --duration "
@@ -90,24 +157,47 @@ def main(argv=None):
         "The law's compute time per cycle inside `hardware.teach_loop` "
         "(one update of the impact-aware law on its own context, g(q) from "
         "a context made once, the torque-rate limit), wall clock, the "
-        "simulation step excluded. The run: `kinteach robot teach`'s "
-        "defaults (h5, p_ths 0.15 m, the table's plane) with a scripted "
-        "hand that throws the TCP at the table, holds it there and lifts "
-        f"it every {PERIOD:g} s.", "",
-        "| run | cycles | median µs | p99 µs | p99.9 µs | max µs | "
-        "damping active | wall s (with the simulation) |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for k, r in enumerate(runs, 1):
+        "simulation step excluded. The run: the demo's teaching "
+        "(Experiment C's simulated person wipes the pipe in three strokes; "
+        "h5, p_ths 0.15 m) through `teach_loop` on the simulated FR3 with "
+        "the pipe. The law alone, by `benchmarks/controller.py`'s method "
+        f"at the same time: {calibration:.1f} µs median (95.8 µs on the "
+        "machine with little other load, section *Controller*).", "",
+        "| run | robot | cycles | median µs | p99 µs | p99.9 µs | max µs | "
+        "CPU median µs | CPU p99 µs | damping active | in contact |",
+        "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    rows = []
+    for k, (r, p) in enumerate(zip(runs, replays), 1):
+        rows += [(k, "simulated FR3", r), (k, "replay of its states", p)]
+    for k, what, r in rows:
         lines.append(
-            f"| {k} | {r['cycles']} | {r['median_us']:.1f} | "
+            f"| {k} | {what} | {r['cycles']} | {r['median_us']:.1f} | "
             f"{r['p99_us']:.1f} | {r['p999_us']:.1f} | {r['max_us']:.0f} | "
-            f"{100 * r['damping_active']:.0f} % | {r['wall_s']:.1f} |")
-    lines += ["", f"Bars: median ≤ 150 µs and p99 ≤ 300 µs in every run: "
-              f"**{'met' if passed else 'NOT met'}** (best median "
-              f"{best['median_us']:.1f} µs, worst p99 {worst['p99_us']:.1f} "
-              "µs). The maximum is a single cycle (garbage collection or "
-              "the scheduler); on a real FR3, run the loop on a "
-              "PREEMPT_RT kernel, as libfranka asks."]
+            f"{r['cpu_median_us']:.1f} | {r['cpu_p99_us']:.1f} | "
+            f"{100 * r['damping_active']:.0f} % | "
+            f"{100 * r['in_contact']:.0f} % |")
+    lines += [
+        "", f"Bars (median ≤ 150 µs, p99 ≤ 300 µs in every run), wall clock: "
+        f"**{'met' if passed else 'NOT met'}** (best median "
+        f"{best['median_us']:.1f} µs, worst p99 {worst['p99_us']:.1f} µs); "
+        f"in the thread's CPU time: **{'met' if cpu_passed else 'NOT met'}** "
+        f"(worst median {max(r['cpu_median_us'] for r in runs):.1f} µs, "
+        f"worst p99 {max(r['cpu_p99_us'] for r in runs):.1f} µs). The "
+        "wall-clock tail is the scheduler giving the core to the other jobs "
+        "in the middle of a cycle (the CPU time does not count it); a real "
+        "FR3's loop runs on a PREEMPT_RT kernel with a core and a real-time "
+        "priority of its own, as libfranka asks. The loops pause Python's "
+        "garbage collector during a session. *Replay*: the same loop "
+        "and law on the recorded states of the same run, no simulation in "
+        "the process (as on a real FR3, whose loop process only waits for "
+        "the network between cycles): the simulation step, though not "
+        "timed, evicts the law's data and code from the caches.",
+        "", "Replay, the same bars: wall **" + ("met" if max(
+            r["median_us"] for r in replays) <= 150 and max(
+            r["p99_us"] for r in replays) <= 300 else "NOT met") +
+        "**, CPU time **" + ("met" if max(
+            r["cpu_median_us"] for r in replays) <= 150 and max(
+            r["cpu_p99_us"] for r in replays) <= 300 else "NOT met") + "**."]
     text = "\n".join(lines)
     print(text)
     if not args.no_write:

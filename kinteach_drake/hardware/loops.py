@@ -13,8 +13,8 @@ blend-in from the current pose to its first sample (``ruckig``), streamed
 as joint positions (joint impedance) or as PD+ torques
 (``execute.JointPdPlusController`` without its gravity term).
 
-Both log every cycle (the state as read, the command as written) and end
-cleanly: on a stop request (``should_stop``), on Ctrl-C (a SIGINT flag, so
+Both log every cycle (the state as read, the command as written), pause
+Python's garbage collector during the session, and end cleanly: on a stop request (``should_stop``), on Ctrl-C (a SIGINT flag, so
 the loop ends at a cycle boundary), or on a robot error, which is kept in
 the result with the log up to it.
 """
@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import gc
 import math
 import signal
 import threading
@@ -94,6 +95,22 @@ def _demonstration(log, meta):
     return Demonstration.from_arrays(
         t, log["q"], dq=log["dq"], tau=log["tau_J"], wrench=log["wrench"],
         tau_ext=log["tau_ext"], meta=meta)
+
+
+@contextlib.contextmanager
+def _session_guard():
+    """Around a control session: Ctrl-C as a flag (``_sigint_flag``) and
+    the garbage collector paused, as real-time Python loops do (a full
+    collection can take tens of milliseconds; the loops' arrays are freed
+    by reference counting, and reference cycles wait for the end)."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        with _sigint_flag() as flag:
+            yield flag
+    finally:
+        if enabled:
+            gc.enable()
 
 
 @contextlib.contextmanager
@@ -205,8 +222,10 @@ class LoopResult:
         ended: why the loop ended: "finished", "stopped" (a stop request or
             Ctrl-C) or "error".
         cycles: the number of cycles run.
-        compute_s: (cycles,) the loop's own compute time per cycle (s):
-            the command, without the robot's read and write.
+        compute_s: (cycles,) the loop's own compute time per cycle (s,
+            wall clock): the command, without the robot's read and write.
+        compute_cpu_s: (cycles,) the same in this thread's CPU time (s):
+            without the time the scheduler gave to other processes.
         extra: loop-specific results (the execution's tracking error and
             touch-downs).
     """
@@ -216,6 +235,7 @@ class LoopResult:
     ended: str
     cycles: int
     compute_s: np.ndarray
+    compute_cpu_s: np.ndarray
     extra: dict = dataclasses.field(default_factory=dict)
 
 
@@ -238,21 +258,22 @@ def teach_loop(robot_, params, *, thresholds: CollisionThresholds | None
         thresholds = CollisionThresholds().scaled(TEACH_THRESHOLD_SCALE)
     robot_.set_collision_behavior(thresholds)
     log = _state_log(tau_d=7, diag=7)
-    compute = _Log({"s": 1})
+    compute = _Log({"s": 1, "cpu": 1})
     error, ended = None, "stopped"
     control = robot_.start_torque_control()
     start = None
-    with _sigint_flag() as interrupted:
+    with _session_guard() as interrupted:
         try:
             while True:
                 state, _ = control.readOnce()
-                began = wall.perf_counter()
+                began, began_cpu = wall.perf_counter(), wall.thread_time()
                 if start is None:
                     start = state.time
                     tau = law.start(state.q, state.dq)
                 else:
                     tau = law.command(state.q, state.dq)
-                compute.add(s=wall.perf_counter() - began)
+                compute.add(s=wall.perf_counter() - began,
+                            cpu=wall.thread_time() - began_cpu)
                 finish = interrupted["set"] or (
                     duration is not None and state.time - start >= duration
                     - 0.5 * CYCLE) or (should_stop is not None and
@@ -278,7 +299,7 @@ def teach_loop(robot_, params, *, thresholds: CollisionThresholds | None
     if error is not None:
         meta["error"] = error.line()
     result = LoopResult(_demonstration(log, meta), error, ended, log.n,
-                        compute["s"].copy())
+                        compute["s"].copy(), compute["cpu"].copy())
     result.extra["diagnostics"] = log["diag"].copy()
     result.extra["tau_d"] = log["tau_d"].copy()
     return result
@@ -422,7 +443,7 @@ def execute_loop(robot_, trajectory, *, mode: str = "position",
     ddq_ref = np.vstack([bddq, trajectory.ddq, zeros])
     n_blend, n = len(bq), len(q_ref)
     log = _state_log(capacity=n + 8, command=7)
-    compute = _Log({"s": 1}, n + 8)
+    compute = _Log({"s": 1, "cpu": 1}, n + 8)
     plant = robot.SharedFr3Plant(with_tool=True)
     if mode == "torque":
         pd = SystemStepper(
@@ -438,11 +459,11 @@ def execute_loop(robot_, trajectory, *, mode: str = "position",
         control = robot_.start_joint_position_control()
     error, ended = None, "finished"
     limited = 0
-    with _sigint_flag() as interrupted:
+    with _session_guard() as interrupted:
         try:
             for k in range(n):
                 state, _ = control.readOnce()
-                began = wall.perf_counter()
+                began, began_cpu = wall.perf_counter(), wall.thread_time()
                 finish = k == n - 1 or interrupted["set"]
                 if mode == "torque":
                     x[:NUM_JOINTS], x[NUM_JOINTS:] = state.q, state.dq
@@ -457,7 +478,8 @@ def execute_loop(robot_, trajectory, *, mode: str = "position",
                     command = Torques(tau, motion_finished=finish)
                 else:
                     command = JointPositions(q_ref[k], motion_finished=finish)
-                compute.add(s=wall.perf_counter() - began)
+                compute.add(s=wall.perf_counter() - began,
+                            cpu=wall.thread_time() - began_cpu)
                 control.writeOnce(command)
                 _log_state(log, state, command=q_ref[k])
                 if interrupted["set"]:
@@ -474,7 +496,7 @@ def execute_loop(robot_, trajectory, *, mode: str = "position",
     if error is not None:
         meta["error"] = error.line()
     result = LoopResult(_demonstration(log, meta), error, ended, log.n,
-                        compute["s"].copy())
+                        compute["s"].copy(), compute["cpu"].copy())
     result.extra.update(blend_s=n_blend * CYCLE,
                         commands=log["command"].copy(),
                         rate_limited_cycles=limited, tracking=None,
