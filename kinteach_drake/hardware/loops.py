@@ -428,7 +428,11 @@ def execute_loop(robot_, trajectory, *, mode: str = "position",
     if thresholds is None:
         thresholds = CollisionThresholds().scaled(EXECUTE_THRESHOLD_SCALE)
     robot_.set_collision_behavior(thresholds)
-    q_now = robot_.read_once().q
+    state = robot_.read_once()
+    # A joint-position stream starts at the robot's last desired position
+    # q_d, as libfranka's examples start theirs (a step from q_d to the
+    # measured q would be a velocity jump); torques start from q.
+    q_now = state.q_d if mode == "position" else state.q
     # To rest at the first sample, and REST_COMMANDS cycles there: the
     # start that kinteach check assumes (execute.check_command_stream).
     bq, bdq, bddq = blend_in(q_now, trajectory.q[0], limits=blend)
