@@ -71,13 +71,13 @@ MOTION_ERRORS = {
 }
 
 
-def _seven(value, name: str) -> list:
+def _seven(value, name: str) -> np.ndarray:
     try:
-        values = [float(v) for v in value]
+        values = np.array(value, dtype=float)
     except (TypeError, ValueError):
         raise ValueError(f"{name}: expected {NUM_JOINTS} numbers, got "
                          f"{value!r}") from None
-    if len(values) != NUM_JOINTS or not all(map(math.isfinite, values)):
+    if values.shape != (NUM_JOINTS,) or not np.isfinite(values).all():
         raise ValueError(f"{name}: expected {NUM_JOINTS} finite numbers, "
                          f"got {value!r}")
     return values
@@ -90,9 +90,8 @@ class _Command:
     unit = ""
 
     def __init__(self, values, motion_finished: bool = False):
-        setattr(self, self.field, np.array(
-            _seven(values, f"{type(self).__name__}: {self.field} "
-                           f"({self.unit})")))
+        setattr(self, self.field, _seven(
+            values, f"{type(self).__name__}: {self.field} ({self.unit})"))
         self.motion_finished = bool(motion_finished)
 
     @property

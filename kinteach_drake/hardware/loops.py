@@ -260,6 +260,10 @@ def teach_loop(robot_, params, *, thresholds: CollisionThresholds | None
     log = _state_log(tau_d=7, diag=7)
     compute = _Log({"s": 1, "cpu": 1})
     error, ended = None, "stopped"
+    # The law is initialized (its held pose and posture) before the
+    # session: the first cycle then costs what the others do.
+    state = robot_.read_once()
+    law.start(state.q, state.dq)
     control = robot_.start_torque_control()
     start = None
     with _session_guard() as interrupted:
@@ -269,9 +273,7 @@ def teach_loop(robot_, params, *, thresholds: CollisionThresholds | None
                 began, began_cpu = wall.perf_counter(), wall.thread_time()
                 if start is None:
                     start = state.time
-                    tau = law.start(state.q, state.dq)
-                else:
-                    tau = law.command(state.q, state.dq)
+                tau = law.command(state.q, state.dq)
                 compute.add(s=wall.perf_counter() - began,
                             cpu=wall.thread_time() - began_cpu)
                 finish = interrupted["set"] or (
