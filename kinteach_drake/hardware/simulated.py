@@ -18,7 +18,7 @@ with the robot's own behaviour around the command:
   the collision thresholds → ``cartesian_reflex``, ``joint_reflex``;
 - **no latency**: a command acts over the 1 ms that follow the state it
   was computed from. A real FCI loop adds about a cycle; with it, PD+ at
-  Franka's example gains oscillates on our model's joint 7 (0.003 kg·m²
+  Franka's example gains oscillates on our model's joint 7 (2e-4 kg·m²
   with the tool, no rotor inertia or friction), which the real joint
   tolerates;
 - **lost commands**: a command that arrives late is replaced by the
@@ -58,10 +58,11 @@ from kinteach_drake.hardware.stepper import SystemStepper
 from kinteach_drake.robot import NUM_JOINTS
 
 # The joint stiffness of the simulated joint impedance, N·m/rad: Franka's
-# joint-impedance example values (execute.DEFAULT_KP). libfranka's default
-# (3000, 3000, 3000, 2500, 2500, 2000, 2000) is not stable on our model at
-# 1 kHz: the real joints add the rotor inertia the URDF lacks (joint 7 with
-# the tool is ≈ 0.003 kg·m² here), and their controller runs faster.
+# joint-impedance example values (execute.DEFAULT_KP). The stiffness
+# libfranka's examples set (3000, 3000, 3000, 2500, 2500, 2000, 2000) is
+# not stable on our model at 1 kHz: the real joints add the rotor inertia
+# the URDF lacks (joint 7 with the tool is ≈ 2e-4 kg·m² here), and their
+# controller runs faster.
 DEFAULT_JOINT_IMPEDANCE = execute.DEFAULT_KP
 _SUCCESS_WINDOW = 100  # cycles over which control_command_success_rate runs
 
