@@ -122,26 +122,41 @@ def test_nothing_listening_is_one_clear_error_quickly():
 
 # -- torque control: gravity is the robot's --------------------------------
 
-def test_the_command_is_the_law_without_its_gravity_term():
+@pytest.mark.parametrize("near_a_plane", [False, True])
+def test_the_command_is_the_law_without_its_gravity_term(near_a_plane):
+    """τ_cmd + g(q) is the law's torque (computed on the plant with
+    gravity), within and outside the damping region, with the normal
+    decoupling acting."""
     plant = robot.MakeFr3Plant()
     context = plant.CreateDefaultContext()
-    params = teach.ImpactAwareParams()  # no surface: the law's other terms
-    law = hardware.TeachingLaw(params)
     q0 = robot.FR3_READY_Q
-    law.start(q0, np.zeros(7))
+    plant.SetPositions(context, q0)
+    p = robot.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
+    params = teach.ImpactAwareParams(surfaces=(teach.Hyperplane(
+        [0.0, 0.0, 1.0], p - [0.0, 0.0, 0.05]),) if near_a_plane else (),
+        p_ths=0.15)
+    law = hardware.TeachingLaw(params)
     reference = teach.ImpactAwareComplianceController(plant, params)
     stepper = hardware.SystemStepper(reference, {"fr3.state": np.r_[
         q0, np.zeros(7)]}, "fr3.actuation")
     stepper.initialize()
     rng = np.random.default_rng(1)
+    previous = law.start(q0, np.zeros(7))
+    J = robot.tcp_jacobian(plant, context)
+    down = np.linalg.pinv(J[:3]) @ np.array([0.0, 0.0, -0.3])
     for _ in range(5):
         q = q0 + 0.01 * rng.standard_normal(7)
-        v = 0.05 * rng.standard_normal(7)
+        v = 0.05 * rng.standard_normal(7) + down  # toward the plane
         tau = law.command(q, v)
+        if near_a_plane:
+            assert law.diagnostics()[2] > 0  # d*: the damping acts
         tau_law = stepper.step(**{"fr3.state": np.r_[q, v]})
         plant.SetPositions(context, q)
         g = -plant.CalcGravityGeneralizedForces(context)
-        np.testing.assert_allclose(tau, tau_law - g, atol=1e-9)
+        step = hardware.COMMAND_TORQUE_RATE * 0.001  # the rate limit
+        expected = np.clip(tau_law - g, previous - step, previous + step)
+        np.testing.assert_allclose(tau, expected, atol=1e-8)
+        previous = expected
 
 
 def test_the_command_rate_stays_under_the_robot_limit():

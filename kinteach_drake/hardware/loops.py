@@ -4,14 +4,16 @@ the real FR3 (anything that keeps ``hardware.contract``).
 ``teach_loop``: the impact-aware law (``teach.ImpactAwareComplianceController``)
 in torque control. The robot compensates gravity itself (for the arm and
 the configured load), so the command is the law's torque without its
-gravity term, τ_cmd = τ_law(q, q̇) − g(q) (g from our plant, with the tool:
-configure the tool as the robot's load). The torque-rate limit acts on
+gravity term, τ_cmd = τ_law(q, q̇) − g(q) (g of our model with the tool:
+configure the tool as the robot's load), computed as the law on the model
+in zero gravity (``TeachingLaw``). The torque-rate limit acts on
 that command, the torque the robot checks, 1 ‰ under MAX_TORQUE_RATE.
 
 ``execute_loop``: a plan (``plan.Trajectory``, 1 kHz) after a jerk-limited
 blend-in from the current pose to its first sample (``ruckig``), streamed
 as joint positions (joint impedance) or as PD+ torques
-(``execute.JointPdPlusController`` without its gravity term).
+(``execute.JointPdPlusController`` on the model in zero gravity: without
+its gravity term).
 
 Both log every cycle (the state as read, the command as written), pause
 Python's garbage collector during the session, and end cleanly: on a stop request (``should_stop``), on Ctrl-C (a SIGINT flag, so
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import gc
 import math
 import signal
@@ -133,19 +136,19 @@ def _sigint_flag():
         signal.signal(signal.SIGINT, previous)
 
 
-class _Gravity:
-    """g(q) = −τ_g(q) (N·m) of our FR3 model with the tool, with one
-    context made once, on the weld-merged copy of the plant (the same
-    dynamics, fewer bodies: ``robot.MakeWeldMergedPlant``)."""
+@functools.cache
+def _gravity_free_fr3():
+    """The FR3 with the tool, finalized, in zero gravity: a controller
+    built on it computes its torque without the g(q) term (its M, C, J are
+    the same), which is the torque a robot that compensates gravity itself
+    wants. Shared read-only, like ``robot.SharedFr3Plant``."""
+    from pydrake.multibody.plant import MultibodyPlant
 
-    def __init__(self, plant):
-        self._plant, _ = robot.MakeWeldMergedPlant(plant,
-                                                   robot.GetTcpFrame(plant))
-        self._context = self._plant.CreateDefaultContext()
-
-    def __call__(self, q):
-        self._plant.SetPositions(self._context, q)
-        return -self._plant.CalcGravityGeneralizedForces(self._context)
+    plant = MultibodyPlant(0.0)
+    robot.AddFr3(plant, with_tool=True)
+    plant.mutable_gravity_field().set_gravity_vector(np.zeros(3))
+    plant.Finalize()
+    return plant
 
 
 class TeachingLaw:
@@ -153,8 +156,13 @@ class TeachingLaw:
     docstring): ``command(q, dq)`` → τ_cmd = τ_law − g(q) (7, N·m), the rate
     limited to ``params.torque_rate_limit`` (N·m/s) if given and always to
     COMMAND_TORQUE_RATE. The law runs one update per call on its own
-    context (``SystemStepper``); ``start(q, dq)`` initializes it (the held
-    pose and posture are those at the start)."""
+    context (``SystemStepper``), built on the FR3 model in zero gravity:
+    eq. 3's g(q) is then zero and every other term unchanged (its M, C, J
+    do not involve gravity; nor does the normal decoupling, which works
+    on the command without its gravity compensation), so the law's output
+    is the command itself, without a second model evaluation.
+    ``start(q, dq)`` initializes it (the held pose and posture are those at
+    the start)."""
 
     def __init__(self, params):
         from kinteach_drake.teach import (ImpactAwareComplianceController,
@@ -170,15 +178,14 @@ class TeachingLaw:
                              f"{CYCLE} s, got {params.period}")
         self.params = params
         self._max_step = rate * CYCLE
-        plant = robot.SharedFr3Plant(with_tool=True)
         # The law's own rate limit would act on τ_law; the robot checks
         # τ_law − g, so the limit is applied here instead.
         self.controller = ImpactAwareComplianceController(
-            plant, dataclasses.replace(params, torque_rate_limit=None))
+            _gravity_free_fr3(),
+            dataclasses.replace(params, torque_rate_limit=None))
         self._stepper = SystemStepper(
             self.controller, {"fr3.state": np.zeros(2 * NUM_JOINTS)},
             "fr3.actuation")
-        self._gravity = _Gravity(plant)
         self._x = np.zeros(2 * NUM_JOINTS)
         self._previous = None
 
@@ -186,16 +193,14 @@ class TeachingLaw:
         """Initializes the law at (q, dq); returns its first command."""
         self._x[:NUM_JOINTS], self._x[NUM_JOINTS:] = q, dq
         self._stepper.set_input("fr3.state", self._x)
-        tau = self._stepper.initialize() - self._gravity(q)
+        tau = self._stepper.initialize()
         self._previous = np.zeros(NUM_JOINTS)
         return self._limit(tau)
 
     def command(self, q, dq) -> np.ndarray:
         """τ_cmd (7, N·m) at the measured (q rad, dq rad/s)."""
         self._x[:NUM_JOINTS], self._x[NUM_JOINTS:] = q, dq
-        tau = self._stepper.step(**{"fr3.state": self._x})
-        tau -= self._gravity(q)
-        return self._limit(tau)
+        return self._limit(self._stepper.step(**{"fr3.state": self._x}))
 
     def diagnostics(self) -> np.ndarray:
         """The law's diagnostics of the last update (``teach.DIAGNOSTICS``)."""
@@ -452,11 +457,11 @@ def execute_loop(robot_, trajectory, *, mode: str = "position",
     compute = _Log({"s": 1, "cpu": 1}, n + 8)
     plant = robot.SharedFr3Plant(with_tool=True)
     if mode == "torque":
+        # PD+ on the model in zero gravity: its torque without g(q).
         pd = SystemStepper(
-            execute.JointPdPlusController(plant, kp=kp),
+            execute.JointPdPlusController(_gravity_free_fr3(), kp=kp),
             {"fr3.state": np.zeros(2 * NUM_JOINTS),
              "reference": np.zeros(3 * NUM_JOINTS)}, "fr3.actuation")
-        gravity = _Gravity(plant)
         x = np.zeros(2 * NUM_JOINTS)
         reference = np.hstack([q_ref, dq_ref, ddq_ref])
         previous, max_step = np.zeros(NUM_JOINTS), COMMAND_TORQUE_RATE * CYCLE
@@ -475,7 +480,6 @@ def execute_loop(robot_, trajectory, *, mode: str = "position",
                     x[:NUM_JOINTS], x[NUM_JOINTS:] = state.q, state.dq
                     tau = pd.step(**{"fr3.state": x,
                                      "reference": reference[k]})
-                    tau -= gravity(state.q)
                     step = np.clip(tau - previous, -max_step, max_step)
                     if np.any(step != tau - previous):
                         limited += 1
