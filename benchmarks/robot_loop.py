@@ -1,6 +1,7 @@
 """The teaching loop's compute time on the simulated FR3 (issue 19, item 6):
-the impact-aware law inside ``hardware.teach_loop`` — one law update, g(q),
-the torque-rate limit: what a cycle computes between ``readOnce()`` and
+the impact-aware law inside ``hardware.teach_loop`` — one law update (on
+the model in zero gravity: the command without g(q)) and the torque-rate
+limit: what a cycle computes between ``readOnce()`` and
 ``writeOnce()`` — excluding the simulation step, which a real FR3 does
 itself. Bars: ≤ 150 µs median, ≤ 300 µs at p99 (the FR3's 1 ms cycle then
 leaves room for communication). Writes the "robot_loop" section of
@@ -79,20 +80,23 @@ class ReplayRobot:
     def stop(self):
         pass
 
+    def _state(self, k):
+        demo = self._demo
+        return hardware.RobotState(
+            q=demo.q[k], dq=demo.dq[k], q_d=demo.q[k], tau_J=demo.tau[k],
+            tau_J_d=np.zeros(7), tau_ext_hat_filtered=demo.tau_ext[k],
+            O_F_ext_hat_K=demo.wrench[k], O_T_EE=np.eye(4).ravel(),
+            control_command_success_rate=1.0, time=float(demo.t[k]))
+
+    def read_once(self):
+        return self._state(0)
+
     def start_torque_control(self):
-        demo, zeros = self._demo, np.zeros(7)
-        states = iter(range(demo.num_samples))
+        robot_, cycles = self, iter(range(self._demo.num_samples))
 
         class Session:
             def readOnce(self):
-                k = next(states)
-                return hardware.RobotState(
-                    q=demo.q[k], dq=demo.dq[k], q_d=demo.q[k],
-                    tau_J=demo.tau[k], tau_J_d=zeros,
-                    tau_ext_hat_filtered=demo.tau_ext[k],
-                    O_F_ext_hat_K=demo.wrench[k], O_T_EE=np.eye(4).ravel(),
-                    control_command_success_rate=1.0,
-                    time=float(demo.t[k])), 0.001
+                return robot_._state(next(cycles)), 0.001
 
             def writeOnce(self, command):
                 pass
@@ -155,9 +159,10 @@ def main(argv=None):
         f"end: {load[0]:.1f} (1 min), {load[1]:.1f} (5 min) — other jobs "
         "share the 2 cores, so the tails vary between runs.", "",
         "The law's compute time per cycle inside `hardware.teach_loop` "
-        "(one update of the impact-aware law on its own context, g(q) from "
-        "a context made once, the torque-rate limit), wall clock, the "
-        "simulation step excluded. The run: the demo's teaching "
+        "(one update of the impact-aware law on its own context, on the "
+        "model in zero gravity so that its output is the command without "
+        "g(q), and the torque-rate limit), wall clock and the thread's CPU "
+        "time, the simulation step excluded. The run: the demo's teaching "
         "(Experiment C's simulated person wipes the pipe in three strokes; "
         "h5, p_ths 0.15 m) through `teach_loop` on the simulated FR3 with "
         "the pipe. The law alone, by `benchmarks/controller.py`'s method "
