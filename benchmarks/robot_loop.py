@@ -170,7 +170,7 @@ def main(argv=None):
         "machine with little other load, section *Controller*).", "",
         "| run | robot | cycles | median µs | p99 µs | p99.9 µs | max µs | "
         "CPU median µs | CPU p99 µs | damping active | in contact |",
-        "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     rows = []
     for k, (r, p) in enumerate(zip(runs, replays), 1):
         rows += [(k, "simulated FR3", r), (k, "replay of its states", p)]

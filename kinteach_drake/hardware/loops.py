@@ -472,9 +472,15 @@ def execute_loop(robot_, trajectory, *, mode: str = "position",
     limited = 0
     with _session_guard() as interrupted:
         try:
-            for k in range(n):
-                state, _ = control.readOnce()
+            k = -1
+            while k < n - 1:
+                state, period = control.readOnce()
                 began, began_cpu = wall.perf_counter(), wall.thread_time()
+                # The sample of the robot's time: a cycle the loop missed
+                # (a read that reports more than one cycle) is skipped, as
+                # libfranka's examples advance their time by the period.
+                k = 0 if k < 0 else min(
+                    n - 1, k + max(1, int(round(period / CYCLE))))
                 finish = k == n - 1 or interrupted["set"]
                 if mode == "torque":
                     x[:NUM_JOINTS], x[NUM_JOINTS:] = state.q, state.dq
