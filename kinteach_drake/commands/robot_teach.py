@@ -87,9 +87,7 @@ def run(args):
         print(f"teaching on the simulated FR3: move the hand with the "
               f"sliders or keys (A/D, S/W, Q/E) at {meshcat.web_url()}; "
               f"'{STOP_BUTTON}' or Ctrl-C ends it", flush=True)
-
-        def should_stop():
-            return meshcat.GetButtonClicks(STOP_BUTTON) > 0
+        should_stop = (lambda: meshcat.GetButtonClicks(STOP_BUTTON) > 0)
     else:
         on_robot = real_robot(address)
         print(f"teaching on the {on_robot.name}: guide the arm; Ctrl-C ends "
