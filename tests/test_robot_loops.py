@@ -589,3 +589,35 @@ def test_bad_arguments_name_themselves():
     control = sim.start_torque_control()
     with pytest.raises(ValueError, match="command"):
         control.writeOnce(JointPositions(sim.read_once().q))
+
+
+def test_an_external_torque_above_its_threshold_is_a_joint_reflex():
+    # forces allowed, joint torques not: the push's Jᵀf trips a joint
+    thresholds = CollisionThresholds(
+        lower_torque=(5.0,) * 7, upper_torque=(5.0,) * 7,
+        lower_force=(500.0,) * 6, upper_force=(500.0,) * 6)
+    sim = SimulatedFr3(push=lambda t: np.array([0.0, 0.0, -20.0]))
+    sim.set_collision_behavior(thresholds)
+    with pytest.raises(RobotError) as caught:
+        hold_still(sim, 50)
+    # the robot's own Jᵀf: which joint feels most of the push
+    plant = robot.MakeFr3Plant()
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, sim.read_once().q)
+    tau = robot.tcp_jacobian(plant, context)[:3].T @ [0.0, 0.0, -20.0]
+    assert caught.value.name == "joint_reflex"
+    assert caught.value.joint == int(np.argmax(np.abs(tau))) + 1
+
+
+def test_a_runaway_joint_stops_with_the_velocity_violation():
+    sim = SimulatedFr3()
+    control = sim.start_torque_control()
+    tau = np.zeros(7)
+    with pytest.raises(RobotError) as caught:
+        for _ in range(200):
+            control.readOnce()
+            tau[6] = min(tau[6] + 0.5, 3.0)  # 500 N·m/s up to 3 N·m
+            control.writeOnce(Torques(tau))
+    assert caught.value.name == "joint_velocity_violation"
+    assert caught.value.joint == 7
+    assert np.abs(sim.read_once().dq).max() == 0.0  # braked
