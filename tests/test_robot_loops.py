@@ -537,7 +537,7 @@ def test_fr3robot_runs_the_loops_and_reports_libfranka_errors(monkeypatch):
     plan_ = smooth_plan(0.5, 0.1)
     fake = _FakeLibfranka(q0=plan_.q[0])
     monkeypatch.setattr(franka, "import_pylibfranka", lambda: fake)
-    arm = hardware.Fr3Robot("192.0.2.1")  # nothing is contacted
+    arm = hardware.Fr3Robot("127.0.0.1")  # the stand-in: nothing is contacted
     result = hardware.execute_loop(arm, plan_)
     assert result.error is None
     assert result.extra["tracking"]["rms_rad"] < 1e-3
@@ -546,7 +546,7 @@ def test_fr3robot_runs_the_loops_and_reports_libfranka_errors(monkeypatch):
     # a push above the thresholds: the error comes back by libfranka's name
     fake = _FakeLibfranka(push=lambda t: np.array([0.0, 0.0, -90.0]))
     monkeypatch.setattr(franka, "import_pylibfranka", lambda: fake)
-    arm = hardware.Fr3Robot("192.0.2.1")
+    arm = hardware.Fr3Robot("127.0.0.1")
     result = hardware.teach_loop(arm, teach.ImpactAwareParams(),
                                  duration=1.0)
     assert result.error.name == "cartesian_reflex"
