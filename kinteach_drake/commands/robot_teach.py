@@ -80,6 +80,11 @@ def run(args):
         q0 = robot.solve_tcp_pose(plant, start)
         meshcat = StartMeshcatWithCamera()
         meshcat.AddButton(STOP_BUTTON)
+        from kinteach_drake.teach import DrawDampingRegion, Hyperplane
+        for i, surface in enumerate(surfaces):
+            if isinstance(surface, Hyperplane):
+                DrawDampingRegion(meshcat, surface, params.p_ths,
+                                  path=f"/damping_region/{i}")
         on_robot = hardware.SimulatedFr3(
             environment=environment, q0=q0, meshcat=meshcat,
             realtime_rate=1.0,
