@@ -621,3 +621,26 @@ def test_a_runaway_joint_stops_with_the_velocity_violation():
     assert caught.value.name == "joint_velocity_violation"
     assert caught.value.joint == 7
     assert np.abs(sim.read_once().dq).max() == 0.0  # braked
+
+
+def test_joint_velocity_commands_are_integrated_and_checked():
+    from kinteach_drake.hardware import JointVelocities
+
+    sim = SimulatedFr3()
+    q0 = sim.read_once().q
+    control = sim.start_joint_velocity_control()
+    dq = np.zeros(7)
+    for k in range(400):  # a ramp at 2 rad/s² to 0.2 rad/s on joint 1
+        state, _ = control.readOnce()
+        dq[0] = min(0.002 * k, 0.2)
+        control.writeOnce(JointVelocities(dq))
+    # q_d is the integral of the commands
+    expected = q0[0] + 0.001 * sum(min(0.002 * k, 0.2) for k in range(399))
+    assert state.q_d[0] == pytest.approx(expected, abs=1e-12)
+    assert state.q[0] == pytest.approx(expected, abs=2e-3)  # tracked
+    with pytest.raises(RobotError) as caught:
+        control.readOnce()
+        control.writeOnce(JointVelocities(dq + [0.0, 0.0, 0.5, 0, 0, 0, 0]))
+    assert caught.value.name == \
+        "joint_motion_generator_velocity_discontinuity"
+    assert caught.value.joint == 3
