@@ -644,3 +644,31 @@ def test_joint_velocity_commands_are_integrated_and_checked():
     assert caught.value.name == \
         "joint_motion_generator_velocity_discontinuity"
     assert caught.value.joint == 3
+
+
+@pytest.mark.parametrize("slow_cycles,fails", [(3, False), (4, True)])
+def test_a_loop_slower_than_the_deadline_loses_its_commands(slow_cycles,
+                                                            fails):
+    import time
+
+    sim = SimulatedFr3(deadline=0.001)
+    control = sim.start_torque_control()
+
+    def run():
+        for k in range(30):
+            state, _ = control.readOnce()
+            if 10 <= k < 10 + slow_cycles:
+                time.sleep(0.0015)  # this cycle's computation is too slow
+            control.writeOnce(Torques(np.zeros(7)))
+        return state
+
+    if not fails:
+        state = run()
+        # 3 of the last 100 late (one more if the scheduler took the core
+        # between a read and its write: this machine is shared)
+        assert 0.96 <= state.control_command_success_rate <= 0.97
+        return
+    with pytest.raises(RobotError) as caught:
+        run()
+    assert caught.value.name == "communication_constraints_violation"
+    assert caught.value.time == pytest.approx(0.013)

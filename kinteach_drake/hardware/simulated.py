@@ -26,7 +26,8 @@ with the robot's own behaviour around the command:
   model; a torque command is held); more than TOLERATED_LOST_COMMANDS in a
   row → ``communication_constraints_violation``. Which commands are late is
   given (``late_commands``: cycle numbers of a session), so that a test is
-  repeatable.
+  repeatable, or measured (``deadline``: the wall time from the read to
+  the write).
 
 After an error the arm is stopped where it is (the brakes) until
 ``automatic_error_recovery()``. The end effector EE of ``O_T_EE`` is the
@@ -122,6 +123,10 @@ class SimulatedFr3:
         meshcat: a Meshcat to show the arm in, or None.
         late_commands: the cycles (0-based, counted in each session) whose
             command arrives late.
+        deadline: if given (s), a command written more than ``deadline``
+            of wall time after its state was read arrives late too (a loop
+            too slow for the 1 kHz cycle; the real FR3's budget is about
+            0.3 ms of the 1 ms for the loop's own computation).
         realtime_rate: > 0 paces the robot to that multiple of wall time
             (a person teaching through Meshcat); 0 runs as fast as it can.
         joint_impedance: the joint stiffness of position and velocity
@@ -132,7 +137,8 @@ class SimulatedFr3:
 
     def __init__(self, *, environment: str | None = None,
                  q0=robot.FR3_READY_Q, push=None, operator=None,
-                 meshcat=None, late_commands=(), realtime_rate: float = 0.0,
+                 meshcat=None, late_commands=(), deadline: float | None = None,
+                 realtime_rate: float = 0.0,
                  joint_impedance=DEFAULT_JOINT_IMPEDANCE):
         if push is not None and operator is not None:
             raise ValueError("push, operator: give at most one of them")
@@ -145,6 +151,13 @@ class SimulatedFr3:
                 and realtime_rate >= 0):
             raise ValueError(f"realtime_rate: must be ≥ 0, got "
                              f"{realtime_rate!r}")
+        if deadline is not None and not (robot.is_real(deadline) and
+                                         math.isfinite(deadline) and
+                                         deadline > 0):
+            raise ValueError(f"deadline: must be a time > 0 s or None, got "
+                             f"{deadline!r}")
+        self._deadline = deadline
+        self._read_wall = 0.0
         try:
             self._late = frozenset(int(k) for k in late_commands)
         except (TypeError, ValueError):
@@ -304,7 +317,9 @@ class SimulatedFr3:
             if ahead > 0:
                 wall.sleep(ahead)
         period, self._periods = self._periods * CYCLE, 0
-        return self._state(), period
+        state = self._state()
+        self._read_wall = wall.perf_counter()
+        return state, period
 
     def _write(self, session, command):
         if session is not self._session:
@@ -315,7 +330,9 @@ class SimulatedFr3:
             raise ValueError(f"command: a {session.kind} session takes "
                              f"{expected.__name__}, got "
                              f"{type(command).__name__}")
-        late = self._cycle in self._late
+        late = self._cycle in self._late or (
+            self._deadline is not None
+            and wall.perf_counter() - self._read_wall > self._deadline)
         self._cycle += 1
         self._arrived.append(not late)
         if late:
