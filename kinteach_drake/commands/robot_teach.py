@@ -34,15 +34,14 @@ def configure_parser(parser):
     parser.add_argument("--profile", default="h5",
                         help="force profile h1..h5")
     parser.add_argument("--duration", type=float, default=None,
-                        help="stop after this many seconds (default: the "
-                             "Stop button or Ctrl-C)")
+                        help="stop after this many seconds (none: the Stop "
+                             "button or Ctrl-C ends it)")
     parser.add_argument("--environment", choices=("pipe", "table", "none"),
                         default="pipe",
                         help="--robot sim: the rigid world simulated")
-    parser.add_argument("--start", type=float, nargs=3, default=None,
-                        metavar=("X", "Y", "Z"),
-                        help="--robot sim: the TCP's start position, m "
-                             "(default 0.5 -0.2 0.42)")
+    parser.add_argument("--start", type=float, nargs=3,
+                        default=[0.5, -0.2, 0.42], metavar=("X", "Y", "Z"),
+                        help="--robot sim: the TCP's start position, m")
 
 
 def run(args):
@@ -73,7 +72,7 @@ def run(args):
         from kinteach_drake.teach import (STOP_BUTTON, MeshcatHand,
                                           StartMeshcatWithCamera)
 
-        start = (0.5, -0.2, 0.42) if args.start is None else args.start
+        start = tuple(args.start)
         environment = None if args.environment == "none" else \
             args.environment
         plant = robot.SharedFr3Plant(with_tool=True)
