@@ -16,9 +16,10 @@ as joint positions (joint impedance) or as PD+ torques
 its gravity term).
 
 Both log every cycle (the state as read, the command as written), pause
-Python's garbage collector during the session, and end cleanly: on a stop request (``should_stop``), on Ctrl-C (a SIGINT flag, so
-the loop ends at a cycle boundary), or on a robot error, which is kept in
-the result with the log up to it.
+Python's garbage collector during the session, and end cleanly: on a stop
+request (``should_stop``), on Ctrl-C (a SIGINT flag, so the loop ends at
+a cycle boundary), or on a robot error, which is kept in the result with
+the log up to it.
 """
 
 from __future__ import annotations
