@@ -108,7 +108,15 @@ def test_teach_on_the_simulated_fr3_saves_every_channel(kinteach,
 
 @pytest.mark.parametrize("content,words", [
     ("[1, 2]", "surfaces"),
-    ('{"surfaces": [{"kind": "sphere"}]}', "unknown kind"),
+    ('{"surfaces": [{"kind": "torus"}]}', "unknown kind"),
+    ('{"surfaces": [{"kind": "sphere"}]}', "missing 'center'"),
+    ('{"surfaces": [{"kind": "sphere", "center": [0.5, 0, 0.1], '
+     '"radius": -1}]}', "radius"),
+    ('{"surfaces": [{"kind": "box", "center": [0.5, 0, 0.1], '
+     '"size": [0.1, 0.1, 0.1], "rpy": [0, 0, 0]}]}', "unknown field 'rpy'"),
+    ('{"surfaces": [{"kind": "sphere", "name": "a", "center": [0.5, 0, 0.1], '
+     '"radius": 0.05}, {"kind": "sphere", "name": "a", "center": '
+     '[0.3, 0, 0.1], "radius": 0.05}]}', "name must be a new"),
     ('{"surfaces": [{"kind": "hyperplane", "normal": [0, 0, 2], '
      '"point": [0, 0, 0]}]}', "normal"),
     ('{"surfaces": [{"kind": "hyperplane", "normal": [0, 0, 1]}]}',
@@ -148,7 +156,8 @@ def test_surfaces_round_trip(tmp_path):
     path = tmp_path / "s.json"
     hardware.save_surfaces(path, [teach.pipe_surface(),
                                   teach.table_surface()])
-    loaded = hardware.load_surfaces(path)
+    loaded, scene = hardware.load_surfaces(path)
+    assert scene == ()
     for a, b in zip(loaded, [teach.pipe_surface(), teach.table_surface()]):
         np.testing.assert_array_equal(a.normal, b.normal)
         np.testing.assert_array_equal(a.point, b.point)

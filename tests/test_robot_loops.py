@@ -235,6 +235,59 @@ def test_teaching_into_a_plane_with_a_scripted_hand():
     assert events[0]["approach_speed_mps"] <= 3 * abs(V_THS)
 
 
+def test_teaching_onto_a_sphere_from_a_surfaces_file(tmp_path):
+    """A surfaces file with a sphere: the simulated FR3 has the sphere in
+    its world and the law reads its real geometry through SceneGraph. The
+    hand throws the TCP straight down (15 N for 0.25 s) 2 cm off the
+    sphere's top, where the normal leans by 17°, and lets go; x and y are
+    held as in the surfaces experiment (free, the TCP would glide around
+    the curved surface: the README's known limits). On the true sphere the
+    law brakes it from > 0.2 m/s to a creep: within 1 cm of the surface it
+    never approaches faster than 3·|v_ths| (a hand that keeps pushing
+    breaks that by theory), and no reflex stops the robot."""
+    from kinteach_drake.experiments.surfaces import HOLDS
+
+    import json
+
+    center, radius = np.array([0.5, 0.0, 0.1]), 0.06
+    path = tmp_path / "surfaces.json"
+    path.write_text(json.dumps({"surfaces": [
+        {"kind": "sphere", "name": "ball", "center": center.tolist(),
+         "radius": radius}]}))
+    surfaces, scene = hardware.load_surfaces(path)
+    assert [s.model_instance for s in surfaces] == ["ball"]
+    plant = robot.SharedFr3Plant(with_tool=True)
+    tip = radius + robot.TOOL_TIP_RADIUS
+    x = center[0] - 0.02
+    top = center[2] + np.sqrt(tip ** 2 - 0.02 ** 2)
+    q0 = robot.solve_tcp_pose(plant, (x, 0.0, top + 0.15))
+
+    def push(t):
+        return np.array([0.0, 0.0, -15.0 if t < 0.25 else 0.0])
+
+    sim = SimulatedFr3(q0=q0, scene=scene, push=push)
+    params = teach.ImpactAwareParams(surfaces=surfaces, p_ths=0.15,
+                                     v_ths=V_THS, torque_rate_limit=1000.0,
+                                     **HOLDS)
+    result = hardware.teach_loop(sim, params, duration=3.0, scene=scene)
+    assert result.error is None and result.ended == "finished"
+    demo = result.recording
+    context = plant.CreateDefaultContext()
+    gaps, rates = [], []
+    for q, v in zip(demo.q, demo.dq):
+        plant.SetPositions(context, q)
+        p = robot.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
+        n = (p - center) / np.linalg.norm(p - center)
+        gaps.append(np.linalg.norm(p - center) - tip)
+        rates.append(n @ (robot.tcp_jacobian(plant, context)[:3] @ v))
+    gaps, rates = np.array(gaps), np.array(rates)
+    assert np.max(-rates) > 0.2  # a fast approach: the law did the braking
+    near = gaps <= 0.01
+    assert near.any(), np.min(gaps)  # it came within 1 cm
+    assert np.max(-rates[near]) <= 3 * abs(V_THS)
+    assert np.min(gaps) > -1e-3  # and did not dig in
+
+
 # -- reflexes and errors --------------------------------------------------------
 
 def hold_still(sim, cycles):

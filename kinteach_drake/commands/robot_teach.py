@@ -58,7 +58,7 @@ def run(args):
         raise ValueError(f"--out: folder {out.parent} does not exist")
     if args.duration is not None and not args.duration > 0:
         raise ValueError("--duration: must be > 0 s")
-    surfaces = load_surfaces(args.surfaces)
+    surfaces, scene = load_surfaces(args.surfaces)
     thresholds = collision_thresholds(args)
     try:
         params = ImpactAwareParams(
@@ -79,15 +79,21 @@ def run(args):
         q0 = robot.solve_tcp_pose(plant, start)
         meshcat = StartMeshcatWithCamera()
         meshcat.AddButton(STOP_BUTTON)
-        from kinteach_drake.teach import DrawDampingRegion, Hyperplane
+        on_robot = hardware.SimulatedFr3(
+            environment=environment, q0=q0, meshcat=meshcat,
+            realtime_rate=1.0, scene=scene,
+            operator=lambda p: MeshcatHand(p, meshcat, start))
+        from kinteach_drake.teach import (DrawDampingRegion, DrawSceneRegion,
+                                          Hyperplane)
         for i, surface in enumerate(surfaces):
             if isinstance(surface, Hyperplane):
                 DrawDampingRegion(meshcat, surface, params.p_ths,
                                   path=f"/damping_region/{i}")
-        on_robot = hardware.SimulatedFr3(
-            environment=environment, q0=q0, meshcat=meshcat,
-            realtime_rate=1.0,
-            operator=lambda p: MeshcatHand(p, meshcat, start))
+                continue
+            for j, geometry in enumerate(surface.geometries(
+                    on_robot.plant, on_robot.scene_graph)):
+                DrawSceneRegion(meshcat, geometry, params.p_ths,
+                                path=f"/damping_region/{i}/{j}")
         print(f"teaching on the simulated FR3: move the hand with the "
               f"sliders or keys (A/D, S/W, Q/E) at {meshcat.web_url()}; "
               f"'{STOP_BUTTON}' or Ctrl-C ends it", flush=True)
@@ -99,7 +105,8 @@ def run(args):
     recover_if_asked(args, on_robot)
     result = hardware.teach_loop(
         on_robot, params, thresholds=thresholds, duration=args.duration,
-        should_stop=should_stop, meta={"robot": on_robot.name})
+        should_stop=should_stop, meta={"robot": on_robot.name},
+        scene=scene)
     if meshcat is not None:
         meshcat.DeleteButton(STOP_BUTTON)
     if result.recording is not None:

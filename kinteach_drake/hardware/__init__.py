@@ -15,7 +15,8 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "simulated": ("DEFAULT_JOINT_IMPEDANCE", "SimulatedFr3"),
     "franka": ("PYLIBFRANKA_MISSING", "Fr3Robot", "error_of",
                "import_pylibfranka"),
-    "surfaces_file": ("SURFACE_KINDS", "load_surfaces", "save_surfaces"),
+    "surfaces_file": ("SCENE_FIELDS", "SURFACE_KINDS", "SurfacesFile",
+                      "load_surfaces", "save_surfaces"),
     "loops": (
         "COMMAND_TORQUE_RATE", "EXECUTE_THRESHOLD_SCALE",
         "TEACH_THRESHOLD_SCALE", "BlendIn", "LoopResult", "TeachingLaw",

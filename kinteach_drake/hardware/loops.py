@@ -152,6 +152,24 @@ def _gravity_free_fr3():
     return plant
 
 
+def _scene_model(scene):
+    """(plant, scene_graph) holding the ``scene`` objects (welded
+    ``robot.SceneObject``s), finalized: the geometry the law's
+    SceneSurfaces read (its private query copies them once)."""
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    for item in scene:
+        if not isinstance(item, robot.SceneObject) or item.axis is not None:
+            raise ValueError("scene: expected robot.SceneObjects welded to "
+                             f"the world, got {item!r}")
+        robot.AddSceneObject(plant, item)
+    plant.Finalize()
+    return plant, scene_graph
+
+
 class TeachingLaw:
     """The impact-aware law as a torque-control command (see the module
     docstring): ``command(q, dq)`` → τ_cmd = τ_law − g(q) (7, N·m), the rate
@@ -163,9 +181,10 @@ class TeachingLaw:
     on the command without its gravity compensation), so the law's output
     is the command itself, without a second model evaluation.
     ``start(q, dq)`` initializes it (the held pose and posture are those at
-    the start)."""
+    the start). ``scene``: the ``robot.SceneObject``s (welded) whose
+    geometry ``params``' SceneSurfaces mark (``load_surfaces``)."""
 
-    def __init__(self, params):
+    def __init__(self, params, scene=()):
         from kinteach_drake.teach import (ImpactAwareComplianceController,
                                           ImpactAwareParams)
 
@@ -181,9 +200,13 @@ class TeachingLaw:
         self._max_step = rate * CYCLE
         # The law's own rate limit would act on τ_law; the robot checks
         # τ_law − g, so the limit is applied here instead.
+        scene_graph = scene_plant = None
+        if scene:
+            scene_plant, scene_graph = _scene_model(tuple(scene))
         self.controller = ImpactAwareComplianceController(
             _gravity_free_fr3(),
-            dataclasses.replace(params, torque_rate_limit=None))
+            dataclasses.replace(params, torque_rate_limit=None),
+            scene_graph=scene_graph, scene_plant=scene_plant)
         self._stepper = SystemStepper(
             self.controller, {"fr3.state": np.zeros(2 * NUM_JOINTS)},
             "fr3.actuation")
@@ -247,19 +270,20 @@ class LoopResult:
 
 def teach_loop(robot_, params, *, thresholds: CollisionThresholds | None
                = None, duration: float | None = None, should_stop=None,
-               meta=None) -> LoopResult:
+               meta=None, scene=()) -> LoopResult:
     """Teaching with the impact-aware law ``params`` (a
     ``teach.ImpactAwareParams``) in torque control on ``robot_`` (a
     ``contract.Robot``) until ``duration`` s of robot time, a
     ``should_stop()`` that returns True (polled every 20 cycles: the
     Meshcat button), Ctrl-C, or a robot error. ``thresholds``: the
     collision thresholds (default libfranka's example values ×
-    TEACH_THRESHOLD_SCALE). Returns the LoopResult (the recording's meta:
-    ``meta`` plus the law's settings)."""
+    TEACH_THRESHOLD_SCALE). ``scene``: the objects ``params``'
+    SceneSurfaces mark (``load_surfaces``). Returns the LoopResult (the
+    recording's meta: ``meta`` plus the law's settings)."""
     if duration is not None and not (robot.is_real(duration) and math.isfinite(
             duration) and duration > 0):
         raise ValueError(f"duration: must be a time > 0 s, got {duration!r}")
-    law = TeachingLaw(params)
+    law = TeachingLaw(params, scene)
     if thresholds is None:
         thresholds = CollisionThresholds().scaled(TEACH_THRESHOLD_SCALE)
     robot_.set_collision_behavior(thresholds)

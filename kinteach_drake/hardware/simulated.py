@@ -131,6 +131,8 @@ class SimulatedFr3:
             (a person teaching through Meshcat); 0 runs as fast as it can.
         joint_impedance: the joint stiffness of position and velocity
             control, N·m/rad (7).
+        scene: ``robot.SceneObject``s in the world besides the
+            environment (e.g. the objects of a surfaces file).
     """
 
     name = "simulated FR3"
@@ -139,7 +141,7 @@ class SimulatedFr3:
                  q0=robot.FR3_READY_Q, push=None, operator=None,
                  meshcat=None, late_commands=(), deadline: float | None = None,
                  realtime_rate: float = 0.0,
-                 joint_impedance=DEFAULT_JOINT_IMPEDANCE):
+                 joint_impedance=DEFAULT_JOINT_IMPEDANCE, scene=()):
         if push is not None and operator is not None:
             raise ValueError("push, operator: give at most one of them")
         if push is not None and not callable(push):
@@ -165,8 +167,10 @@ class SimulatedFr3:
                              "(integers ≥ 0)") from None
         builder = DiagramBuilder()
         plant, scene_graph = robot.AddWorld(builder, environment,
-                                            time_step=CYCLE, log_period=CYCLE)
+                                            time_step=CYCLE, log_period=CYCLE,
+                                            scene=tuple(scene))
         self.plant, self.environment = plant, environment
+        self.scene_graph = scene_graph
         builder.ExportInput(plant.get_actuation_input_port(), "actuation")
         wrench = robot.AddToolContactWrench(builder, plant)
         self._hand = None
