@@ -1124,6 +1124,9 @@ def cli_files(tmp_path_factory):
         "bag": folder / "bag",
         "bad_summary": folder / "summary-no-times.json",
         "grid_unknown_axis": folder / "grid.json",
+        "surfaces": folder / "surfaces.json",
+        "surfaces_unknown_kind": folder / "surfaces-torus.json",
+        "surfaces_bad_sphere": folder / "surfaces-sphere.json",
     }
     import real_like
     from ros_bags import write_bag
@@ -1144,6 +1147,14 @@ def cli_files(tmp_path_factory):
     files["traj"].write_text(_traj_text())
     files["a_file"].write_text("not a folder\n")
     files["grid_unknown_axis"].write_text('{"speed": [1.0]}\n')
+    files["surfaces"].write_text(
+        '{"surfaces": [{"kind": "hyperplane", "normal": [0, 0, 1], '
+        '"point": [0.5, 0, 0.26]}]}\n')
+    files["surfaces_unknown_kind"].write_text(
+        '{"surfaces": [{"kind": "torus", "center": [0.5, 0, 0.2]}]}\n')
+    files["surfaces_bad_sphere"].write_text(
+        '{"surfaces": [{"kind": "sphere", "center": [0.5, 0, 0.2], '
+        '"radius": 0}]}\n')
     return files
 
 
@@ -1371,6 +1382,41 @@ CLI_CASES = [
             lambda f, out: ["experiment", "sweep", "--out", out / "run",
                             "--grid", out / "missing.json"],
             r"missing\.json: cannot read the grid \(No such file"),
+    CliCase("cli-robot-teach-no-surfaces-file", "robot",
+            lambda f, out: ["robot", "teach", "--robot", "sim", "--surfaces",
+                            out / "missing.json", "--out", out / "r.npz"],
+            r"--surfaces: .*missing\.json: no such file"),
+    CliCase("cli-robot-teach-unknown-surface-kind", "robot",
+            lambda f, out: ["robot", "teach", "--robot", "sim", "--surfaces",
+                            f["surfaces_unknown_kind"], "--out",
+                            out / "r.npz"],
+            r"--surfaces: .*surface 1: unknown kind 'torus'"),
+    CliCase("cli-robot-teach-zero-radius-sphere", "robot",
+            lambda f, out: ["robot", "teach", "--robot", "sim", "--surfaces",
+                            f["surfaces_bad_sphere"], "--out",
+                            out / "r.npz"],
+            r"--surfaces: .*surface 1: .*radius"),
+    CliCase("cli-robot-teach-recording-suffix", "robot",
+            lambda f, out: ["robot", "teach", "--robot", "sim", "--surfaces",
+                            f["surfaces"], "--out", out / "r.txt"],
+            r"--out: the recording must end in \.npz or \.csv"),
+    CliCase("cli-robot-teach-positive-v-ths", "robot",
+            lambda f, out: ["robot", "teach", "--robot", "sim", "--surfaces",
+                            f["surfaces"], "--out", out / "r.npz",
+                            "--v-ths", "0.01"],
+            r"--v-ths"),
+    CliCase("cli-robot-execute-missing-plan", "robot",
+            lambda f, out: ["robot", "execute", out / "missing.csv",
+                            "--robot", "sim"],
+            r"missing\.csv"),
+    CliCase("cli-robot-execute-backwards-plan", "robot",
+            lambda f, out: ["robot", "execute", f["traj_backwards"],
+                            "--robot", "sim"],
+            r"time"),
+    CliCase("cli-robot-bad-address", "robot",
+            lambda f, out: ["robot", "execute", f["traj"], "--robot",
+                            "not an address"],
+            r"--robot"),
     CliCase("cli-safety-negative-scenes", "experiment",
             lambda f, out: ["experiment", "safety", "--out", out / "run",
                             "--scenes", "-3"],
