@@ -455,9 +455,11 @@ class TOPPResult:
         sdd: smooth profile: s̈ at the grid points, (K+1,), 1/s² (s̈ is
             linear in s between them, continuous); None for bang-bang.
         iterations: smooth profile: SCP iterations, all rounds (the first
-            grid until the relative improvement is below the tolerance, one
-            on each refined grid); 0 for bang-bang.
-        scp_converged: the last relative improvement was below the
+            grid until the relative improvement, made or predicted, is
+            below the tolerance, one on each refined grid); 0 for
+            bang-bang.
+        scp_converged: the last relative improvement, or the one the
+            multipliers predict for the next iteration, was below the
             tolerance (False: stopped at max_iterations).
         lower_bound_time: smooth profile: the traversal time of the
             bang-bang profile on the same grid without jerk and torque-rate
@@ -650,7 +652,9 @@ def solve_topp(path: JointPath, *, limits: TOPPLimits | None = None,
             "lp" only) or "bang-bang" (the paper's: s̈ constant on each
             interval, no jerk or torque-rate limits).
         scp_tolerance: smooth profile: stop when an iteration improves the
-            objective Σ w_k b_k by less than this fraction; > 0.
+            objective Σ w_k b_k by less than this fraction, or when its
+            multipliers predict that the next one would (to first order:
+            see :mod:`kinteach_drake.plan._smooth`); > 0.
         max_iterations: smooth profile: at most this many SCP iterations
             per grid; ≥ 1.
 
