@@ -36,7 +36,9 @@ spline's (m′ = M′q′ + Mq″, c′ = M′q″ + Mq‴ + (Cq′)′).
 
 Rows are generated as needed: the program holds the rows within
 ACTIVE_RATIO of their limit at the current iterate and, for jerk and torque
-rate, the row of the joint whose a′ weighs most at every interval end;
+rate, the row of the joint whose a′ weighs most on every interval (the
+acceleration rows between grid points, which the check between grid points
+holds, only where they are exceeded);
 after each solve every row is evaluated (the true √b · L for jerk and
 torque rate); violated rows join and the program is solved again. The
 sparse program is built once per grid and its coefficients are updated
@@ -69,7 +71,7 @@ from kinteach_drake.robot import NUM_JOINTS
 
 # A row enters the program when its value at the current iterate is above
 # this fraction of its (margined) limit.
-ACTIVE_RATIO = 0.6
+ACTIVE_RATIO = 0.9
 # With a violated row, the rows of its family this many grid points around
 # it join the program.
 ACTIVE_REACH = 4
@@ -79,7 +81,8 @@ ROW_SLACK = 1e-7
 LINEARIZATION_FLOOR = 1e-9
 # b_k / max b below this counts as this in the objective's weights.
 WEIGHT_FLOOR = 1e-6
-# The acceleration rows also hold at these fractions of every interval.
+# Acceleration rows also at these fractions of every interval (they join
+# the program where needed; the check between grid points holds them).
 INNER_FRACTIONS = (0.25, 0.5, 0.75)
 # Sample points on a rest interval (the constant-s⃛ ramp), u ∈ (0, 1].
 RAMP_SAMPLES = 12
@@ -151,8 +154,10 @@ class _Family:
     joint: np.ndarray
     where: np.ndarray  # grid index each row is reported at
     tag: np.ndarray | None = None  # which kind of row at that point
-    # √b rows: the joint whose a′ weighs most at each interval end
+    # √b rows: the joint whose a′ weighs most on each interval
     strong: np.ndarray | None = None
+    # rows between grid points, which the check holds (not the program)
+    inner: bool = False
 
     def keys(self, s):
         """An int64 key per row — its point's s, joint and kind — that
@@ -209,7 +214,8 @@ def _inner_acceleration_family(N, ks, data, limit):
     return _Family("acceleration", scipy.sparse.vstack(blocks).tocsr(),
                    np.zeros(m * n * NUM_JOINTS), None,
                    np.tile(np.arange(NUM_JOINTS), m * n), np.tile(k, m),
-                   np.repeat(np.arange(1, m + 1), n * NUM_JOINTS))
+                   np.repeat(np.arange(1, m + 1), n * NUM_JOINTS),
+                   inner=True)
 
 
 def _end_family(name, N, ks, ds, mu0, nu0, rho0, kappa0, mu1, nu1, rho1,
@@ -235,7 +241,9 @@ def _end_family(name, N, ks, ds, mu0, nu0, rho0, kappa0, mu1, nu1, rho1,
         A = scipy.sparse.csr_matrix((data, (r4, cols)),
                                     shape=(n * NUM_JOINTS, 2 * N))
         weight = np.abs(mu * scale)
-        strong = weight == np.max(weight, axis=1, keepdims=True)
+        # one row per interval: a′ is one number there
+        strong = (weight == np.max(weight, axis=1, keepdims=True)) & \
+            (end == 0)
         blocks.append((A, (kappa * scale).ravel(), p,
                        np.tile(np.arange(NUM_JOINTS), n), strong.ravel()))
     return _Family(name, scipy.sparse.vstack([b[0] for b in blocks]).tocsr(),
@@ -522,6 +530,14 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
 
     # the current iterate: b̄ from the warm start, ā from b̄'s differences
     b_bar = np.clip(warm_b, lo_b, hi_b)
+    if N > 2:
+        # the linearization point: the warm start with its isolated dips
+        # filled to the lower neighbour. At a sharp corner of a taught
+        # path the bang-bang profile nearly stops (b ≈ 1e−11 where the
+        # smooth profile passes at 1e−3), and the tangent at b̄, zero at
+        # 3 b̄, lets b grow at most threefold per iteration there.
+        b_bar[1:-1] = np.maximum(b_bar[1:-1], np.minimum(b_bar[:-2],
+                                                         b_bar[2:]))
     x_cur = None
     lin_active = [np.zeros(f.A.shape[0], dtype=bool) for f in linear]
     root_active = [np.zeros(f.A.shape[0], dtype=bool) for f in rooted]
@@ -531,8 +547,15 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
     slope = np.diff(b_bar) / (2 * ds)
     a0[1:-1] = 0.5 * (slope[:-1] + slope[1:])
     xw = np.concatenate([b_bar, a0])
+    # Rows between grid points are held by the check between grid points
+    # (at 1 − margin/2); the program takes them where the warm start
+    # exceeds them or a solution exceeds them by a quarter of the margin
+    # (on a fine grid, where the acceleration binds along the path, they
+    # are many and nearly redundant with the grid points' rows).
+    join = [1.0 + 0.25 * margin if fam.inner else 1.0 + ROW_SLACK
+            for fam in linear + rooted]
     for fam, act in zip(linear + rooted, lin_active + root_active):
-        act |= fam.value(xw) > ACTIVE_RATIO
+        act |= fam.value(xw) > (1.0 if fam.inner else ACTIVE_RATIO)
         if fam.strong is not None:
             # where the warm start's s̈ is constant its √b rows are far
             # from their limits, but the LP, free to let s̈ jump there,
@@ -606,8 +629,9 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
                 _fail(result, solver_name)
             x_new = result.GetSolution(x)
             added = False
-            for fam, act in zip(linear + rooted, lin_active + root_active):
-                over = (fam.value(x_new) > 1.0 + ROW_SLACK) & ~act
+            for fam, act, level in zip(linear + rooted,
+                                       lin_active + root_active, join):
+                over = (fam.value(x_new) > level) & ~act
                 if over.any():
                     # violations cluster: the rows of the family within
                     # ACTIVE_REACH grid points of each one join
