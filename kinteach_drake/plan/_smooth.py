@@ -416,7 +416,7 @@ class SmoothSolution:
     build_time: float
     solve_time: float
     converged: bool
-    active_keys: dict  # family name → keys of the rows in the program
+    active_keys: dict  # family name → keys of the rows near their limits
 
 
 def b_warm_weights(warm_b, lo_b, hi_b):
@@ -431,8 +431,9 @@ def b_warm_weights(warm_b, lo_b, hi_b):
 
 def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
                  tolerance, max_iterations, solver_name="clarabel",
-                 active_keys=None):
-    """The SCP on one grid, linearized first around ``warm_b`` (N,);
+                 active_keys=None, warm_a=None):
+    """The SCP on one grid, linearized first around ``warm_b`` (N,)
+    (with s̈ ``warm_a`` (N,) there, or None: from b's differences);
     returns a SmoothSolution. Stops when the relative improvement of the
     objective Σ w_k b_k is below ``tolerance`` or after
     ``max_iterations``."""
@@ -543,9 +544,12 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
     root_active = [np.zeros(f.A.shape[0], dtype=bool) for f in rooted]
     # the rows near their limit at the warm start (s̈ at a grid point: the
     # mean of the warm start's two intervals) join first
-    a0 = np.zeros(N)
-    slope = np.diff(b_bar) / (2 * ds)
-    a0[1:-1] = 0.5 * (slope[:-1] + slope[1:])
+    if warm_a is not None:
+        a0 = np.clip(np.asarray(warm_a, dtype=float), lo_a, hi_a)
+    else:
+        a0 = np.zeros(N)
+        slope = np.diff(b_bar) / (2 * ds)
+        a0[1:-1] = 0.5 * (slope[:-1] + slope[1:])
     xw = np.concatenate([b_bar, a0])
     # Rows between grid points are held by the check between grid points
     # (at 1 − margin/2); the program takes them where the warm start
@@ -671,10 +675,13 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
         a[0] = 0.0
     if rest1:
         a[-1] = 0.0
+    # the rows that bind or nearly do carry over to a refined grid (not
+    # those the warm start's errors brought in)
     keys = {}
     for fam, act in zip(linear + rooted, lin_active + root_active):
+        near = act & (fam.value(x_cur) > ACTIVE_RATIO)
         keys[fam.name] = np.concatenate([keys.get(fam.name, np.zeros(
-            0, dtype=np.int64)), fam.keys(s)[act]])
+            0, dtype=np.int64)), fam.keys(s)[near]])
     return SmoothSolution(b, a, iterations, solves, objectives, rows_total,
                           rows_kept, build_time, solve_time, converged, keys)
 
