@@ -169,12 +169,16 @@ def velocity_in_direction(limits, q, dq):
     """The joint speed limit (N, 7), rad/s, in the direction of q′ (ṡ ≥ 0):
     the constant q̇_max, and with a position-dependent formula
     (``limits.velocity_formula``) the smaller of the two at q."""
-    velocity = np.broadcast_to(limits.velocity, q.shape).copy()
-    if limits.velocity_formula is not None:
-        up = limits.velocity_formula.upper(q)
-        down = -limits.velocity_formula.lower(q)
-        velocity = np.minimum(velocity, np.where(dq >= 0, up, down))
-    return velocity
+    if limits.velocity_formula is None:
+        return np.broadcast_to(limits.velocity, q.shape).copy()
+    # the formula's upper limit where q′ ≥ 0, minus its lower one elsewhere
+    # (Fr3VelocityFormula.upper/lower, evaluated on the one side needed)
+    formula = limits.velocity_formula
+    room = np.sqrt(np.maximum(0.0, 2.0 * formula.deceleration * np.where(
+        dq >= 0, formula.q_max - q, q - formula.q_min)))
+    speed = np.minimum(formula.velocity, np.maximum(0.0, room
+                                                    - formula.offset))
+    return np.minimum(limits.velocity, speed)
 
 
 # ---------------------------------------------------------------------------

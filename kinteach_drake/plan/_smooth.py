@@ -841,13 +841,21 @@ def check_smooth_between(path, data, b, a, limits, sub_points, margin,
     ds = data.ds[ks]
     sigma = (s[ks, None] + ds[:, None] * lam).ravel()
     kk = np.repeat(ks, lam.size)
-    L = np.tile(lam, ks.size)
     bb, aa, slope = profile_at(s, b, a, sigma, kk)
     bb = np.maximum(bb, 0.0)
     root = np.sqrt(bb)
-    q = path.position(sigma)
-    dq, ddq = path.velocity(sigma), path.acceleration(sigma)
-    jerk = path.spline(sigma, 3)
+    # the path at the check points from its cubic piece (the grid holds
+    # the knots, so q‴ is constant on each interval): Taylor at s_k;
+    # arrays (intervals, points, 7) reshaped to (points, 7)
+    shape = (sigma.size, NUM_JOINTS)
+    x = (ds[:, None] * lam)[:, :, None]
+    dq0, ddq0, j0 = terms.dq[ks, None], terms.ddq[ks, None], \
+        data.jerk0[ks, None]
+    q = (path.position(s[ks])[:, None] + x * (dq0 + x * (
+        0.5 * ddq0 + j0 * x / 6.0))).reshape(shape)
+    dq = (dq0 + x * (ddq0 + 0.5 * j0 * x)).reshape(shape)
+    ddq = (ddq0 + j0 * x).reshape(shape)
+    jerk = np.repeat(data.jerk0[ks], lam.size, axis=0)
     ratios = {}
     velocity = velocity_in_direction(limits, q, dq)
     ratios["velocity"] = np.max(np.abs(dq) * root[:, None] / velocity, axis=1)
@@ -867,13 +875,28 @@ def check_smooth_between(path, data, b, a, limits, sub_points, margin,
                              + jerk * bb[:, None])
         ratios["jerk"] = np.max(np.abs(j) / limits.jerk, axis=1)
     if terms.mass is not None:
-        Lm = L[:, None, None]
-        M = (1 - Lm) * terms.mass[kk] + Lm * terms.mass[kk + 1]
-        L1 = L[:, None]
+        # M(λ) = (1 − λ) M_k + λ M_{k+1} and its chord M′ times q′, q″, q‴
+        # at the check points: polynomials in σ whose coefficients are
+        # M_k and M_{k+1} times q′_k, q″_k and q‴ (per interval)
+        lam3 = lam[None, :, None]
+        h = ds[:, None, None]
+        prods = [np.einsum("kij,kj->ki", terms.mass[ks + e], v)[:, None]
+                 for e in (0, 1) for v in (terms.dq[ks], terms.ddq[ks],
+                                           data.jerk0[ks])]
+        A0, B0, C0, A1, B1, C1 = prods
+
+        def mix(p0, p1):  # (1 − λ) p0 + λ p1, (points, 7)
+            return ((1 - lam3) * p0 + lam3 * p1).reshape(shape)
+
+        M_dq = mix(A0 + x * (B0 + 0.5 * C0 * x), A1 + x * (B1 + 0.5 * C1 * x))
+        M_ddq = mix(B0 + C0 * x, B1 + C1 * x)
+        L1 = np.tile(lam, ks.size)[:, None]
         bias = (1 - L1) * terms.bias[kk] + L1 * terms.bias[kk + 1]
         g = (1 - L1) * terms.g[kk] + L1 * terms.g[kk + 1]
         if limits.torque is not None:
-            tau = np.einsum("nij,nj->ni", M, acc) + bias * bb[:, None] + g
+            # M(λ) q̈ with q̈ = q′ s̈ + q″ ṡ²
+            tau = M_dq * aa[:, None] + M_ddq * bb[:, None] \
+                + bias * bb[:, None] + g
             ratio = np.max(np.abs(tau) / limits.torque, axis=1)
             close = np.flatnonzero(ratio > 1.0 - 2.0 * margin)
             exact = close.size
@@ -883,16 +906,16 @@ def check_smooth_between(path, data, b, a, limits, sub_points, margin,
                 ratio[close] = np.max(np.abs(tau) / limits.torque, axis=1)
             ratios["torque"] = ratio
         if limits.torque_rate is not None:
-            h = ds.repeat(lam.size)[:, None]
-            dmass = (terms.mass[kk + 1] - terms.mass[kk]) / h[:, :, None]
-            dbias = (terms.bias[kk + 1] - terms.bias[kk]) / h
-            dg = (terms.g[kk + 1] - terms.g[kk]) / h
-            m = np.einsum("nij,nj->ni", M, dq)
-            c = np.einsum("nij,nj->ni", M, ddq) + bias
-            dm = np.einsum("nij,nj->ni", dmass, dq) + np.einsum(
-                "nij,nj->ni", M, ddq)
-            dc = np.einsum("nij,nj->ni", dmass, ddq) + np.einsum(
-                "nij,nj->ni", M, jerk) + dbias
+            hp = ds.repeat(lam.size)[:, None]
+            dbias = (terms.bias[kk + 1] - terms.bias[kk]) / hp
+            dg = (terms.g[kk + 1] - terms.g[kk]) / hp
+            m = M_dq
+            c = M_ddq + bias
+            dM_dq = (((A1 - A0) + x * ((B1 - B0) + 0.5 * (C1 - C0) * x))
+                     / h).reshape(shape)
+            dM_ddq = (((B1 - B0) + (C1 - C0) * x) / h).reshape(shape)
+            dm = dM_dq + M_ddq
+            dc = dM_ddq + mix(C0, C1) + dbias
             rate = root[:, None] * (m * slope[:, None] + (dm + 2 * c)
                                     * aa[:, None] + dc * bb[:, None] + dg)
             ratios["torque_rate"] = np.max(np.abs(rate) / limits.torque_rate,
