@@ -431,9 +431,10 @@ def b_warm_weights(warm_b, lo_b, hi_b):
 
 def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
                  tolerance, max_iterations, solver_name="clarabel",
-                 active_keys=None, warm_a=None):
+                 active_keys=None, warm_a=None, fresh=None):
     """The SCP on one grid, linearized first around ``warm_b`` (N,)
-    (with s̈ ``warm_a`` (N,) there, or None: from b's differences);
+    (with s̈ ``warm_a`` (N,) there, or None: from b's differences;
+    ``fresh``: indices of the grid points new since the previous grid);
     returns a SmoothSolution. Stops when the relative improvement of the
     objective Σ w_k b_k is below ``tolerance`` or after
     ``max_iterations``."""
@@ -572,6 +573,14 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
             known = active_keys.get(fam.name)
             if known is not None and known.size:
                 act |= np.isin(fam.keys(s), known)
+    if fresh is not None and fresh.size:
+        # the rows at and near the points inserted by the refinement: the
+        # profile, free there now, moves most there
+        near = np.zeros(N, dtype=bool)
+        for shift in range(-ACTIVE_REACH, ACTIVE_REACH + 1):
+            near[np.clip(fresh + shift, 0, N - 1)] = True
+        for fam, act in zip(linear + rooted, lin_active + root_active):
+            act |= near[fam.where]
     objectives, gains = [], []
     build_time = time.perf_counter() - started
     solve_time = 0.0

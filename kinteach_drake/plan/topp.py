@@ -850,7 +850,7 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
     margin = refinement.margin if refinement is not None else 0.0
     pair = solver_and_options(solver)
     rest0, rest1 = limits.sd_start == 0.0, limits.sd_end == 0.0
-    warm_b, warm_a = warm.b, None
+    warm_b, warm_a, fresh = warm.b, None, None
     rounds, inserted, check_time, exact, iterations = 0, [], 0.0, 0, 0
     active_keys = None  # the rows of the previous grid's program
     check = None
@@ -865,7 +865,8 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
                               margin=margin, tolerance=scp_tolerance,
                               max_iterations=max_iterations if rounds == 0
                               else 1, solver_name=solver,
-                              active_keys=active_keys, warm_a=warm_a)
+                              active_keys=active_keys, warm_a=warm_a,
+                              fresh=fresh)
         active_keys = smooth.active_keys
         build_time += smooth.build_time
         solve_time += smooth.solve_time
@@ -888,6 +889,7 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
         warm_b = profile_values(terms.s, smooth.b, smooth.a, new_s, rest0,
                                 rest1)
         warm_a = np.interp(new_s, terms.s, smooth.a)  # s̈ is linear in s
+        fresh = np.flatnonzero(~np.isin(new_s, terms.s))
         seconds = evaluator.seconds
         terms = evaluator.grid(new_s)
         dynamics_time += evaluator.seconds - seconds
