@@ -215,6 +215,36 @@ def test_scp_objective_never_decreases(path):
             solution.objectives[0]))
 
 
+def test_scp_stopping_rule_predicts_the_next_iterations_gain(path):
+    """The multipliers' first-order prediction of the next iteration's
+    gain (the SCP's stopping rule) against the gain that iteration makes
+    when it is run."""
+    limits = TOPPLimits.preset("fr3", contact_speed=0.03,
+                               contact_neighbors=2)
+    from kinteach_drake.plan import _smooth
+    seen = []
+    real = _smooth.solve_smooth
+
+    def spy(*args, **kwargs):
+        out = real(*args, **kwargs)
+        seen.append(out)
+        return out
+
+    import kinteach_drake.plan.topp as topp
+    original = topp.solve_smooth
+    topp.solve_smooth = spy
+    try:
+        solve_topp(path, limits=limits, grid=250, max_iterations=2,
+                   scp_tolerance=1e-12)
+    finally:
+        topp.solve_smooth = original
+    first = seen[0]
+    assert first.iterations == 2
+    made = (first.objectives[1] - first.objectives[0]) / first.objectives[0]
+    assert made > 0
+    assert first.gains[0] == pytest.approx(made, rel=0.1)
+
+
 def test_path_outside_the_position_limits_names_joint_and_knot():
     q = np.tile(robot.FR3_READY_Q, (10, 1))
     q[:, 3] = np.linspace(-2.0, LIMITS.position_upper[3] + 0.05, 10)

@@ -417,6 +417,9 @@ class SmoothSolution:
     solve_time: float
     converged: bool
     active_keys: dict  # family name → keys of the rows near their limits
+    # per iteration: the gain of the next one that its multipliers predict,
+    # relative to its objective (see _predicted_gain)
+    gains: list = dataclasses.field(default_factory=list)
 
 
 def b_warm_weights(warm_b, lo_b, hi_b):
@@ -692,7 +695,8 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
         keys[fam.name] = np.concatenate([keys.get(fam.name, np.zeros(
             0, dtype=np.int64)), fam.keys(s)[near]])
     return SmoothSolution(b, a, iterations, solves, objectives, rows_total,
-                          rows_kept, build_time, solve_time, converged, keys)
+                          rows_kept, build_time, solve_time, converged, keys,
+                          gains)
 
 
 def _predicted_gain(result, binding, root_p, b_lin, b_new, floor):
