@@ -175,17 +175,23 @@ class _Family:
         return np.abs(v)
 
 
+def _rows(cols, values, N):
+    """A CSR matrix (rows, 2N) from the columns and values of each row,
+    (rows, nnz) arrays, columns increasing along each row."""
+    rows, nnz = cols.shape
+    return scipy.sparse.csr_matrix(
+        (values.ravel(), cols.ravel(), np.arange(0, rows * nnz + 1, nnz)),
+        shape=(rows, 2 * N))
+
+
 def _point_family(name, N, points, alpha_a, beta_b, gamma, limit):
     """Rows (α a_p + β b_p + γ)/limit at the ``points`` (n,), per joint."""
     n = points.size
     scale = 1.0 / limit
-    rows = np.arange(n * NUM_JOINTS)
     p = np.repeat(points, NUM_JOINTS)
-    data = np.concatenate([(beta_b * scale).ravel(),
-                           (alpha_a * scale).ravel()])
-    cols = np.concatenate([p, N + p])
-    A = scipy.sparse.csr_matrix((data, (np.concatenate([rows, rows]), cols)),
-                                shape=(n * NUM_JOINTS, 2 * N))
+    A = _rows(np.stack([p, N + p], axis=1),
+              np.stack([(beta_b * scale).ravel(), (alpha_a * scale).ravel()],
+                       axis=1), N)
     return _Family(name, A, (gamma * scale).ravel(), None,
                    np.tile(np.arange(NUM_JOINTS), n), p)
 
@@ -198,20 +204,17 @@ def _inner_acceleration_family(N, ks, data, limit):
     ds = data.ds[ks][:, None]
     n = ks.size
     k = np.repeat(ks, NUM_JOINTS)
-    rows = np.arange(n * NUM_JOINTS)
-    blocks = []
+    cols, values = [], []
     for j, lam in enumerate(INNER_FRACTIONS):
         dq, ddq = data.dq_in[j][ks] / limit, data.ddq_in[j][ks] / limit
-        values = np.concatenate([
+        values.append(np.stack([
             ddq.ravel(), ((1 - lam) * dq + (2 * lam - lam * lam) * ds
                           * ddq).ravel(),
-            (lam * dq + lam * lam * ds * ddq).ravel()])
-        cols = np.concatenate([k, N + k, N + k + 1])
-        blocks.append(scipy.sparse.csr_matrix(
-            (values, (np.concatenate([rows] * 3), cols)),
-            shape=(n * NUM_JOINTS, 2 * N)))
+            (lam * dq + lam * lam * ds * ddq).ravel()], axis=1))
+        cols.append(np.stack([k, N + k, N + k + 1], axis=1))
     m = len(INNER_FRACTIONS)
-    return _Family("acceleration", scipy.sparse.vstack(blocks).tocsr(),
+    return _Family("acceleration", _rows(np.concatenate(cols),
+                                         np.concatenate(values), N),
                    np.zeros(m * n * NUM_JOINTS), None,
                    np.tile(np.arange(NUM_JOINTS), m * n), np.tile(k, m),
                    np.repeat(np.arange(1, m + 1), n * NUM_JOINTS),
@@ -232,21 +235,19 @@ def _end_family(name, N, ks, ds, mu0, nu0, rho0, kappa0, mu1, nu1, rho1,
         p = k + end
         h = np.repeat(1.0 / ds[ks], NUM_JOINTS)
         m = (mu * scale).ravel() * h
-        rows = np.arange(n * NUM_JOINTS)
-        data = np.concatenate([-m, m, (nu * scale).ravel(),
-                               (rho * scale).ravel()])
-        cols = np.concatenate([N + k, N + k + 1, N + p, p])
-        r4 = np.concatenate([rows] * 4)
-        # a_p appears twice when p = k or k + 1: the sparse sum adds them
-        A = scipy.sparse.csr_matrix((data, (r4, cols)),
-                                    shape=(n * NUM_JOINTS, 2 * N))
+        nu_ = (nu * scale).ravel()
+        # columns b_p, a_k, a_{k+1}; a_p is a_k (end 0) or a_{k+1}
+        A = _rows(np.stack([p, N + k, N + k + 1], axis=1),
+                  np.stack([(rho * scale).ravel(), -m + nu_ * (end == 0),
+                            m + nu_ * (end == 1)], axis=1), N)
         weight = np.abs(mu * scale)
         # one row per interval: a′ is one number there
         strong = (weight == np.max(weight, axis=1, keepdims=True)) & \
             (end == 0)
         blocks.append((A, (kappa * scale).ravel(), p,
                        np.tile(np.arange(NUM_JOINTS), n), strong.ravel()))
-    return _Family(name, scipy.sparse.vstack([b[0] for b in blocks]).tocsr(),
+    return _Family(name, scipy.sparse.vstack([b[0] for b in blocks],
+                                             format="csr"),
                    np.concatenate([b[1] for b in blocks]),
                    np.concatenate([b[2] for b in blocks]),
                    np.concatenate([b[3] for b in blocks]),
@@ -420,6 +421,8 @@ class SmoothSolution:
     # per iteration: the gain of the next one that its multipliers predict,
     # relative to its objective (see _predicted_gain)
     gains: list = dataclasses.field(default_factory=list)
+    # the row families of the program (units of the margined limits)
+    families: list = dataclasses.field(default_factory=list)
 
 
 def b_warm_weights(warm_b, lo_b, hi_b):
@@ -696,7 +699,7 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
             0, dtype=np.int64)), fam.keys(s)[near]])
     return SmoothSolution(b, a, iterations, solves, objectives, rows_total,
                           rows_kept, build_time, solve_time, converged, keys,
-                          gains)
+                          gains, linear + rooted)
 
 
 def _predicted_gain(result, binding, root_p, b_lin, b_new, floor):
@@ -796,15 +799,20 @@ def profile_values(s, b, a, x, rest0, rest1):
     return np.maximum(out, 0.0)
 
 
-def smooth_slack(data, limits, b, a, rest0, rest1):
+def smooth_slack(data, limits, b, a, rest0, rest1, families=None,
+                 margin=0.0):
     """ConstraintSlack per family (1 − |value|/limit at each grid point,
-    the true limits, not the margined ones) of the smooth solution."""
+    the true limits, not the margined ones) of the smooth solution;
+    ``families``: the program's (in units of the limits × (1 − margin)),
+    or None to make them."""
     terms = data.terms
     N = terms.s.shape[0]
     K = N - 1
-    ks = np.arange(1 if rest0 else 0, K - 1 if rest1 else K)
-    interior = np.arange(1 if rest0 else 0, K if rest1 else K + 1)
-    linear, rooted = _families(data, limits, 0.0, interior, ks)
+    if families is None:
+        ks = np.arange(1 if rest0 else 0, K - 1 if rest1 else K)
+        interior = np.arange(1 if rest0 else 0, K if rest1 else K + 1)
+        linear, rooted = _families(data, limits, 0.0, interior, ks)
+        families, margin = linear + rooted, 0.0
     x = np.concatenate([b, a])
     out = {}
 
@@ -816,9 +824,9 @@ def smooth_slack(data, limits, b, a, rest0, rest1):
     root = np.sqrt(np.maximum(b, 0.0))
     family("velocity", np.min(1.0 - np.abs(terms.dq) * root[:, None]
                               / data.velocity, axis=1))
-    for fam in linear + rooted:
+    for fam in families:
         ratio = np.zeros(N)
-        np.maximum.at(ratio, fam.where, fam.value(x))
+        np.maximum.at(ratio, fam.where, (1.0 - margin) * fam.value(x))
         family(fam.name, 1.0 - ratio)
     if terms.contact_idx.size:
         values = np.full(N, np.nan)

@@ -907,7 +907,8 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
             inserted_s=np.sort(np.concatenate(inserted)) if inserted
             else np.zeros(0), bound=check.bound, exact_points=exact,
             screened=True, converged=check.converged)
-    slack = smooth_slack(data, limits, b, sdd, rest0, rest1)
+    slack = smooth_slack(data, limits, b, sdd, rest0, rest1,
+                         smooth.families, margin)
     with np.errstate(divide="ignore"):
         b_velocity = np.min((data.velocity / np.abs(terms.dq)) ** 2, axis=1)
     message = (f"smooth profile, {solver}: {t[-1]:.6g} s over {s.shape[0]} "
