@@ -44,6 +44,10 @@ torque rate); violated rows join and the program is solved again. The
 sparse program is built once per grid and its coefficients are updated
 (``UpdateCoefficients``).
 
+The first linearization point is the warm start (the bang-bang profile)
+with its isolated near-stops filled to the lower neighbour; on a refined
+grid it is the previous profile, with its s̈.
+
 Stopping rule: the SCP stops when an iteration improves Σ w_k b_k by less
 than the tolerance (relative), or when the next one cannot, to first
 order: relinearized at the new iterate b, each √b row's right side rises
