@@ -757,10 +757,11 @@ class SmoothCheck:
 
 
 def _acceleration_peaks(terms, data, b, a, ks):
-    """max |q̈| over each interval ``ks`` (n, 7): q̈ = q′a + q″b is the
-    cubic c0 + c1 σ + c2 σ² + c3 σ³ with c0 = q′a + q″b, c1 = q′a′ + 3q″a
-    + q‴b, c2 = 2q″a′ + 5/2 q‴a, c3 = 3/2 q‴a′ (at s_k), largest at an end
-    or where its derivative vanishes."""
+    """max |q̈| over each interval ``ks`` and where, σ from s_k ((n, 7)
+    each): q̈ = q′a + q″b is the cubic c0 + c1 σ + c2 σ² + c3 σ³ with
+    c0 = q′a + q″b, c1 = q′a′ + 3q″a + q‴b, c2 = 2q″a′ + 5/2 q‴a,
+    c3 = 3/2 q‴a′ (at s_k), largest at an end or where its derivative
+    vanishes."""
     ds = data.ds[ks][:, None]
     dq, ddq, jerk = terms.dq[ks], terms.ddq[ks], data.jerk0[ks]
     ak, bk = a[ks][:, None], b[ks][:, None]
@@ -773,7 +774,9 @@ def _acceleration_peaks(terms, data, b, a, ks):
     def value(x):
         return np.abs(c0 + x * (c1 + x * (c2 + x * c3)))
 
-    out = np.maximum(value(np.zeros_like(ds)), value(ds))
+    start, end = value(np.zeros_like(ds)), value(ds)
+    out = np.maximum(start, end)
+    where = np.where(end > start, np.broadcast_to(ds, out.shape), 0.0)
     # roots of c1 + 2 c2 x + 3 c3 x²
     A, B, C = 3 * c3, 2 * c2, c1
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -783,8 +786,10 @@ def _acceleration_peaks(terms, data, b, a, ks):
         real = B * B - 4 * A * C >= 0
     for x in roots:
         ok = real & np.isfinite(x) & (x > 0) & (x < ds)
-        out = np.where(ok, np.maximum(out, value(np.where(ok, x, 0.0))), out)
-    return out
+        v = np.where(ok, value(np.where(ok, x, 0.0)), 0.0)
+        where = np.where(v > out, x, where)
+        out = np.maximum(out, v)
+    return out, where
 
 
 def profile_values(s, b, a, x, rest0, rest1):
@@ -890,11 +895,17 @@ def check_smooth_between(path, data, b, a, limits, sub_points, margin,
                                         axis=1)
         # exact on the whole interval: q̈ is a cubic in σ = s − s_k (q‴
         # constant between grid points, which include the knots)
-        peak = _acceleration_peaks(terms, data, b, a, ks) / \
-            limits.acceleration
-        ratios["acceleration"] = np.maximum(
-            ratios["acceleration"],
-            np.repeat(np.max(peak, axis=1), lam.size))
+        peak, where = _acceleration_peaks(terms, data, b, a, ks)
+        peak = peak / limits.acceleration
+        # at the check point nearest to the worst joint's peak (where a
+        # point is inserted if it exceeds the level)
+        joint = np.argmax(peak, axis=1)
+        rows = np.arange(ks.size)
+        near = np.clip(np.rint(where[rows, joint] / ds * (n_sub + 1))
+                       .astype(int) - 1, 0, n_sub - 1)
+        acc_ratio = ratios["acceleration"].reshape(ks.size, n_sub)
+        acc_ratio[rows, near] = np.maximum(acc_ratio[rows, near],
+                                           peak[rows, joint])
     if limits.jerk is not None:
         j = root[:, None] * (dq * slope[:, None] + 3 * ddq * aa[:, None]
                              + jerk * bb[:, None])
