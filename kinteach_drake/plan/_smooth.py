@@ -35,10 +35,11 @@ chords of M, C(q, q′)q′ and g over the interval, and q′, q″, q‴ are th
 spline's (m′ = M′q′ + Mq″, c′ = M′q″ + Mq‴ + (Cq′)′).
 
 Rows are generated as needed: the program holds the rows within
-ACTIVE_RATIO of their limit at the current iterate and, for jerk and torque
-rate, the row of the joint whose a′ weighs most on every interval (the
-acceleration rows between grid points, which the check between grid points
-holds, only where they are exceeded);
+ACTIVE_RATIO of their limit at the current iterate, the acceleration row
+of the joint whose s̈ weighs most at every grid point and, for jerk and
+torque rate, the row of the joint whose a′ weighs most on every interval
+(the acceleration rows between grid points, which the check between grid
+points holds, only where they are exceeded);
 after each solve every row is evaluated (the true √b · L for jerk and
 torque rate); violated rows join and the program is solved again. The
 sparse program is built once per grid and its coefficients are updated
@@ -158,7 +159,8 @@ class _Family:
     joint: np.ndarray
     where: np.ndarray  # grid index each row is reported at
     tag: np.ndarray | None = None  # which kind of row at that point
-    # √b rows: the joint whose a′ weighs most on each interval
+    # the row that bounds the path's s̈ (acceleration: the joint whose a
+    # weighs most at each point) or a′ (√b rows: on each interval) most
     strong: np.ndarray | None = None
     # rows between grid points, which the check holds (not the program)
     inner: bool = False
@@ -188,16 +190,23 @@ def _rows(cols, values, N):
         shape=(rows, 2 * N))
 
 
-def _point_family(name, N, points, alpha_a, beta_b, gamma, limit):
-    """Rows (α a_p + β b_p + γ)/limit at the ``points`` (n,), per joint."""
+def _point_family(name, N, points, alpha_a, beta_b, gamma, limit,
+                  strong=False):
+    """Rows (α a_p + β b_p + γ)/limit at the ``points`` (n,), per joint;
+    ``strong``: mark the row of the joint whose a weighs most at each
+    point."""
     n = points.size
     scale = 1.0 / limit
     p = np.repeat(points, NUM_JOINTS)
     A = _rows(np.stack([p, N + p], axis=1),
               np.stack([(beta_b * scale).ravel(), (alpha_a * scale).ravel()],
                        axis=1), N)
+    marked = None
+    if strong:
+        weight = np.abs(alpha_a * scale)
+        marked = (weight == np.max(weight, axis=1, keepdims=True)).ravel()
     return _Family(name, A, (gamma * scale).ravel(), None,
-                   np.tile(np.arange(NUM_JOINTS), n), p)
+                   np.tile(np.arange(NUM_JOINTS), n), p, strong=marked)
 
 
 def _inner_acceleration_family(N, ks, data, limit):
@@ -383,7 +392,7 @@ def _families(data, limits, margin, interior, ends):
     if limits.acceleration is not None:
         linear.append(_point_family("acceleration", N, p, dq[p], ddq[p],
                                     np.zeros_like(dq[p]),
-                                    f * limits.acceleration))
+                                    f * limits.acceleration, strong=True))
     if limits.torque is not None:
         linear.append(_point_family("torque", N, p, terms.m[p], terms.c[p],
                                     terms.g[p], f * limits.torque))
@@ -574,9 +583,12 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
         if fam.strong is not None:
             # where the warm start's s̈ is constant its √b rows are far
             # from their limits, but the LP, free to let s̈ jump there,
-            # does so at the edge of the rows it has; the row of the joint
-            # whose a′ weighs most at every interval end prevents that
-            # (without it violations creep outwards, a re-solve each)
+            # does so at the edge of the rows it has (without them
+            # violations creep outwards, a re-solve each); where it is slow
+            # it is far from its acceleration limits, but the LP, without
+            # those rows, lets s̈ swing to several times the limit. The rows
+            # of the joint whose a′ (a) weighs most on every interval (at
+            # every point) prevent both.
             act |= fam.strong
     if active_keys is not None:  # the rows active on the previous grid
         for fam, act in zip(linear + rooted, lin_active + root_active):
@@ -587,7 +599,7 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
         # the rows at and near the points inserted by the refinement: the
         # profile, free there now, moves most there
         near = np.zeros(N, dtype=bool)
-        for shift in range(-ACTIVE_REACH, ACTIVE_REACH + 1):
+        for shift in (-1, 0, 1):
             near[np.clip(fresh + shift, 0, N - 1)] = True
         for fam, act in zip(linear + rooted, lin_active + root_active):
             act |= near[fam.where]
