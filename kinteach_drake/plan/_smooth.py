@@ -39,7 +39,7 @@ ACTIVE_RATIO of their limit at the current iterate, the acceleration row
 of the joint whose s̈ weighs most at every grid point and, for jerk and
 torque rate, the row of the joint whose a′ weighs most on every interval
 (the acceleration rows between grid points, which the check between grid
-points holds, only where they are exceeded);
+points holds, only where a solution exceeds them);
 after each solve every row is evaluated (the true √b · L for jerk and
 torque rate); violated rows join and the program is solved again. The
 sparse program is built once per grid and its coefficients are updated
@@ -572,14 +572,16 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
         a0[1:-1] = 0.5 * (slope[:-1] + slope[1:])
     xw = np.concatenate([b_bar, a0])
     # Rows between grid points are held by the check between grid points
-    # (at 1 − margin/2); the program takes them where the warm start
-    # exceeds them or a solution exceeds them by a quarter of the margin
-    # (on a fine grid, where the acceleration binds along the path, they
-    # are many and nearly redundant with the grid points' rows).
+    # (at 1 − margin/2); the program takes them only where a solution
+    # exceeds them by a quarter of the margin (where the acceleration
+    # binds along the path they are many and nearly redundant with the
+    # grid points' rows: at K = 3000 they were half the program).
     join = [1.0 + 0.25 * margin if fam.inner else 1.0 + ROW_SLACK
             for fam in linear + rooted]
     for fam, act in zip(linear + rooted, lin_active + root_active):
-        act |= fam.value(xw) > (1.0 if fam.inner else ACTIVE_RATIO)
+        if fam.inner:
+            continue
+        act |= fam.value(xw) > ACTIVE_RATIO
         if fam.strong is not None:
             # where the warm start's s̈ is constant its √b rows are far
             # from their limits, but the LP, free to let s̈ jump there,
