@@ -867,8 +867,11 @@ def check_smooth_between(path, data, b, a, limits, sub_points, margin,
     velocity, acceleration and jerk exact from the spline and the profile;
     torque from the dynamics linear between the grid points (exact where
     that model comes within 2·margin of the limit), torque rate from the
-    same model; the contact speed exact. Returns the largest |value|/limit
-    per family and the check points to insert where a value exceeds
+    same model, each first bounded over the whole interval (where the
+    bound clears, its check points are not evaluated and the bound counts
+    for them); the contact speed exact. Returns the largest |value|/limit
+    per family (an upper bound where only the interval's bound was
+    computed) and the check points to insert where a value exceeds
     1 − margin/2."""
     terms = data.terms
     s = terms.s
@@ -928,48 +931,120 @@ def check_smooth_between(path, data, b, a, limits, sub_points, margin,
         # M(λ) = (1 − λ) M_k + λ M_{k+1} and its chord M′ times q′, q″, q‴
         # at the check points: polynomials in σ whose coefficients are
         # M_k and M_{k+1} times q′_k, q″_k and q‴ (per interval)
-        lam3 = lam[None, :, None]
-        h = ds[:, None, None]
-        prods = [np.einsum("kij,kj->ki", terms.mass[ks + e], v)[:, None]
+        prods = [np.einsum("kij,kj->ki", terms.mass[ks + e], v)
                  for e in (0, 1) for v in (terms.dq[ks], terms.ddq[ks],
                                            data.jerk0[ks])]
-        A0, B0, C0, A1, B1, C1 = prods
+        # First a bound over each whole interval (triangle inequalities on
+        # those polynomials, |s̈| and ṡ² at their largest): where it clears
+        # the level the check points need not be evaluated (the bound is
+        # reported for them); for the torque, where it stays below
+        # 1 − 2·margin, no point needs the exact dynamics either.
+        H = ds[:, None]
+        A0, B0, C0, A1, B1, C1 = [np.abs(v) for v in prods]
+        bias0, bias1 = terms.bias[ks], terms.bias[ks + 1]
+        M_dq_max = np.maximum(A0 + H * (B0 + 0.5 * C0 * H),
+                              A1 + H * (B1 + 0.5 * C1 * H))
+        M_ddq_max = np.maximum(B0 + C0 * H, B1 + C1 * H)
+        bias_max = np.maximum(np.abs(bias0), np.abs(bias1))
+        a_max = np.maximum(np.abs(a[ks]), np.abs(a[ks + 1]))[:, None]
+        b_max = np.max(bb.reshape(ks.size, lam.size), axis=1)
+        b_max = np.maximum(np.maximum(b[ks], b[ks + 1]), b_max)[:, None]
+        # b is quadratic in σ: its largest value on the interval is at an
+        # end or at the vertex
+        a_k, slope_k = a[ks], (a[ks + 1] - a[ks]) / ds
+        with np.errstate(divide="ignore", invalid="ignore"):
+            vertex = np.where(slope_k < 0, -a_k / slope_k, -1.0)
+        inside = (vertex > 0) & (vertex < ds)
+        top = b[ks] + vertex * (2 * a_k + slope_k * vertex)
+        b_max = np.maximum(b_max, np.where(inside, top, 0.0)[:, None])
+        b_max = np.maximum(b_max, 0.0)
+        level = 1.0 - 0.5 * margin
+        n_ = lam.size
 
-        def mix(p0, p1):  # (1 − λ) p0 + λ p1, (points, 7)
-            return ((1 - lam3) * p0 + lam3 * p1).reshape(shape)
+        def points(rows):  # the check points of the intervals ``rows``
+            return (rows[:, None] * n_ + np.arange(n_)).ravel()
 
-        M_dq = mix(A0 + x * (B0 + 0.5 * C0 * x), A1 + x * (B1 + 0.5 * C1 * x))
-        M_ddq = mix(B0 + C0 * x, B1 + C1 * x)
-        L1 = np.tile(lam, ks.size)[:, None]
-        bias = (1 - L1) * terms.bias[kk] + L1 * terms.bias[kk + 1]
-        g = (1 - L1) * terms.g[kk] + L1 * terms.g[kk + 1]
+        def products(rows):
+            """M(λ) q′, M(λ) q″ and the interpolated bias and g at the
+            check points of the intervals ``rows`` (points, 7)."""
+            lam3 = lam[None, :, None]
+            xr = x[rows]
+            p0 = [v[rows][:, None] for v in prods]
+            shape_r = (rows.size * n_, NUM_JOINTS)
+
+            def mix(q0, q1):  # (1 − λ) q0 + λ q1
+                return ((1 - lam3) * q0 + lam3 * q1).reshape(shape_r)
+
+            P0, Q0, R0, P1, Q1, R1 = p0
+            kr = np.repeat(ks[rows], n_)
+            L1 = np.tile(lam, rows.size)[:, None]
+            return (mix(P0 + xr * (Q0 + 0.5 * R0 * xr),
+                        P1 + xr * (Q1 + 0.5 * R1 * xr)),
+                    mix(Q0 + R0 * xr, Q1 + R1 * xr),
+                    (1 - L1) * terms.bias[kr] + L1 * terms.bias[kr + 1],
+                    (1 - L1) * terms.g[kr] + L1 * terms.g[kr + 1],
+                    mix, p0, xr, kr)
+
         if limits.torque is not None:
-            # M(λ) q̈ with q̈ = q′ s̈ + q″ ṡ²
-            tau = M_dq * aa[:, None] + M_ddq * bb[:, None] \
-                + bias * bb[:, None] + g
-            ratio = np.max(np.abs(tau) / limits.torque, axis=1)
-            close = np.flatnonzero(ratio > 1.0 - 2.0 * margin)
-            exact = close.size
-            if close.size:
-                m, c, g_, _, _ = evaluator.dynamics(sigma[close])
-                tau = m * aa[close, None] + c * bb[close, None] + g_
-                ratio[close] = np.max(np.abs(tau) / limits.torque, axis=1)
+            g_max = np.maximum(np.abs(terms.g[ks]), np.abs(terms.g[ks + 1]))
+            bound = np.max((M_dq_max * a_max + (M_ddq_max + bias_max)
+                            * b_max + g_max) / limits.torque, axis=1)
+            rows = np.flatnonzero(bound > 1.0 - 2.0 * margin)
+            ratio = np.repeat(bound, n_)
+            if rows.size:
+                M_dq, M_ddq, bias, g, *_ = products(rows)
+                at = points(rows)
+                # M(λ) q̈ with q̈ = q′ s̈ + q″ ṡ²
+                tau = M_dq * aa[at, None] + M_ddq * bb[at, None] \
+                    + bias * bb[at, None] + g
+                r = np.max(np.abs(tau) / limits.torque, axis=1)
+                close = np.flatnonzero(r > 1.0 - 2.0 * margin)
+                exact = close.size
+                if close.size:
+                    m, c, g_, _, _ = evaluator.dynamics(sigma[at[close]])
+                    tau = m * aa[at[close], None] + c * bb[at[close], None] \
+                        + g_
+                    r[close] = np.max(np.abs(tau) / limits.torque, axis=1)
+                ratio[at] = r
             ratios["torque"] = ratio
         if limits.torque_rate is not None:
-            hp = ds.repeat(lam.size)[:, None]
-            dbias = (terms.bias[kk + 1] - terms.bias[kk]) / hp
-            dg = (terms.g[kk + 1] - terms.g[kk]) / hp
-            m = M_dq
-            c = M_ddq + bias
-            dM_dq = (((A1 - A0) + x * ((B1 - B0) + 0.5 * (C1 - C0) * x))
-                     / h).reshape(shape)
-            dM_ddq = (((B1 - B0) + (C1 - C0) * x) / h).reshape(shape)
-            dm = dM_dq + M_ddq
-            dc = dM_ddq + mix(C0, C1) + dbias
-            rate = root[:, None] * (m * slope[:, None] + (dm + 2 * c)
-                                    * aa[:, None] + dc * bb[:, None] + dg)
-            ratios["torque_rate"] = np.max(np.abs(rate) / limits.torque_rate,
-                                           axis=1)
+            dA = np.abs(prods[3] - prods[0])
+            dB = np.abs(prods[4] - prods[1])
+            dC = np.abs(prods[5] - prods[2])
+            dM_dq_max = (dA + H * (dB + 0.5 * dC * H)) / H
+            dM_ddq_max = (dB + dC * H) / H
+            M_j_max = np.maximum(C0, C1)
+            dbias_max = np.abs(bias1 - bias0) / H
+            dg_max = np.abs(terms.g[ks + 1] - terms.g[ks]) / H
+            bound = np.max(np.sqrt(b_max) * (
+                M_dq_max * np.abs(slope_k)[:, None]
+                + (dM_dq_max + M_ddq_max + 2 * (M_ddq_max + bias_max))
+                * a_max + (dM_ddq_max + M_j_max + dbias_max) * b_max
+                + dg_max) / limits.torque_rate, axis=1)
+            rows = np.flatnonzero(bound > level)
+            ratio = np.repeat(bound, n_)
+            if rows.size:
+                M_dq, M_ddq, bias, g, mix, p0, xr, kr = products(rows)
+                at = points(rows)
+                P0, Q0, R0, P1, Q1, R1 = p0
+                hr = ds[rows][:, None, None]
+                hp = np.repeat(ds[rows], n_)[:, None]
+                shape_r = M_dq.shape
+                dbias = (terms.bias[kr + 1] - terms.bias[kr]) / hp
+                dg = (terms.g[kr + 1] - terms.g[kr]) / hp
+                m = M_dq
+                c = M_ddq + bias
+                dM_dq = (((P1 - P0) + xr * ((Q1 - Q0) + 0.5 * (R1 - R0)
+                                            * xr)) / hr).reshape(shape_r)
+                dM_ddq = (((Q1 - Q0) + (R1 - R0) * xr) / hr).reshape(
+                    shape_r)
+                dm = dM_dq + M_ddq
+                dc = dM_ddq + mix(R0, R1) + dbias
+                rate = root[at, None] * (
+                    m * slope[at, None] + (dm + 2 * c) * aa[at, None]
+                    + dc * bb[at, None] + dg)
+                ratio[at] = np.max(np.abs(rate) / limits.torque_rate, axis=1)
+            ratios["torque_rate"] = ratio
     if windows:
         idx, _ = contact_points(windows, sigma)
         contact = np.zeros(sigma.size)
