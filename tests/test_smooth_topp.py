@@ -245,6 +245,24 @@ def test_scp_stopping_rule_predicts_the_next_iterations_gain(path):
     assert first.gains[0] == pytest.approx(made, rel=0.1)
 
 
+def test_check_between_grid_points_screen_bounds_every_check_point(path):
+    """The torque and torque-rate bounds over whole intervals against the
+    model at every check point (Refinement(screen=False)): the same
+    profile, and every reported value an upper bound of the unscreened
+    one."""
+    limits = TOPPLimits.preset("fr3", contact_speed=0.03,
+                               contact_neighbors=2)
+    from kinteach_drake.plan import Refinement
+    screened = solve_topp(path, limits=limits, grid=150)
+    full = solve_topp(path, limits=limits, grid=150,
+                      refinement=Refinement(screen=False))
+    np.testing.assert_array_equal(screened.s, full.s)
+    np.testing.assert_allclose(screened.b, full.b, rtol=1e-9, atol=1e-12)
+    for name, value in full.refinement.bound.items():
+        assert screened.refinement.bound[name] >= value - 1e-12, name
+    assert not full.refinement.screened and screened.refinement.screened
+
+
 def test_path_outside_the_position_limits_names_joint_and_knot():
     q = np.tile(robot.FR3_READY_Q, (10, 1))
     q[:, 3] = np.linspace(-2.0, LIMITS.position_upper[3] + 0.05, 10)

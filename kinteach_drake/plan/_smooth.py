@@ -861,7 +861,7 @@ def smooth_slack(data, limits, b, a, rest0, rest1, families=None,
 
 
 def check_smooth_between(path, data, b, a, limits, sub_points, margin,
-                         evaluator, windows, rest0, rest1):
+                         evaluator, windows, rest0, rest1, screen=True):
     """Every limit at ``sub_points`` check points inside every interior
     interval (the rest intervals are bounded as a whole by the program):
     velocity, acceleration and jerk exact from the spline and the profile;
@@ -869,7 +869,8 @@ def check_smooth_between(path, data, b, a, limits, sub_points, margin,
     that model comes within 2·margin of the limit), torque rate from the
     same model, each first bounded over the whole interval (where the
     bound clears, its check points are not evaluated and the bound counts
-    for them); the contact speed exact. Returns the largest |value|/limit
+    for them; ``screen`` False: every check point); the contact speed
+    exact. Returns the largest |value|/limit
     per family (an upper bound where only the interval's bound was
     computed) and the check points to insert where a value exceeds
     1 − margin/2."""
@@ -989,7 +990,7 @@ def check_smooth_between(path, data, b, a, limits, sub_points, margin,
             g_max = np.maximum(np.abs(terms.g[ks]), np.abs(terms.g[ks + 1]))
             bound = np.max((M_dq_max * a_max + (M_ddq_max + bias_max)
                             * b_max + g_max) / limits.torque, axis=1)
-            rows = np.flatnonzero(bound > 1.0 - 2.0 * margin)
+            rows = np.flatnonzero((bound > 1.0 - 2.0 * margin) | ~screen)
             ratio = np.repeat(bound, n_)
             if rows.size:
                 M_dq, M_ddq, bias, g, *_ = products(rows)
@@ -1021,7 +1022,7 @@ def check_smooth_between(path, data, b, a, limits, sub_points, margin,
                 + (dM_dq_max + M_ddq_max + 2 * (M_ddq_max + bias_max))
                 * a_max + (dM_ddq_max + M_j_max + dbias_max) * b_max
                 + dg_max) / limits.torque_rate, axis=1)
-            rows = np.flatnonzero(bound > level)
+            rows = np.flatnonzero((bound > level) | ~screen)
             ratio = np.repeat(bound, n_)
             if rows.size:
                 M_dq, M_ddq, bias, g, mix, p0, xr, kr = products(rows)

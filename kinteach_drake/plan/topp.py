@@ -344,7 +344,9 @@ class Refinement:
             are computed exactly (dynamics, TCP Jacobian) only where a model
             with an error estimate cannot clear its interval (see the module
             docstring); False: at every check point (about sub_points × the
-            dynamics of the grid).
+            dynamics of the grid). Smooth profile: True: the torque and
+            torque-rate model at the check points only where its bound over
+            the interval does not clear it; False: at every check point.
     """
 
     tolerance: float = 0.005
@@ -878,7 +880,8 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
         seconds = evaluator.seconds
         check = check_smooth_between(
             path, data, smooth.b, smooth.a, limits, refinement.sub_points,
-            margin, evaluator, evaluator.windows, rest0, rest1)
+            margin, evaluator, evaluator.windows, rest0, rest1,
+            refinement.screen)
         exact += check.exact_points
         check_time += time.perf_counter() - tic
         if check.converged or rounds == refinement.max_rounds:
@@ -906,7 +909,7 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
             sub_points=refinement.sub_points, rounds=rounds,
             inserted_s=np.sort(np.concatenate(inserted)) if inserted
             else np.zeros(0), bound=check.bound, exact_points=exact,
-            screened=True, converged=check.converged)
+            screened=refinement.screen, converged=check.converged)
     slack = smooth_slack(data, limits, b, sdd, rest0, rest1,
                          smooth.families, margin)
     with np.errstate(divide="ignore"):
