@@ -260,6 +260,9 @@ def test_check_between_grid_points_screen_bounds_every_check_point(path):
     np.testing.assert_allclose(screened.b, full.b, rtol=1e-9, atol=1e-12)
     for name, value in full.refinement.bound.items():
         assert screened.refinement.bound[name] >= value - 1e-12, name
+    # the torque (far from its limit) was bounded, not evaluated
+    assert screened.refinement.bound["torque"] > full.refinement.bound[
+        "torque"]
     assert not full.refinement.screened and screened.refinement.screened
 
 

@@ -990,7 +990,7 @@ def check_smooth_between(path, data, b, a, limits, sub_points, margin,
             g_max = np.maximum(np.abs(terms.g[ks]), np.abs(terms.g[ks + 1]))
             bound = np.max((M_dq_max * a_max + (M_ddq_max + bias_max)
                             * b_max + g_max) / limits.torque, axis=1)
-            rows = np.flatnonzero((bound > 1.0 - 2.0 * margin) | ~screen)
+            rows = np.flatnonzero((bound > 1.0 - 2.0 * margin) | (not screen))
             ratio = np.repeat(bound, n_)
             if rows.size:
                 M_dq, M_ddq, bias, g, *_ = products(rows)
@@ -1022,7 +1022,7 @@ def check_smooth_between(path, data, b, a, limits, sub_points, margin,
                 + (dM_dq_max + M_ddq_max + 2 * (M_ddq_max + bias_max))
                 * a_max + (dM_ddq_max + M_j_max + dbias_max) * b_max
                 + dg_max) / limits.torque_rate, axis=1)
-            rows = np.flatnonzero((bound > level) | ~screen)
+            rows = np.flatnonzero((bound > level) | (not screen))
             ratio = np.repeat(bound, n_)
             if rows.size:
                 M_dq, M_ddq, bias, g, mix, p0, xr, kr = products(rows)
