@@ -854,7 +854,7 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
     rest0, rest1 = limits.sd_start == 0.0, limits.sd_end == 0.0
     warm_b, warm_a, fresh = warm.b, None, None
     rounds, inserted, check_time, exact, iterations = 0, [], 0.0, 0, 0
-    active_keys = None  # the rows of the previous grid's program
+    active_keys = None  # the rows near their limits on the previous grid
     check = None
     while True:
         tic = time.perf_counter()
