@@ -215,6 +215,57 @@ def test_scp_objective_never_decreases(path):
             solution.objectives[0]))
 
 
+def test_scp_stopping_rule_predicts_the_next_iterations_gain(path):
+    """The multipliers' first-order prediction of the next iteration's
+    gain (the SCP's stopping rule) against the gain that iteration makes
+    when it is run."""
+    limits = TOPPLimits.preset("fr3", contact_speed=0.03,
+                               contact_neighbors=2)
+    from kinteach_drake.plan import _smooth
+    seen = []
+    real = _smooth.solve_smooth
+
+    def spy(*args, **kwargs):
+        out = real(*args, **kwargs)
+        seen.append(out)
+        return out
+
+    import kinteach_drake.plan.topp as topp
+    original = topp.solve_smooth
+    topp.solve_smooth = spy
+    try:
+        solve_topp(path, limits=limits, grid=250, max_iterations=2,
+                   scp_tolerance=1e-12)
+    finally:
+        topp.solve_smooth = original
+    first = seen[0]
+    assert first.iterations == 2
+    made = (first.objectives[1] - first.objectives[0]) / first.objectives[0]
+    assert made > 0
+    assert first.gains[0] == pytest.approx(made, rel=0.1)
+
+
+def test_check_between_grid_points_screen_bounds_every_check_point(path):
+    """The torque and torque-rate bounds over whole intervals against the
+    model at every check point (Refinement(screen=False)): the same
+    profile, and every reported value an upper bound of the unscreened
+    one."""
+    limits = TOPPLimits.preset("fr3", contact_speed=0.03,
+                               contact_neighbors=2)
+    from kinteach_drake.plan import Refinement
+    screened = solve_topp(path, limits=limits, grid=150)
+    full = solve_topp(path, limits=limits, grid=150,
+                      refinement=Refinement(screen=False))
+    np.testing.assert_array_equal(screened.s, full.s)
+    np.testing.assert_allclose(screened.b, full.b, rtol=1e-9, atol=1e-12)
+    for name, value in full.refinement.bound.items():
+        assert screened.refinement.bound[name] >= value - 1e-12, name
+    # the torque (far from its limit) was bounded, not evaluated
+    assert screened.refinement.bound["torque"] > full.refinement.bound[
+        "torque"]
+    assert not full.refinement.screened and screened.refinement.screened
+
+
 def test_path_outside_the_position_limits_names_joint_and_knot():
     q = np.tile(robot.FR3_READY_Q, (10, 1))
     q[:, 3] = np.linspace(-2.0, LIMITS.position_upper[3] + 0.05, 10)

@@ -35,10 +35,29 @@ chords of M, C(q, q′)q′ and g over the interval, and q′, q″, q‴ are th
 spline's (m′ = M′q′ + Mq″, c′ = M′q″ + Mq‴ + (Cq′)′).
 
 Rows are generated as needed: the program holds the rows within
-ACTIVE_RATIO of their limit at the current iterate, and after each solve
-every row is evaluated (the true √b · L for jerk and torque rate); violated
-rows join and the program is solved again. The sparse program is built once
-per grid and its coefficients are updated (``UpdateCoefficients``).
+ACTIVE_RATIO of their limit at the current iterate, the acceleration row
+of the joint whose s̈ weighs most at every grid point and, for jerk and
+torque rate, the row of the joint whose a′ weighs most on every interval
+(the acceleration rows between grid points, which the check between grid
+points holds, only where a solution exceeds them);
+after each solve every row is evaluated (the true √b · L for jerk and
+torque rate); violated rows join and the program is solved again. The
+sparse program is built once per grid and its coefficients are updated
+(``UpdateCoefficients``).
+
+The first linearization point is the warm start (the bang-bang profile)
+with its isolated near-stops filled to the lower neighbour; on a refined
+grid it is the previous profile, with its s̈.
+
+Stopping rule: the SCP stops when an iteration improves Σ w_k b_k by less
+than the tolerance (relative), or when the next one cannot, to first
+order: relinearized at the new iterate b, each √b row's right side rises
+there by Δ = φ(b) − φ̃(b) ≥ 0 (φ = b^{−1/2} convex, φ̃ its tangent at the
+old point), and the optimum of the LP by at most Σ |λ| Δ (λ: the rows'
+multipliers; an LP's optimum is concave in its right sides). The tangents
+also tilt, so this is a first-order estimate, not a bound: on the seeded
+benchmark path it predicts the second iteration's gain to 1 % (1.950e-5
+predicted, 1.961e-5 made), and one iteration suffices there.
 """
 
 from __future__ import annotations
@@ -57,7 +76,7 @@ from kinteach_drake.robot import NUM_JOINTS
 
 # A row enters the program when its value at the current iterate is above
 # this fraction of its (margined) limit.
-ACTIVE_RATIO = 0.6
+ACTIVE_RATIO = 0.9
 # With a violated row, the rows of its family this many grid points around
 # it join the program.
 ACTIVE_REACH = 4
@@ -67,7 +86,8 @@ ROW_SLACK = 1e-7
 LINEARIZATION_FLOOR = 1e-9
 # b_k / max b below this counts as this in the objective's weights.
 WEIGHT_FLOOR = 1e-6
-# The acceleration rows also hold at these fractions of every interval.
+# Acceleration rows also at these fractions of every interval (they join
+# the program where needed; the check between grid points holds them).
 INNER_FRACTIONS = (0.25, 0.5, 0.75)
 # Sample points on a rest interval (the constant-s⃛ ramp), u ∈ (0, 1].
 RAMP_SAMPLES = 12
@@ -139,6 +159,11 @@ class _Family:
     joint: np.ndarray
     where: np.ndarray  # grid index each row is reported at
     tag: np.ndarray | None = None  # which kind of row at that point
+    # the row that bounds the path's s̈ (acceleration: the joint whose a
+    # weighs most at each point) or a′ (√b rows: on each interval) most
+    strong: np.ndarray | None = None
+    # rows between grid points, which the check holds (not the program)
+    inner: bool = False
 
     def keys(self, s):
         """An int64 key per row — its point's s, joint and kind — that
@@ -156,19 +181,32 @@ class _Family:
         return np.abs(v)
 
 
-def _point_family(name, N, points, alpha_a, beta_b, gamma, limit):
-    """Rows (α a_p + β b_p + γ)/limit at the ``points`` (n,), per joint."""
+def _rows(cols, values, N):
+    """A CSR matrix (rows, 2N) from the columns and values of each row,
+    (rows, nnz) arrays, columns increasing along each row."""
+    rows, nnz = cols.shape
+    return scipy.sparse.csr_matrix(
+        (values.ravel(), cols.ravel(), np.arange(0, rows * nnz + 1, nnz)),
+        shape=(rows, 2 * N))
+
+
+def _point_family(name, N, points, alpha_a, beta_b, gamma, limit,
+                  strong=False):
+    """Rows (α a_p + β b_p + γ)/limit at the ``points`` (n,), per joint;
+    ``strong``: mark the row of the joint whose a weighs most at each
+    point."""
     n = points.size
     scale = 1.0 / limit
-    rows = np.arange(n * NUM_JOINTS)
     p = np.repeat(points, NUM_JOINTS)
-    data = np.concatenate([(beta_b * scale).ravel(),
-                           (alpha_a * scale).ravel()])
-    cols = np.concatenate([p, N + p])
-    A = scipy.sparse.csr_matrix((data, (np.concatenate([rows, rows]), cols)),
-                                shape=(n * NUM_JOINTS, 2 * N))
+    A = _rows(np.stack([p, N + p], axis=1),
+              np.stack([(beta_b * scale).ravel(), (alpha_a * scale).ravel()],
+                       axis=1), N)
+    marked = None
+    if strong:
+        weight = np.abs(alpha_a * scale)
+        marked = (weight == np.max(weight, axis=1, keepdims=True)).ravel()
     return _Family(name, A, (gamma * scale).ravel(), None,
-                   np.tile(np.arange(NUM_JOINTS), n), p)
+                   np.tile(np.arange(NUM_JOINTS), n), p, strong=marked)
 
 
 def _inner_acceleration_family(N, ks, data, limit):
@@ -179,23 +217,21 @@ def _inner_acceleration_family(N, ks, data, limit):
     ds = data.ds[ks][:, None]
     n = ks.size
     k = np.repeat(ks, NUM_JOINTS)
-    rows = np.arange(n * NUM_JOINTS)
-    blocks = []
+    cols, values = [], []
     for j, lam in enumerate(INNER_FRACTIONS):
         dq, ddq = data.dq_in[j][ks] / limit, data.ddq_in[j][ks] / limit
-        values = np.concatenate([
+        values.append(np.stack([
             ddq.ravel(), ((1 - lam) * dq + (2 * lam - lam * lam) * ds
                           * ddq).ravel(),
-            (lam * dq + lam * lam * ds * ddq).ravel()])
-        cols = np.concatenate([k, N + k, N + k + 1])
-        blocks.append(scipy.sparse.csr_matrix(
-            (values, (np.concatenate([rows] * 3), cols)),
-            shape=(n * NUM_JOINTS, 2 * N)))
+            (lam * dq + lam * lam * ds * ddq).ravel()], axis=1))
+        cols.append(np.stack([k, N + k, N + k + 1], axis=1))
     m = len(INNER_FRACTIONS)
-    return _Family("acceleration", scipy.sparse.vstack(blocks).tocsr(),
+    return _Family("acceleration", _rows(np.concatenate(cols),
+                                         np.concatenate(values), N),
                    np.zeros(m * n * NUM_JOINTS), None,
                    np.tile(np.arange(NUM_JOINTS), m * n), np.tile(k, m),
-                   np.repeat(np.arange(1, m + 1), n * NUM_JOINTS))
+                   np.repeat(np.arange(1, m + 1), n * NUM_JOINTS),
+                   inner=True)
 
 
 def _end_family(name, N, ks, ds, mu0, nu0, rho0, kappa0, mu1, nu1, rho1,
@@ -212,22 +248,25 @@ def _end_family(name, N, ks, ds, mu0, nu0, rho0, kappa0, mu1, nu1, rho1,
         p = k + end
         h = np.repeat(1.0 / ds[ks], NUM_JOINTS)
         m = (mu * scale).ravel() * h
-        rows = np.arange(n * NUM_JOINTS)
-        data = np.concatenate([-m, m, (nu * scale).ravel(),
-                               (rho * scale).ravel()])
-        cols = np.concatenate([N + k, N + k + 1, N + p, p])
-        r4 = np.concatenate([rows] * 4)
-        # a_p appears twice when p = k or k + 1: the sparse sum adds them
-        A = scipy.sparse.csr_matrix((data, (r4, cols)),
-                                    shape=(n * NUM_JOINTS, 2 * N))
+        nu_ = (nu * scale).ravel()
+        # columns b_p, a_k, a_{k+1}; a_p is a_k (end 0) or a_{k+1}
+        A = _rows(np.stack([p, N + k, N + k + 1], axis=1),
+                  np.stack([(rho * scale).ravel(), -m + nu_ * (end == 0),
+                            m + nu_ * (end == 1)], axis=1), N)
+        weight = np.abs(mu * scale)
+        # one row per interval: a′ is one number there
+        strong = (weight == np.max(weight, axis=1, keepdims=True)) & \
+            (end == 0)
         blocks.append((A, (kappa * scale).ravel(), p,
-                       np.tile(np.arange(NUM_JOINTS), n)))
-    return _Family(name, scipy.sparse.vstack([b[0] for b in blocks]).tocsr(),
+                       np.tile(np.arange(NUM_JOINTS), n), strong.ravel()))
+    return _Family(name, scipy.sparse.vstack([b[0] for b in blocks],
+                                             format="csr"),
                    np.concatenate([b[1] for b in blocks]),
                    np.concatenate([b[2] for b in blocks]),
                    np.concatenate([b[3] for b in blocks]),
                    np.concatenate([b[2] for b in blocks]),
-                   np.repeat([0, 1], blocks[0][2].size))
+                   np.repeat([0, 1], blocks[0][2].size),
+                   np.concatenate([b[4] for b in blocks]))
 
 
 def _rest_bound(data, limits, end, margin, path):
@@ -353,7 +392,7 @@ def _families(data, limits, margin, interior, ends):
     if limits.acceleration is not None:
         linear.append(_point_family("acceleration", N, p, dq[p], ddq[p],
                                     np.zeros_like(dq[p]),
-                                    f * limits.acceleration))
+                                    f * limits.acceleration, strong=True))
     if limits.torque is not None:
         linear.append(_point_family("torque", N, p, terms.m[p], terms.c[p],
                                     terms.g[p], f * limits.torque))
@@ -391,7 +430,12 @@ class SmoothSolution:
     build_time: float
     solve_time: float
     converged: bool
-    active_keys: dict  # family name → keys of the rows in the program
+    active_keys: dict  # family name → keys of the rows near their limits
+    # per iteration: the gain of the next one that its multipliers predict,
+    # relative to its objective (see _predicted_gain)
+    gains: list = dataclasses.field(default_factory=list)
+    # the row families of the program (units of the margined limits)
+    families: list = dataclasses.field(default_factory=list)
 
 
 def b_warm_weights(warm_b, lo_b, hi_b):
@@ -406,8 +450,10 @@ def b_warm_weights(warm_b, lo_b, hi_b):
 
 def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
                  tolerance, max_iterations, solver_name="clarabel",
-                 active_keys=None):
-    """The SCP on one grid, linearized first around ``warm_b`` (N,);
+                 active_keys=None, warm_a=None, fresh=None):
+    """The SCP on one grid, linearized first around ``warm_b`` (N,)
+    (with s̈ ``warm_a`` (N,) there, or None: from b's differences;
+    ``fresh``: indices of the grid points new since the previous grid);
     returns a SmoothSolution. Stops when the relative improvement of the
     objective Σ w_k b_k is below ``tolerance`` or after
     ``max_iterations``."""
@@ -505,23 +551,61 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
 
     # the current iterate: b̄ from the warm start, ā from b̄'s differences
     b_bar = np.clip(warm_b, lo_b, hi_b)
+    if N > 2:
+        # the linearization point: the warm start with its isolated dips
+        # filled to the lower neighbour. At a sharp corner of a taught
+        # path the bang-bang profile nearly stops (b ≈ 1e−11 where the
+        # smooth profile passes at 1e−3), and the tangent at b̄, zero at
+        # 3 b̄, lets b grow at most threefold per iteration there.
+        b_bar[1:-1] = np.maximum(b_bar[1:-1], np.minimum(b_bar[:-2],
+                                                         b_bar[2:]))
     x_cur = None
     lin_active = [np.zeros(f.A.shape[0], dtype=bool) for f in linear]
     root_active = [np.zeros(f.A.shape[0], dtype=bool) for f in rooted]
     # the rows near their limit at the warm start (s̈ at a grid point: the
     # mean of the warm start's two intervals) join first
-    a0 = np.zeros(N)
-    slope = np.diff(b_bar) / (2 * ds)
-    a0[1:-1] = 0.5 * (slope[:-1] + slope[1:])
+    if warm_a is not None:
+        a0 = np.clip(np.asarray(warm_a, dtype=float), lo_a, hi_a)
+    else:
+        a0 = np.zeros(N)
+        slope = np.diff(b_bar) / (2 * ds)
+        a0[1:-1] = 0.5 * (slope[:-1] + slope[1:])
     xw = np.concatenate([b_bar, a0])
+    # Rows between grid points are held by the check between grid points
+    # (at 1 − margin/2); the program takes them only where a solution
+    # exceeds them by a quarter of the margin (where the acceleration
+    # binds along the path they are many and nearly redundant with the
+    # grid points' rows: at K = 3000 they were half the program).
+    join = [1.0 + 0.25 * margin if fam.inner else 1.0 + ROW_SLACK
+            for fam in linear + rooted]
     for fam, act in zip(linear + rooted, lin_active + root_active):
+        if fam.inner:
+            continue
         act |= fam.value(xw) > ACTIVE_RATIO
+        if fam.strong is not None:
+            # where the warm start's s̈ is constant its √b rows are far
+            # from their limits, but the LP, free to let s̈ jump there,
+            # does so at the edge of the rows it has (without them
+            # violations creep outwards, a re-solve each); where it is slow
+            # it is far from its acceleration limits, but the LP, without
+            # those rows, lets s̈ swing to several times the limit. The rows
+            # of the joint whose a′ (a) weighs most on every interval (at
+            # every point) prevent both.
+            act |= fam.strong
     if active_keys is not None:  # the rows active on the previous grid
         for fam, act in zip(linear + rooted, lin_active + root_active):
             known = active_keys.get(fam.name)
             if known is not None and known.size:
                 act |= np.isin(fam.keys(s), known)
-    objectives = []
+    if fresh is not None and fresh.size:
+        # the rows at and near the points inserted by the refinement: the
+        # profile, free there now, moves most there
+        near = np.zeros(N, dtype=bool)
+        for shift in (-1, 0, 1):
+            near[np.clip(fresh + shift, 0, N - 1)] = True
+        for fam, act in zip(linear + rooted, lin_active + root_active):
+            act |= near[fam.where]
+    objectives, gains = [], []
     build_time = time.perf_counter() - started
     solve_time = 0.0
     solves = 0
@@ -546,7 +630,7 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
                     np.concatenate(his))
             # √b rows, linearized at b̄: −φ ≤ L ≤ φ,
             # φ = 3/2 b̄^{−1/2} − ½ b̄^{−3/2} b_p
-            As, his = [], []
+            As, his, root_p = [], [], []
             for fam, act in zip(rooted, root_active):
                 if not act.any():
                     continue
@@ -560,6 +644,7 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
                                             shape=(n, 2 * N))
                 As += [A + D, -A + D]
                 his += [level - g, level + g]
+                root_p += [p, p]
             if As:
                 Ar = scipy.sparse.vstack(As).tocsc()
                 root_binding.evaluator().UpdateCoefficients(
@@ -581,8 +666,9 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
                 _fail(result, solver_name)
             x_new = result.GetSolution(x)
             added = False
-            for fam, act in zip(linear + rooted, lin_active + root_active):
-                over = (fam.value(x_new) > 1.0 + ROW_SLACK) & ~act
+            for fam, act, level in zip(linear + rooted,
+                                       lin_active + root_active, join):
+                over = (fam.value(x_new) > level) & ~act
                 if over.any():
                     # violations cluster: the rows of the family within
                     # ACTIVE_REACH grid points of each one join
@@ -600,12 +686,15 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
             break
         objective = float(w @ np.maximum(x_cur[:N], 0.0))
         objectives.append(objective)
+        gain = _predicted_gain(result, root_binding, root_p, bl,
+                               x_cur[:N], floor) if root_p else 0.0
+        gains.append(gain / max(abs(objective), 1e-300))
         b_bar = np.maximum(x_cur[:N], 0.0)
         # rows near their limit at the new iterate join
         for fam, act in zip(rooted, root_active):
             act |= fam.value(x_cur) > ACTIVE_RATIO
         if len(objectives) > 1 and (objectives[-1] - objectives[-2]) <= \
-                tolerance * abs(objectives[-2]):
+                tolerance * abs(objectives[-2]) or gains[-1] <= tolerance:
             converged = True
             break
         if not rooted:  # no linearization: one solve is the optimum
@@ -619,12 +708,32 @@ def solve_smooth(path, data, limits, solver_pair, *, warm_b, margin,
         a[0] = 0.0
     if rest1:
         a[-1] = 0.0
+    # the rows that bind or nearly do carry over to a refined grid (not
+    # those the warm start's errors brought in)
     keys = {}
     for fam, act in zip(linear + rooted, lin_active + root_active):
+        near = act & (fam.value(x_cur) > ACTIVE_RATIO)
         keys[fam.name] = np.concatenate([keys.get(fam.name, np.zeros(
-            0, dtype=np.int64)), fam.keys(s)[act]])
+            0, dtype=np.int64)), fam.keys(s)[near]])
     return SmoothSolution(b, a, iterations, solves, objectives, rows_total,
-                          rows_kept, build_time, solve_time, converged, keys)
+                          rows_kept, build_time, solve_time, converged, keys,
+                          gains, linear + rooted)
+
+
+def _predicted_gain(result, binding, root_p, b_lin, b_new, floor):
+    """The gain of Σ w_k b_k that the next iteration can make, to first
+    order: relinearized at the new iterate, each √b row's right side rises
+    there by Δ = φ(b) − φ̃(b) ≥ 0 (φ = b^{−1/2} is convex, so its tangent
+    φ̃ at the old point is below it), and the program's optimum by at most
+    Σ |λ| Δ for a change of the right sides alone (λ: the multipliers;
+    the optimum of an LP is concave in them). The new tangents also tilt,
+    so this is an estimate, not a bound."""
+    lam = np.abs(result.GetDualSolution(binding))
+    p = np.concatenate(root_p)
+    old = b_lin[p]
+    new = np.maximum(b_new[p], floor)
+    delta = new ** -0.5 - (1.5 * old ** -0.5 - 0.5 * old ** -1.5 * new)
+    return float(lam @ np.maximum(delta, 0.0))
 
 
 def _fail(result, solver_name):
@@ -662,10 +771,11 @@ class SmoothCheck:
 
 
 def _acceleration_peaks(terms, data, b, a, ks):
-    """max |q̈| over each interval ``ks`` (n, 7): q̈ = q′a + q″b is the
-    cubic c0 + c1 σ + c2 σ² + c3 σ³ with c0 = q′a + q″b, c1 = q′a′ + 3q″a
-    + q‴b, c2 = 2q″a′ + 5/2 q‴a, c3 = 3/2 q‴a′ (at s_k), largest at an end
-    or where its derivative vanishes."""
+    """max |q̈| over each interval ``ks`` and where, σ from s_k ((n, 7)
+    each): q̈ = q′a + q″b is the cubic c0 + c1 σ + c2 σ² + c3 σ³ with
+    c0 = q′a + q″b, c1 = q′a′ + 3q″a + q‴b, c2 = 2q″a′ + 5/2 q‴a,
+    c3 = 3/2 q‴a′ (at s_k), largest at an end or where its derivative
+    vanishes."""
     ds = data.ds[ks][:, None]
     dq, ddq, jerk = terms.dq[ks], terms.ddq[ks], data.jerk0[ks]
     ak, bk = a[ks][:, None], b[ks][:, None]
@@ -678,7 +788,9 @@ def _acceleration_peaks(terms, data, b, a, ks):
     def value(x):
         return np.abs(c0 + x * (c1 + x * (c2 + x * c3)))
 
-    out = np.maximum(value(np.zeros_like(ds)), value(ds))
+    start, end = value(np.zeros_like(ds)), value(ds)
+    out = np.maximum(start, end)
+    where = np.where(end > start, np.broadcast_to(ds, out.shape), 0.0)
     # roots of c1 + 2 c2 x + 3 c3 x²
     A, B, C = 3 * c3, 2 * c2, c1
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -688,8 +800,10 @@ def _acceleration_peaks(terms, data, b, a, ks):
         real = B * B - 4 * A * C >= 0
     for x in roots:
         ok = real & np.isfinite(x) & (x > 0) & (x < ds)
-        out = np.where(ok, np.maximum(out, value(np.where(ok, x, 0.0))), out)
-    return out
+        v = np.where(ok, value(np.where(ok, x, 0.0)), 0.0)
+        where = np.where(v > out, x, where)
+        out = np.maximum(out, v)
+    return out, where
 
 
 def profile_values(s, b, a, x, rest0, rest1):
@@ -708,15 +822,20 @@ def profile_values(s, b, a, x, rest0, rest1):
     return np.maximum(out, 0.0)
 
 
-def smooth_slack(data, limits, b, a, rest0, rest1):
+def smooth_slack(data, limits, b, a, rest0, rest1, families=None,
+                 margin=0.0):
     """ConstraintSlack per family (1 − |value|/limit at each grid point,
-    the true limits, not the margined ones) of the smooth solution."""
+    the true limits, not the margined ones) of the smooth solution;
+    ``families``: the program's (in units of the limits × (1 − margin)),
+    or None to make them."""
     terms = data.terms
     N = terms.s.shape[0]
     K = N - 1
-    ks = np.arange(1 if rest0 else 0, K - 1 if rest1 else K)
-    interior = np.arange(1 if rest0 else 0, K if rest1 else K + 1)
-    linear, rooted = _families(data, limits, 0.0, interior, ks)
+    if families is None:
+        ks = np.arange(1 if rest0 else 0, K - 1 if rest1 else K)
+        interior = np.arange(1 if rest0 else 0, K if rest1 else K + 1)
+        linear, rooted = _families(data, limits, 0.0, interior, ks)
+        families, margin = linear + rooted, 0.0
     x = np.concatenate([b, a])
     out = {}
 
@@ -728,9 +847,9 @@ def smooth_slack(data, limits, b, a, rest0, rest1):
     root = np.sqrt(np.maximum(b, 0.0))
     family("velocity", np.min(1.0 - np.abs(terms.dq) * root[:, None]
                               / data.velocity, axis=1))
-    for fam in linear + rooted:
+    for fam in families:
         ratio = np.zeros(N)
-        np.maximum.at(ratio, fam.where, fam.value(x))
+        np.maximum.at(ratio, fam.where, (1.0 - margin) * fam.value(x))
         family(fam.name, 1.0 - ratio)
     if terms.contact_idx.size:
         values = np.full(N, np.nan)
@@ -742,14 +861,18 @@ def smooth_slack(data, limits, b, a, rest0, rest1):
 
 
 def check_smooth_between(path, data, b, a, limits, sub_points, margin,
-                         evaluator, windows, rest0, rest1):
+                         evaluator, windows, rest0, rest1, screen=True):
     """Every limit at ``sub_points`` check points inside every interior
     interval (the rest intervals are bounded as a whole by the program):
     velocity, acceleration and jerk exact from the spline and the profile;
     torque from the dynamics linear between the grid points (exact where
     that model comes within 2·margin of the limit), torque rate from the
-    same model; the contact speed exact. Returns the largest |value|/limit
-    per family and the check points to insert where a value exceeds
+    same model, each first bounded over the whole interval (where the
+    bound clears, its check points are not evaluated and the bound counts
+    for them; ``screen`` False: every check point); the contact speed
+    exact. Returns the largest |value|/limit
+    per family (an upper bound where only the interval's bound was
+    computed) and the check points to insert where a value exceeds
     1 − margin/2."""
     terms = data.terms
     s = terms.s
@@ -766,13 +889,21 @@ def check_smooth_between(path, data, b, a, limits, sub_points, margin,
     ds = data.ds[ks]
     sigma = (s[ks, None] + ds[:, None] * lam).ravel()
     kk = np.repeat(ks, lam.size)
-    L = np.tile(lam, ks.size)
     bb, aa, slope = profile_at(s, b, a, sigma, kk)
     bb = np.maximum(bb, 0.0)
     root = np.sqrt(bb)
-    q = path.position(sigma)
-    dq, ddq = path.velocity(sigma), path.acceleration(sigma)
-    jerk = path.spline(sigma, 3)
+    # the path at the check points from its cubic piece (the grid holds
+    # the knots, so q‴ is constant on each interval): Taylor at s_k;
+    # arrays (intervals, points, 7) reshaped to (points, 7)
+    shape = (sigma.size, NUM_JOINTS)
+    x = (ds[:, None] * lam)[:, :, None]
+    dq0, ddq0, j0 = terms.dq[ks, None], terms.ddq[ks, None], \
+        data.jerk0[ks, None]
+    q = (path.position(s[ks])[:, None] + x * (dq0 + x * (
+        0.5 * ddq0 + j0 * x / 6.0))).reshape(shape)
+    dq = (dq0 + x * (ddq0 + 0.5 * j0 * x)).reshape(shape)
+    ddq = (ddq0 + j0 * x).reshape(shape)
+    jerk = np.repeat(data.jerk0[ks], lam.size, axis=0)
     ratios = {}
     velocity = velocity_in_direction(limits, q, dq)
     ratios["velocity"] = np.max(np.abs(dq) * root[:, None] / velocity, axis=1)
@@ -782,46 +913,139 @@ def check_smooth_between(path, data, b, a, limits, sub_points, margin,
                                         axis=1)
         # exact on the whole interval: q̈ is a cubic in σ = s − s_k (q‴
         # constant between grid points, which include the knots)
-        peak = _acceleration_peaks(terms, data, b, a, ks) / \
-            limits.acceleration
-        ratios["acceleration"] = np.maximum(
-            ratios["acceleration"],
-            np.repeat(np.max(peak, axis=1), lam.size))
+        peak, where = _acceleration_peaks(terms, data, b, a, ks)
+        peak = peak / limits.acceleration
+        # at the check point nearest to the worst joint's peak (where a
+        # point is inserted if it exceeds the level)
+        joint = np.argmax(peak, axis=1)
+        rows = np.arange(ks.size)
+        near = np.clip(np.rint(where[rows, joint] / ds * (n_sub + 1))
+                       .astype(int) - 1, 0, n_sub - 1)
+        acc_ratio = ratios["acceleration"].reshape(ks.size, n_sub)
+        acc_ratio[rows, near] = np.maximum(acc_ratio[rows, near],
+                                           peak[rows, joint])
     if limits.jerk is not None:
         j = root[:, None] * (dq * slope[:, None] + 3 * ddq * aa[:, None]
                              + jerk * bb[:, None])
         ratios["jerk"] = np.max(np.abs(j) / limits.jerk, axis=1)
     if terms.mass is not None:
-        Lm = L[:, None, None]
-        M = (1 - Lm) * terms.mass[kk] + Lm * terms.mass[kk + 1]
-        L1 = L[:, None]
-        bias = (1 - L1) * terms.bias[kk] + L1 * terms.bias[kk + 1]
-        g = (1 - L1) * terms.g[kk] + L1 * terms.g[kk + 1]
+        # M(λ) = (1 − λ) M_k + λ M_{k+1} and its chord M′ times q′, q″, q‴
+        # at the check points: polynomials in σ whose coefficients are
+        # M_k and M_{k+1} times q′_k, q″_k and q‴ (per interval)
+        prods = [np.einsum("kij,kj->ki", terms.mass[ks + e], v)
+                 for e in (0, 1) for v in (terms.dq[ks], terms.ddq[ks],
+                                           data.jerk0[ks])]
+        # First a bound over each whole interval (triangle inequalities on
+        # those polynomials, |s̈| and ṡ² at their largest): where it clears
+        # the level the check points need not be evaluated (the bound is
+        # reported for them); for the torque, where it stays below
+        # 1 − 2·margin, no point needs the exact dynamics either.
+        H = ds[:, None]
+        A0, B0, C0, A1, B1, C1 = [np.abs(v) for v in prods]
+        bias0, bias1 = terms.bias[ks], terms.bias[ks + 1]
+        M_dq_max = np.maximum(A0 + H * (B0 + 0.5 * C0 * H),
+                              A1 + H * (B1 + 0.5 * C1 * H))
+        M_ddq_max = np.maximum(B0 + C0 * H, B1 + C1 * H)
+        bias_max = np.maximum(np.abs(bias0), np.abs(bias1))
+        a_max = np.maximum(np.abs(a[ks]), np.abs(a[ks + 1]))[:, None]
+        b_max = np.max(bb.reshape(ks.size, lam.size), axis=1)
+        b_max = np.maximum(np.maximum(b[ks], b[ks + 1]), b_max)[:, None]
+        # b is quadratic in σ: its largest value on the interval is at an
+        # end or at the vertex
+        a_k, slope_k = a[ks], (a[ks + 1] - a[ks]) / ds
+        with np.errstate(divide="ignore", invalid="ignore"):
+            vertex = np.where(slope_k < 0, -a_k / slope_k, -1.0)
+        inside = (vertex > 0) & (vertex < ds)
+        top = b[ks] + vertex * (2 * a_k + slope_k * vertex)
+        b_max = np.maximum(b_max, np.where(inside, top, 0.0)[:, None])
+        b_max = np.maximum(b_max, 0.0)
+        level = 1.0 - 0.5 * margin
+        n_ = lam.size
+
+        def points(rows):  # the check points of the intervals ``rows``
+            return (rows[:, None] * n_ + np.arange(n_)).ravel()
+
+        def products(rows):
+            """M(λ) q′, M(λ) q″ and the interpolated bias and g at the
+            check points of the intervals ``rows`` (points, 7)."""
+            lam3 = lam[None, :, None]
+            xr = x[rows]
+            p0 = [v[rows][:, None] for v in prods]
+            shape_r = (rows.size * n_, NUM_JOINTS)
+
+            def mix(q0, q1):  # (1 − λ) q0 + λ q1
+                return ((1 - lam3) * q0 + lam3 * q1).reshape(shape_r)
+
+            P0, Q0, R0, P1, Q1, R1 = p0
+            kr = np.repeat(ks[rows], n_)
+            L1 = np.tile(lam, rows.size)[:, None]
+            return (mix(P0 + xr * (Q0 + 0.5 * R0 * xr),
+                        P1 + xr * (Q1 + 0.5 * R1 * xr)),
+                    mix(Q0 + R0 * xr, Q1 + R1 * xr),
+                    (1 - L1) * terms.bias[kr] + L1 * terms.bias[kr + 1],
+                    (1 - L1) * terms.g[kr] + L1 * terms.g[kr + 1],
+                    mix, p0, xr, kr)
+
         if limits.torque is not None:
-            tau = np.einsum("nij,nj->ni", M, acc) + bias * bb[:, None] + g
-            ratio = np.max(np.abs(tau) / limits.torque, axis=1)
-            close = np.flatnonzero(ratio > 1.0 - 2.0 * margin)
-            exact = close.size
-            if close.size:
-                m, c, g_, _, _ = evaluator.dynamics(sigma[close])
-                tau = m * aa[close, None] + c * bb[close, None] + g_
-                ratio[close] = np.max(np.abs(tau) / limits.torque, axis=1)
+            g_max = np.maximum(np.abs(terms.g[ks]), np.abs(terms.g[ks + 1]))
+            bound = np.max((M_dq_max * a_max + (M_ddq_max + bias_max)
+                            * b_max + g_max) / limits.torque, axis=1)
+            rows = np.flatnonzero((bound > 1.0 - 2.0 * margin) | (not screen))
+            ratio = np.repeat(bound, n_)
+            if rows.size:
+                M_dq, M_ddq, bias, g, *_ = products(rows)
+                at = points(rows)
+                # M(λ) q̈ with q̈ = q′ s̈ + q″ ṡ²
+                tau = M_dq * aa[at, None] + M_ddq * bb[at, None] \
+                    + bias * bb[at, None] + g
+                r = np.max(np.abs(tau) / limits.torque, axis=1)
+                close = np.flatnonzero(r > 1.0 - 2.0 * margin)
+                exact = close.size
+                if close.size:
+                    m, c, g_, _, _ = evaluator.dynamics(sigma[at[close]])
+                    tau = m * aa[at[close], None] + c * bb[at[close], None] \
+                        + g_
+                    r[close] = np.max(np.abs(tau) / limits.torque, axis=1)
+                ratio[at] = r
             ratios["torque"] = ratio
         if limits.torque_rate is not None:
-            h = ds.repeat(lam.size)[:, None]
-            dmass = (terms.mass[kk + 1] - terms.mass[kk]) / h[:, :, None]
-            dbias = (terms.bias[kk + 1] - terms.bias[kk]) / h
-            dg = (terms.g[kk + 1] - terms.g[kk]) / h
-            m = np.einsum("nij,nj->ni", M, dq)
-            c = np.einsum("nij,nj->ni", M, ddq) + bias
-            dm = np.einsum("nij,nj->ni", dmass, dq) + np.einsum(
-                "nij,nj->ni", M, ddq)
-            dc = np.einsum("nij,nj->ni", dmass, ddq) + np.einsum(
-                "nij,nj->ni", M, jerk) + dbias
-            rate = root[:, None] * (m * slope[:, None] + (dm + 2 * c)
-                                    * aa[:, None] + dc * bb[:, None] + dg)
-            ratios["torque_rate"] = np.max(np.abs(rate) / limits.torque_rate,
-                                           axis=1)
+            dA = np.abs(prods[3] - prods[0])
+            dB = np.abs(prods[4] - prods[1])
+            dC = np.abs(prods[5] - prods[2])
+            dM_dq_max = (dA + H * (dB + 0.5 * dC * H)) / H
+            dM_ddq_max = (dB + dC * H) / H
+            M_j_max = np.maximum(C0, C1)
+            dbias_max = np.abs(bias1 - bias0) / H
+            dg_max = np.abs(terms.g[ks + 1] - terms.g[ks]) / H
+            bound = np.max(np.sqrt(b_max) * (
+                M_dq_max * np.abs(slope_k)[:, None]
+                + (dM_dq_max + M_ddq_max + 2 * (M_ddq_max + bias_max))
+                * a_max + (dM_ddq_max + M_j_max + dbias_max) * b_max
+                + dg_max) / limits.torque_rate, axis=1)
+            rows = np.flatnonzero((bound > level) | (not screen))
+            ratio = np.repeat(bound, n_)
+            if rows.size:
+                M_dq, M_ddq, bias, g, mix, p0, xr, kr = products(rows)
+                at = points(rows)
+                P0, Q0, R0, P1, Q1, R1 = p0
+                hr = ds[rows][:, None, None]
+                hp = np.repeat(ds[rows], n_)[:, None]
+                shape_r = M_dq.shape
+                dbias = (terms.bias[kr + 1] - terms.bias[kr]) / hp
+                dg = (terms.g[kr + 1] - terms.g[kr]) / hp
+                m = M_dq
+                c = M_ddq + bias
+                dM_dq = (((P1 - P0) + xr * ((Q1 - Q0) + 0.5 * (R1 - R0)
+                                            * xr)) / hr).reshape(shape_r)
+                dM_ddq = (((Q1 - Q0) + (R1 - R0) * xr) / hr).reshape(
+                    shape_r)
+                dm = dM_dq + M_ddq
+                dc = dM_ddq + mix(R0, R1) + dbias
+                rate = root[at, None] * (
+                    m * slope[at, None] + (dm + 2 * c) * aa[at, None]
+                    + dc * bb[at, None] + dg)
+                ratio[at] = np.max(np.abs(rate) / limits.torque_rate, axis=1)
+            ratios["torque_rate"] = ratio
     if windows:
         idx, _ = contact_points(windows, sigma)
         contact = np.zeros(sigma.size)

@@ -344,7 +344,9 @@ class Refinement:
             are computed exactly (dynamics, TCP Jacobian) only where a model
             with an error estimate cannot clear its interval (see the module
             docstring); False: at every check point (about sub_points × the
-            dynamics of the grid).
+            dynamics of the grid). Smooth profile: True: the torque and
+            torque-rate model at the check points only where its bound over
+            the interval does not clear it; False: at every check point.
     """
 
     tolerance: float = 0.005
@@ -455,9 +457,11 @@ class TOPPResult:
         sdd: smooth profile: s̈ at the grid points, (K+1,), 1/s² (s̈ is
             linear in s between them, continuous); None for bang-bang.
         iterations: smooth profile: SCP iterations, all rounds (the first
-            grid until the relative improvement is below the tolerance, one
-            on each refined grid); 0 for bang-bang.
-        scp_converged: the last relative improvement was below the
+            grid until the relative improvement, made or predicted, is
+            below the tolerance, one on each refined grid); 0 for
+            bang-bang.
+        scp_converged: the last relative improvement, or the one the
+            multipliers predict for the next iteration, was below the
             tolerance (False: stopped at max_iterations).
         lower_bound_time: smooth profile: the traversal time of the
             bang-bang profile on the same grid without jerk and torque-rate
@@ -650,7 +654,9 @@ def solve_topp(path: JointPath, *, limits: TOPPLimits | None = None,
             "lp" only) or "bang-bang" (the paper's: s̈ constant on each
             interval, no jerk or torque-rate limits).
         scp_tolerance: smooth profile: stop when an iteration improves the
-            objective Σ w_k b_k by less than this fraction; > 0.
+            objective Σ w_k b_k by less than this fraction, or when its
+            multipliers predict that the next one would (to first order:
+            see :mod:`kinteach_drake.plan._smooth`); > 0.
         max_iterations: smooth profile: at most this many SCP iterations
             per grid; ≥ 1.
 
@@ -846,9 +852,9 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
     margin = refinement.margin if refinement is not None else 0.0
     pair = solver_and_options(solver)
     rest0, rest1 = limits.sd_start == 0.0, limits.sd_end == 0.0
-    warm_b = warm.b
+    warm_b, warm_a, fresh = warm.b, None, None
     rounds, inserted, check_time, exact, iterations = 0, [], 0.0, 0, 0
-    active_keys = None  # the rows of the previous grid's program
+    active_keys = None  # the rows near their limits on the previous grid
     check = None
     while True:
         tic = time.perf_counter()
@@ -861,7 +867,8 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
                               margin=margin, tolerance=scp_tolerance,
                               max_iterations=max_iterations if rounds == 0
                               else 1, solver_name=solver,
-                              active_keys=active_keys)
+                              active_keys=active_keys, warm_a=warm_a,
+                              fresh=fresh)
         active_keys = smooth.active_keys
         build_time += smooth.build_time
         solve_time += smooth.solve_time
@@ -873,7 +880,8 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
         seconds = evaluator.seconds
         check = check_smooth_between(
             path, data, smooth.b, smooth.a, limits, refinement.sub_points,
-            margin, evaluator, evaluator.windows, rest0, rest1)
+            margin, evaluator, evaluator.windows, rest0, rest1,
+            refinement.screen)
         exact += check.exact_points
         check_time += time.perf_counter() - tic
         if check.converged or rounds == refinement.max_rounds:
@@ -883,6 +891,8 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
         new_s = np.union1d(terms.s, check.insert)
         warm_b = profile_values(terms.s, smooth.b, smooth.a, new_s, rest0,
                                 rest1)
+        warm_a = np.interp(new_s, terms.s, smooth.a)  # s̈ is linear in s
+        fresh = np.flatnonzero(~np.isin(new_s, terms.s))
         seconds = evaluator.seconds
         terms = evaluator.grid(new_s)
         dynamics_time += evaluator.seconds - seconds
@@ -899,8 +909,9 @@ def _solve_smooth(path, limits, solver, refinement, presolve, pins,
             sub_points=refinement.sub_points, rounds=rounds,
             inserted_s=np.sort(np.concatenate(inserted)) if inserted
             else np.zeros(0), bound=check.bound, exact_points=exact,
-            screened=True, converged=check.converged)
-    slack = smooth_slack(data, limits, b, sdd, rest0, rest1)
+            screened=refinement.screen, converged=check.converged)
+    slack = smooth_slack(data, limits, b, sdd, rest0, rest1,
+                         smooth.families, margin)
     with np.errstate(divide="ignore"):
         b_velocity = np.min((data.velocity / np.abs(terms.dq)) ** 2, axis=1)
     message = (f"smooth profile, {solver}: {t[-1]:.6g} s over {s.shape[0]} "
