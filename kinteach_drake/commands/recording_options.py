@@ -1,11 +1,13 @@
 """The options ``kinteach inspect`` and ``kinteach optimize`` share: how a
 recording is read (CSV time unit, ROS 2 bag topics) and the contact
 detection settings, so that ``optimize`` finds exactly the transitions that
-``inspect`` prints with the same flags."""
+``inspect`` prints with the same flags; and the check of a recording to be
+written (``kinteach teach``, ``kinteach robot teach|execute``)."""
 
 from __future__ import annotations
 
 import argparse
+import pathlib
 
 from kinteach_drake.errors import as_option_error
 
@@ -180,3 +182,16 @@ def detect(demo, options):
             message += (f"; give a lower {flag}, or leave it out to follow "
                         "the sampling rate")
         raise ValueError(message) from None
+
+
+def recording_output(path, *, argument: str = "--out") -> pathlib.Path:
+    """The path of a recording to write, checked before anything runs: it
+    must end in .npz or .csv and its folder must exist (ValueError naming
+    ``argument``)."""
+    out = pathlib.Path(path)
+    if out.suffix not in (".npz", ".csv"):
+        raise ValueError(f"{argument}: the recording must end in .npz or "
+                         f".csv, got {out.name!r}")
+    if not out.parent.is_dir():
+        raise ValueError(f"{argument}: folder {out.parent} does not exist")
+    return out

@@ -7,8 +7,7 @@ Ctrl-C or the *Stop teaching* button ends it and saves the recording (every
 channel: q, dq, tau_J, O_F_ext_hat_K, tau_ext_hat_filtered); a robot error
 is reported in one line (exit 1), and what was recorded is saved too."""
 
-import pathlib
-
+from kinteach_drake.commands.recording_options import recording_output
 from kinteach_drake.commands.robot_options import (add_robot_arguments,
                                                    check_robot_argument,
                                                    collision_thresholds,
@@ -50,12 +49,7 @@ def run(args):
     from kinteach_drake.teach import ImpactAwareParams
 
     address = check_robot_argument(args.robot)
-    out = pathlib.Path(args.out)
-    if out.suffix not in (".npz", ".csv"):
-        raise ValueError(f"--out: the recording must end in .npz or .csv, "
-                         f"got {out.name!r}")
-    if not out.parent.is_dir():
-        raise ValueError(f"--out: folder {out.parent} does not exist")
+    out = recording_output(args.out)
     if args.duration is not None and not args.duration > 0:
         raise ValueError("--duration: must be > 0 s")
     surfaces, scene = load_surfaces(args.surfaces)

@@ -1,7 +1,7 @@
 """``kinteach teach --meshcat --out FILE``: teach in simulation from the
 browser (see kinteach_drake.teach.interactive)."""
 
-import pathlib
+from kinteach_drake.commands.recording_options import recording_output
 
 
 def configure_parser(parser):
@@ -34,12 +34,7 @@ def run(args):
                                        with_surface_normals)
     from kinteach_drake.teach import ImpactAwareParams, StartMeshcatWithCamera
 
-    out = pathlib.Path(args.out)
-    if out.suffix not in (".npz", ".csv"):
-        raise ValueError(f"--out: the recording must end in .npz or .csv, "
-                         f"got {out.name!r}")
-    if not out.parent.is_dir():
-        raise ValueError(f"--out: folder {out.parent} does not exist")
+    out = recording_output(args.out)
     if args.max_duration is not None and not args.max_duration > 0:
         raise ValueError("--max-duration: must be > 0 s")
     if args.surface == "scene":

@@ -493,15 +493,8 @@ def run(args) -> int:
     if args.seed < 0:
         raise ValueError(f"--seed: must be ≥ 0, got {args.seed}")
     runner.check_args(args)
-    line = runner.ProgressLine()
-
-    def progress(done, total, row):
-        line(done, total, describe_row(row))
-
-    meshcat = None
-    if args.meshcat:
-        from kinteach_drake.teach import StartMeshcatWithCamera
-        meshcat = StartMeshcatWithCamera()
+    progress = runner.progress_printer(describe_row)
+    meshcat = runner.meshcat_if_asked(args)
     with runner.flag_errors():
         summary = run_comparison(args.out, participants=args.participants,
                                  cycles=args.cycles, seed=args.seed,

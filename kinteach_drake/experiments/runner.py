@@ -789,6 +789,27 @@ def check_args(args) -> None:
     check_resume(args.out, args.resume, argument="--resume")
 
 
+def progress_printer(describe: Callable, *, every: float = 0.0
+                     ) -> Callable:
+    """The ``progress(done, total, row)`` of an experiment's command: one
+    :class:`ProgressLine` per finished trial (at most every ``every`` s)
+    with ``describe(row)``."""
+    line = ProgressLine(every=every)
+
+    def progress(done, total, row):
+        line(done, total, describe(row))
+    return progress
+
+
+def meshcat_if_asked(args):
+    """A Meshcat with the default camera when the command's ``--meshcat``
+    is set, else None."""
+    if not getattr(args, "meshcat", False):
+        return None
+    from kinteach_drake.teach import StartMeshcatWithCamera
+    return StartMeshcatWithCamera()
+
+
 def run_options(args, meshcat=None) -> dict:
     """The keyword arguments ``jobs`` (1 with ``meshcat``), ``executor``,
     ``scheduler`` and ``resume`` of an experiment's ``run_*`` function

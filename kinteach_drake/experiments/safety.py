@@ -808,15 +808,8 @@ def run(args) -> int:
                     names=("--n", "--jobs", "--push", "--scenes"),
                     scenes=args.scenes)
     runner.check_args(args)
-    line = runner.ProgressLine(every=5.0)
-
-    def progress(done, total, row):
-        line(done, total, describe_row(row))
-
-    meshcat = None
-    if args.meshcat:
-        from kinteach_drake.teach import StartMeshcatWithCamera
-        meshcat = StartMeshcatWithCamera()
+    progress = runner.progress_printer(describe_row, every=5.0)
+    meshcat = runner.meshcat_if_asked(args)
     with runner.flag_errors():
         summary = run_safety(args.out, n=args.n, seed=args.seed,
                              push_max=args.push, scenes=args.scenes,

@@ -772,15 +772,8 @@ def describe_row(row) -> str:
 def run(args) -> int:
     check_arguments(args.v0, args.jobs, names=("--v0", "--jobs"))
     runner.check_args(args)
-    line = runner.ProgressLine()
-
-    def progress(done, total, row):
-        line(done, total, describe_row(row))
-
-    meshcat = None
-    if args.meshcat:
-        from kinteach_drake.teach import StartMeshcatWithCamera
-        meshcat = StartMeshcatWithCamera()
+    progress = runner.progress_printer(describe_row)
+    meshcat = runner.meshcat_if_asked(args)
     with runner.flag_errors():
         summary = run_surfaces(args.out, v0s=args.v0, progress=progress,
                                meshcat=meshcat,

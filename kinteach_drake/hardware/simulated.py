@@ -181,20 +181,17 @@ class SimulatedFr3:
         elif operator is not None:
             source = operator(plant)
         if source is not None:
-            builder.AddNamedSystem("operator", source)
-            builder.Connect(source.GetOutputPort("spatial_forces"),
-                            plant.get_applied_spatial_force_input_port())
-            if source.HasInputPort("tcp_state"):
+            from kinteach_drake.teach import ConnectHand
+
+            def tcp_state():
                 tcp = builder.AddNamedSystem("tcp_state", _TcpState(plant))
                 builder.Connect(plant.get_state_output_port(),
                                 tcp.GetInputPort("state"))
-                builder.Connect(tcp.GetOutputPort("tcp_state"),
-                                source.GetInputPort("tcp_state"))
-            if source.HasInputPort("contact_wrench"):
-                builder.Connect(wrench.GetOutputPort("wrench"),
-                                source.GetInputPort("contact_wrench"))
-            if source.HasOutputPort("hand_force"):
-                self._hand = source.GetOutputPort("hand_force")
+                return tcp.GetOutputPort("tcp_state")
+
+            self._hand = ConnectHand(
+                builder, plant, source, tcp_state=tcp_state,
+                contact_wrench=wrench.GetOutputPort("wrench"))
         self.operator = source
         self.visualizer = None
         if meshcat is not None:

@@ -19,7 +19,8 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
         "TCP_STATE_SIZE", "Diagnostics", "ImpactAwareComplianceController",
         "ImpactAwareParams", "effective_inertia"),
     "hand": (
-        "HAND_PATH", "PHASE_KINDS", "SLIDERS", "HandDriver", "HandImpedance",
+        "HAND_PATH", "PHASE_KINDS", "SLIDERS", "ConnectHand", "HandDriver",
+        "HandImpedance",
         "MeshcatHand", "MeshcatSliders", "Participant", "Phase",
         "ScriptedForce", "SimulatedOperator", "SimulatedPerson",
         "TcpForceSource", "study_participants", "tcp_force",

@@ -18,7 +18,7 @@ from kinteach_drake.robot import (FR3_MODEL_NAME, NUM_JOINTS,
 from kinteach_drake.teach.controller import (DIAGNOSTICS,
                                              ImpactAwareComplianceController,
                                              ImpactAwareParams)
-from kinteach_drake.teach.hand import TcpForceSource
+from kinteach_drake.teach.hand import ConnectHand, TcpForceSource
 from kinteach_drake.teach.surfaces import Hyperplane
 
 
@@ -295,18 +295,13 @@ def MakeTeachingDiagram(*, params: ImpactAwareParams = ImpactAwareParams(),
     elif operator is not None:
         source = operator(plant)
     if source is not None:
-        builder.AddNamedSystem("operator", source)
-        builder.Connect(source.GetOutputPort("spatial_forces"),
-                        plant.get_applied_spatial_force_input_port())
-        if source.HasInputPort("tcp_state"):
-            builder.Connect(controller.GetOutputPort("tcp_state"),
-                            source.GetInputPort("tcp_state"))
-        if source.HasInputPort("contact_wrench"):
-            builder.Connect(wrench.GetOutputPort("wrench"),
-                            source.GetInputPort("contact_wrench"))
-        if source.HasOutputPort("hand_force"):
-            loggers["hand_force"] = LogVectorOutput(
-                source.GetOutputPort("hand_force"), builder, log_period)
+        hand_force = ConnectHand(
+            builder, plant, source,
+            tcp_state=lambda: controller.GetOutputPort("tcp_state"),
+            contact_wrench=wrench.GetOutputPort("wrench"))
+        if hand_force is not None:
+            loggers["hand_force"] = LogVectorOutput(hand_force, builder,
+                                                    log_period)
 
     visualizer = None
     if meshcat is not None:

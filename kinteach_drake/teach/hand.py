@@ -371,6 +371,26 @@ class HandImpedance(LeafSystem):
 
 # -- driven by a script ------------------------------------------------------
 
+def ConnectHand(builder, plant, source, *, tcp_state, contact_wrench):
+    """Adds the hand ``source`` (a :class:`HandImpedance`, or any system
+    with a ``spatial_forces`` output) to ``builder`` as "operator" and
+    wires it: ``spatial_forces`` into the plant's applied spatial forces;
+    its ``tcp_state`` input, if it has one, from ``tcp_state()`` (a
+    callable that returns the output port of the TCP state, 18 values,
+    called only then); its ``contact_wrench`` input, if any, from the
+    ``contact_wrench`` output port (6, world frame, force first). Returns
+    the source's ``hand_force`` output port (3, N), or None."""
+    builder.AddNamedSystem("operator", source)
+    builder.Connect(source.GetOutputPort("spatial_forces"),
+                    plant.get_applied_spatial_force_input_port())
+    if source.HasInputPort("tcp_state"):
+        builder.Connect(tcp_state(), source.GetInputPort("tcp_state"))
+    if source.HasInputPort("contact_wrench"):
+        builder.Connect(contact_wrench, source.GetInputPort("contact_wrench"))
+    return (source.GetOutputPort("hand_force")
+            if source.HasOutputPort("hand_force") else None)
+
+
 class ScriptedForce(HandDriver):
     """A driver that imposes ``force(t)`` (N, world frame, 3; t in s) on
     the TCP, evaluated at the time the force is asked for."""
