@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import functools
+import math
 import pathlib
 import time
 
@@ -175,17 +176,21 @@ def experiment_run(setup: Setup, method: Method, v0: float,
     return {"row": row, "series": series}
 
 
-def check_arguments(v0s, jobs, names=("v0", "jobs")) -> tuple:
+def check_arguments(v0s, jobs, names=("v0", "jobs"), *,
+                    max_speed: float | None = None) -> tuple:
     """The approach speeds (m/s) as a tuple of floats; ValueError (naming
-    the argument) for a speed that is not > 0 or a bad number of
-    processes."""
+    the argument) for a speed that is not > 0 (or above ``max_speed``,
+    m/s, if given) or a bad number of processes."""
     try:
         v0s = tuple(float(v) for v in v0s)
     except (TypeError, ValueError):
         raise ValueError(f"{names[0]}: approach speeds must be numbers in "
                          f"m/s, got {v0s!r}") from None
-    if not v0s or any(not (np.isfinite(v) and v > 0) for v in v0s):
-        raise ValueError(f"{names[0]}: approach speeds must be > 0 m/s, "
+    top = math.inf if max_speed is None else max_speed
+    if not v0s or any(not (np.isfinite(v) and 0 < v <= top) for v in v0s):
+        allowed = ("> 0 m/s" if max_speed is None
+                   else f"in (0, {max_speed:g}] m/s")
+        raise ValueError(f"{names[0]}: approach speeds must be {allowed}, "
                          f"got {v0s}")
     if not isinstance(jobs, int) or jobs < 1:
         raise ValueError(f"{names[1]}: must be a positive integer, got "

@@ -53,10 +53,11 @@ import time
 
 import numpy as np
 
-from kinteach_drake.experiments import runner
+from kinteach_drake.experiments import free_motion, runner
 from kinteach_drake.fileio import ensure_output_dir, save_figure, write_json
 
 APPROACH_SPEEDS = (0.1, 0.4, 0.8)  # m/s
+MAX_APPROACH_SPEED = 1.5  # m/s, the fastest approach a case takes
 SCENE_P_THS = 0.15  # m
 PLATE_P_THS = 0.1  # m, the moving-plate cases (see the module docstring)
 SCENE_V_THS = -0.002  # m/s
@@ -601,19 +602,10 @@ def surface_trial(case, v0: float, meshcat=None) -> dict:
 
 def check_arguments(v0s, jobs, names=("v0", "jobs")) -> tuple:
     """The approach speeds (m/s) as a tuple; ValueError naming the argument
-    for speeds outside (0, 1.5] m/s or a bad number of processes."""
-    try:
-        v0s = tuple(float(v) for v in v0s)
-    except (TypeError, ValueError):
-        raise ValueError(f"{names[0]}: approach speeds must be numbers in "
-                         f"m/s, got {v0s!r}") from None
-    if not v0s or any(not (np.isfinite(v) and 0 < v <= 1.5) for v in v0s):
-        raise ValueError(f"{names[0]}: approach speeds must be in (0, 1.5] "
-                         f"m/s, got {v0s}")
-    if not isinstance(jobs, int) or jobs < 1:
-        raise ValueError(f"{names[1]}: must be a positive integer, got "
-                         f"{jobs!r}")
-    return v0s
+    for speeds outside (0, MAX_APPROACH_SPEED] m/s or a bad number of
+    processes (``free_motion.check_arguments``)."""
+    return free_motion.check_arguments(v0s, jobs, names,
+                                       max_speed=MAX_APPROACH_SPEED)
 
 
 def surface_tasks(cases, v0s, *, meshcat=None) -> list:

@@ -323,20 +323,30 @@ def teach_loop(robot_, params, *, thresholds: CollisionThresholds | None
             error, ended = caught, "error"
             _stop_quietly(robot_)
     p = law.params
-    meta = dict(meta or {})
-    meta.update({"source": f"kinteach robot teach ({robot_.name})",
-                 "p_ths": p.p_ths, "v_ths": p.v_ths, "method": p.method,
-                 "profile": p.profile.name if hasattr(p.profile, "name")
-                 else str(p.profile),
-                 "collision_thresholds": dataclasses.asdict(thresholds),
-                 "ended": ended})
-    if error is not None:
-        meta["error"] = error.line()
-    result = LoopResult(_demonstration(log, meta), error, ended, log.n,
-                        compute["s"].copy(), compute["cpu"].copy())
+    result = _loop_result(
+        log, compute, error, ended, thresholds, meta,
+        source=f"kinteach robot teach ({robot_.name})", p_ths=p.p_ths,
+        v_ths=p.v_ths, method=p.method,
+        profile=p.profile.name if hasattr(p.profile, "name")
+        else str(p.profile))
     result.extra["diagnostics"] = log["diag"].copy()
     result.extra["tau_d"] = log["tau_d"].copy()
     return result
+
+
+def _loop_result(log, compute, error, ended, thresholds, meta, **settings
+                 ) -> LoopResult:
+    """The LoopResult of a session: the recording of ``log`` with the
+    caller's ``meta``, the loop's ``settings``, the collision thresholds,
+    how it ended and the robot's error line, and the compute times."""
+    meta = dict(meta or {})
+    meta.update(settings)
+    meta.update({"collision_thresholds": dataclasses.asdict(thresholds),
+                 "ended": ended})
+    if error is not None:
+        meta["error"] = error.line()
+    return LoopResult(_demonstration(log, meta), error, ended, log.n,
+                      compute["s"].copy(), compute["cpu"].copy())
 
 
 def _stop_quietly(robot_):
@@ -531,15 +541,10 @@ def execute_loop(robot_, trajectory, *, mode: str = "position",
         except RobotError as caught:
             error, ended = caught, "error"
             _stop_quietly(robot_)
-    meta = dict(meta or {})
-    meta.update({"source": f"kinteach robot execute ({robot_.name}, "
-                           f"{mode})", "blend_in_s": n_blend * CYCLE,
-                 "collision_thresholds": dataclasses.asdict(thresholds),
-                 "ended": ended})
-    if error is not None:
-        meta["error"] = error.line()
-    result = LoopResult(_demonstration(log, meta), error, ended, log.n,
-                        compute["s"].copy(), compute["cpu"].copy())
+    result = _loop_result(
+        log, compute, error, ended, thresholds, meta,
+        source=f"kinteach robot execute ({robot_.name}, {mode})",
+        blend_in_s=n_blend * CYCLE)
     result.extra.update(blend_s=n_blend * CYCLE,
                         commands=log["command"].copy(),
                         rate_limited_cycles=limited, tracking=None,
