@@ -1,6 +1,7 @@
 """The teaching loop's compute time on the simulated FR3 (issue 19, item 6):
-the impact-aware law inside ``hardware.teach_loop`` — one law update (on
-the model in zero gravity: the command without g(q)) and the torque-rate
+the impact-aware law inside ``hardware.teach_loop`` — one evaluation of
+the law (``CalcCommand``, on the model in zero gravity: the command
+without g(q)) and the torque-rate
 limit: what a cycle computes between ``readOnce()`` and
 ``writeOnce()`` — excluding the simulation step, which a real FR3 does
 itself. Bars: ≤ 150 µs median, ≤ 300 µs at p99 (the FR3's 1 ms cycle then
@@ -145,6 +146,7 @@ def main(argv=None):
             print(f"run {k + 1}, {what}: " + ", ".join(
                 f"{name} {value:.4g}" for name, value in r.items()),
                 flush=True)
+    calibration_after = law_alone_us()
     load = os.getloadavg()
     best = min(runs, key=lambda r: r["median_us"])
     worst = max(runs, key=lambda r: r["p99_us"])
@@ -156,18 +158,21 @@ def main(argv=None):
         "## The teaching loop on the simulated FR3 (issue 19)", "",
         f"Measured {machine()}; `benchmarks/robot_loop.py --duration "
         f"{args.duration:g} --repeats {args.repeats}`. Load average at the "
-        f"end: {load[0]:.1f} (1 min), {load[1]:.1f} (5 min) — other jobs "
-        "share the 2 cores, so the tails vary between runs.", "",
+        f"end: {load[0]:.1f} (1 min), {load[1]:.1f} (5 min).", "",
         "The law's compute time per cycle inside `hardware.teach_loop` "
-        "(one update of the impact-aware law on its own context, on the "
-        "model in zero gravity so that its output is the command without "
-        "g(q), and the torque-rate limit), wall clock and the thread's CPU "
-        "time, the simulation step excluded. The run: the demo's teaching "
-        "(Experiment C's simulated person wipes the pipe in three strokes; "
-        "h5, p_ths 0.15 m) through `teach_loop` on the simulated FR3 with "
-        "the pipe. The law alone, by `benchmarks/controller.py`'s method "
-        f"at the same time: {calibration:.1f} µs median (95.8 µs on the "
-        "machine with little other load, section *Controller*).", "",
+        "(one evaluation of the impact-aware law on its own context, "
+        "`CalcCommand`: the update's arithmetic without the framework's "
+        "event dispatch, on the model in zero gravity so that its output "
+        "is the command without g(q); and the torque-rate limit), wall "
+        "clock and the thread's CPU time, the simulation step excluded. "
+        "The run: the demo's teaching (Experiment C's simulated person "
+        "wipes the pipe in three strokes; h5, p_ths 0.15 m) through "
+        "`teach_loop` on the simulated FR3 with the pipe. The law alone, "
+        "by `benchmarks/controller.py`'s method (the machine's yardstick): "
+        f"{calibration:.1f} µs median before the runs, "
+        f"{calibration_after:.1f} µs after (about 96 µs on a quiet "
+        "machine, section *Controller*): this VM's speed drifts by tens "
+        "of per cent between runs minutes apart.", "",
         "| run | robot | cycles | median µs | p99 µs | p99.9 µs | max µs | "
         "CPU median µs | CPU p99 µs | damping active | in contact |",
         "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]

@@ -605,3 +605,34 @@ def test_set_params_refuses_what_needs_another_controller(plant):
             controller.SetParams(context, params)
     with pytest.raises(ValueError, match="^params"):
         controller.SetParams(context, {"p_ths": 0.1})
+
+
+def test_calc_command_is_the_update_without_changing_the_context(
+        plant, q_start):
+    """CalcCommand gives the update's torque and diagnostics, bit for bit
+    (damping active, effort clipping included), for a valid and a
+    non-finite state, and leaves the context's state as it was."""
+    controller = ImpactAwareComplianceController(
+        plant, ImpactAwareParams(surfaces=(PLANE,), p_ths=0.25))
+    context = controller.CreateDefaultContext()
+    port = controller.get_input_port(0)
+    J = robot.tcp_jacobian(plant, plant.CreateDefaultContext())
+    down = np.linalg.pinv(J[:3]) @ np.array([0.0, 0.0, -0.5])
+    rng = np.random.default_rng(3)
+    states = [np.r_[q_start + 0.02 * rng.standard_normal(7), down],
+              np.r_[q_start, 50.0 * np.ones(7)],  # the effort limits clip
+              np.r_[q_start, np.full(7, np.nan)]]  # the fault's command
+    flags = []
+    for x in states:
+        port.FixValue(context, x)
+        before = context.get_discrete_state().get_vector(3).value().copy()
+        update = controller.EvalUniquePeriodicDiscreteUpdate(context)
+        tau, diag = controller.CalcCommand(context, x)
+        np.testing.assert_array_equal(tau, update.get_vector(0).value())
+        np.testing.assert_array_equal(diag, update.get_vector(1).value())
+        np.testing.assert_array_equal(
+            context.get_discrete_state().get_vector(3).value(), before)
+        flags.append(dict(zip(DIAGNOSTICS, diag)))
+    assert flags[0]["d_star"] > 0  # the damping acts
+    assert flags[1]["saturated"] == 1.0
+    assert flags[2]["fault"] == 1.0

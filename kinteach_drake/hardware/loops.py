@@ -174,8 +174,10 @@ class TeachingLaw:
     """The impact-aware law as a torque-control command (see the module
     docstring): ``command(q, dq)`` → τ_cmd = τ_law − g(q) (7, N·m), the rate
     limited to ``params.torque_rate_limit`` (N·m/s) if given and always to
-    COMMAND_TORQUE_RATE. The law runs one update per call on its own
-    context (``SystemStepper``), built on the FR3 model in zero gravity:
+    COMMAND_TORQUE_RATE. The law is initialized on its own context
+    (``SystemStepper``: the held pose and posture) and then evaluated once
+    per call on it (``CalcCommand``: the update's arithmetic without the
+    framework's event dispatch), built on the FR3 model in zero gravity:
     eq. 3's g(q) is then zero and every other term unchanged (its M, C, J
     do not involve gravity; nor does the normal decoupling, which works
     on the command without its gravity compensation), so the law's output
@@ -212,28 +214,36 @@ class TeachingLaw:
             "fr3.actuation")
         self._x = np.zeros(2 * NUM_JOINTS)
         self._previous = None
+        self._diagnostics = None
 
     def start(self, q, dq) -> np.ndarray:
         """Initializes the law at (q, dq); returns its first command."""
         self._x[:NUM_JOINTS], self._x[NUM_JOINTS:] = q, dq
         self._stepper.set_input("fr3.state", self._x)
         tau = self._stepper.initialize()
+        self._diagnostics = self.controller.GetOutputPort(
+            "diagnostics").Eval(self._stepper.context).tolist()
         self._previous = np.zeros(NUM_JOINTS)
         return self._limit(tau)
 
     def command(self, q, dq) -> np.ndarray:
         """τ_cmd (7, N·m) at the measured (q rad, dq rad/s)."""
-        self._x[:NUM_JOINTS], self._x[NUM_JOINTS:] = q, dq
-        return self._limit(self._stepper.step(**{"fr3.state": self._x}))
+        x = self._x
+        x[:NUM_JOINTS], x[NUM_JOINTS:] = q, dq
+        tau, self._diagnostics = self.controller.CalcCommand(
+            self._stepper.context, x)
+        return self._limit(tau)
 
     def diagnostics(self) -> np.ndarray:
-        """The law's diagnostics of the last update (``teach.DIAGNOSTICS``)."""
-        return self.controller.GetOutputPort("diagnostics").Eval(
-            self._stepper.context).copy()
+        """The law's diagnostics of the last command
+        (``teach.DIAGNOSTICS``)."""
+        return np.array(self._diagnostics)
 
     def _limit(self, tau):
-        step = self._max_step
-        np.clip(tau, self._previous - step, self._previous + step, out=tau)
+        # minimum/maximum in place: np.clip costs ≈ 10 µs more per call.
+        previous = self._previous
+        np.minimum(np.maximum(tau, previous - self._max_step, out=tau),
+                   previous + self._max_step, out=tau)
         self._previous = tau
         return tau
 

@@ -683,6 +683,11 @@ class ImpactAwareComplianceController(LeafSystem):
         self._plant, self._tcp = MakeWeldMergedPlant(plant, tcp_frame)
         self._context = self._plant.CreateDefaultContext()
         self._world = self._plant.world_frame()
+        # A model in zero gravity (a robot that compensates gravity itself,
+        # ``hardware.TeachingLaw``) has g(q) = 0: no gravity evaluation.
+        self._zero_gravity = not np.any(
+            self._plant.gravity_field().gravity_vector())
+        self._no_gravity = np.zeros(NUM_JOINTS)
         self._effort = Fr3Limits.from_plant(plant).effort
         self._neg_effort = -self._effort
         self._effort_list = self._effort.tolist()
@@ -873,10 +878,30 @@ class ImpactAwareComplianceController(LeafSystem):
             self._scene_inputs(context)))
 
     def _update(self, context, discrete_state):
-        x = self._state.Eval(context)
         # Read only the state groups this configuration uses (≈ 1 µs each).
         tau_prev = (None if self._max_step is None
                     else context.get_discrete_state(self._tau).value())
+        self._store(discrete_state, tau_prev,
+                    *self._command(context, self._state.Eval(context)))
+
+    def CalcCommand(self, context, x):
+        """The law's command at the state ``x`` (q rad, v rad/s: 14) with
+        ``context``'s parameters (``SetParams``) and held pose, without a
+        discrete update: (τ (7, N·m, clipped to the effort limits; not
+        rate-limited), diagnostics (a list, ``DIAGNOSTICS``)). The
+        arithmetic of one update without the framework's event dispatch
+        and state writes, for a 1 kHz loop outside a Simulator that keeps
+        its own rate limit (``hardware.TeachingLaw``); the context's
+        state, including the fallback of a non-finite ``x`` (gravity
+        compensation at the last valid q that an update stored), is not
+        changed."""
+        tau, diag, _, _ = self._command(context, x, tcp_state=False)
+        return self._clip(tau, None, diag), diag
+
+    def _command(self, context, x, tcp_state=True):
+        """(τ before clipping, diagnostics, TCP state (None unless
+        ``tcp_state``), τ_g or None when x is not finite: the fault's
+        command, which keeps the last τ_g)."""
         if math.isfinite(sum(x.tolist())):  # 3× cheaper than x.sum()
             hold = (context.get_discrete_state(self._hold).value()
                     if self._needs_hold else None)
@@ -885,12 +910,10 @@ class ImpactAwareComplianceController(LeafSystem):
                        and self._offset_port.HasValue(context) else None)
             scene = (self._scene_inputs(context) if self._scene is not None
                      else None)
-            self._store(discrete_state, tau_prev,
-                        *self._law(x[:NUM_JOINTS], x[NUM_JOINTS:], hold,
-                                   self._surface_params(context), offsets,
-                                   scene))
-        else:
-            self._store_fault(context, discrete_state, tau_prev, x)
+            return self._law(x[:NUM_JOINTS], x[NUM_JOINTS:], hold,
+                             self._surface_params(context), offsets, scene,
+                             tcp_state)
+        return (*self._fault_command(context, x), None)
 
     def _scene_inputs(self, context):
         """(QueryObject or None, plant state or None) for the SceneQuery."""
@@ -902,24 +925,25 @@ class ImpactAwareComplianceController(LeafSystem):
                  if self._scene_state_port is not None else None))
 
     def _store(self, discrete_state, tau_prev, tau, diag, tcp_state, tau_g):
+        """Writes an update's command (clipped), diagnostics, TCP state and
+        τ_g (kept as it was when None: a fault's update)."""
         discrete_state.set_value(self._tau, self._clip(tau, tau_prev, diag))
         discrete_state.set_value(self._diag, diag)
         discrete_state.set_value(self._tcp_state, tcp_state)
-        discrete_state.set_value(self._memory, tau_g)
+        if tau_g is not None:
+            discrete_state.set_value(self._memory, tau_g)
 
-    def _store_fault(self, context, discrete_state, tau_prev, x):
+    def _fault_command(self, context, x):
         """Bad (non-finite) state: gravity compensation at the last valid q
-        plus joint damping on the finite velocities; flags the fault and
-        recovers by itself once the input is valid again."""
+        plus joint damping on the finite velocities; flags the fault (the
+        law recovers by itself once the input is valid again). (τ,
+        diagnostics, TCP state)."""
         memory = context.get_discrete_state(self._memory).value()
         v = np.where(np.isfinite(x[NUM_JOINTS:]), x[NUM_JOINTS:], 0.0)
         tau = -memory - self._null_damping * v  # g(q) − D·v
         diag = [math.nan, math.nan, 0.0, 0.0, math.nan, 1.0, 0.0,
                 math.nan, math.nan, math.nan]
-        discrete_state.set_value(self._tau, self._clip(tau, tau_prev, diag))
-        discrete_state.set_value(self._diag, diag)
-        discrete_state.set_value(self._tcp_state,
-                                 np.full(TCP_STATE_SIZE, math.nan))
+        return tau, diag, np.full(TCP_STATE_SIZE, math.nan)
 
     # -- the law ------------------------------------------------------------
 
@@ -930,10 +954,12 @@ class ImpactAwareComplianceController(LeafSystem):
             return None
         return context.get_abstract_parameter(self._law_params).get_value()
 
-    def _law(self, q, v, hold, params, offsets=None, scene=None):
+    def _law(self, q, v, hold, params, offsets=None, scene=None,
+             tcp_state=True):
         """Eq. 3 at (q, v) with the surface term of ``params`` (the
         context's, see ``SetParams``); returns (τ (N·m, before clipping),
-        diagnostics (list), TCP state (18), τ_g(q) = −g(q)).
+        diagnostics (list), TCP state (18; None unless ``tcp_state``),
+        τ_g(q) = −g(q)).
 
         Task vectors here are in Drake's spatial order (ω; v), a row
         permutation of the paper's (v; ω) that eq. 3 does not depend on:
@@ -946,7 +972,8 @@ class ImpactAwareComplianceController(LeafSystem):
         J = plant.CalcJacobianSpatialVelocity(ctx, _KV, tcp, self._zero3,
                                               world, world)
         X_WT = tcp.CalcPoseInWorld(ctx).GetAsMatrix34()  # [R_WT | p_WT]
-        tau_g = plant.CalcGravityGeneralizedForces(ctx)  # −g(q)
+        tau_g = (self._no_gravity if self._zero_gravity
+                 else plant.CalcGravityGeneralizedForces(ctx))  # −g(q)
 
         # np.dot is cheaper than the @ operator on arrays this small.
         M_inv_Jt = _spd_solve(M, J.T, "the mass matrix M")
@@ -991,10 +1018,12 @@ class ImpactAwareComplianceController(LeafSystem):
                 scene)
             if wrench is not None:
                 tau += np.dot(wrench, J)
-        tau -= tau_g
+        if not self._zero_gravity:
+            tau -= tau_g
         # One concatenation and one gather (3 µs less than four pieces).
-        tcp_state = np.concatenate((X_WT.ravel("F"), xdot))[_TCP_ORDER]
-        return tau, diag, tcp_state, tau_g
+        tcp = (np.concatenate((X_WT.ravel("F"), xdot))[_TCP_ORDER]
+               if tcp_state else None)
+        return tau, diag, tcp, tau_g
 
     def _unforced_acceleration(self, tau, M_inv_Jt, v):
         """The TCP's linear acceleration (m/s², world) that the command
