@@ -71,6 +71,22 @@ def measure(name, tasks, jobs, out):
             / len(outcomes)}
 
 
+def combined(rounds):
+    """One executor's measurements summed over its rounds (the outcomes
+    of the first)."""
+    total = {key: sum(r[key] for r in rounds) for key in
+             ("wall_s", "startup_s", "run_s", "trial_s", "build_s")}
+    runs = sum(len(r["outcomes"]) for r in rounds)
+    workers = rounds[0]["workers"]
+    return {"name": rounds[0]["name"], "workers": workers,
+            "outcomes": rounds[0]["outcomes"],
+            "builds": [b for r in rounds for b in r["builds"]],
+            "round_walls": [r["wall_s"] for r in rounds], "runs": runs,
+            **total,
+            "dispatch_s": (workers * total["run_s"] - total["trial_s"])
+            / runs}
+
+
 def _same(a, b) -> bool:
     return [(o.key, o.result, o.error) for o in a] == \
         [(o.key, o.result, o.error) for o in b]
@@ -83,6 +99,9 @@ def main(argv=None):
     parser.add_argument("--jobs", type=int, default=2,
                         help="local processes / Dask workers")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--rounds", type=int, default=2,
+                        help="runs of every executor, in alternating "
+                             "order (ABC, CBA, …)")
     parser.add_argument("--executors", nargs="+", default=list(EXECUTORS),
                         choices=list(EXECUTORS))
     parser.add_argument("--out", default="out/bench_sweeps")
@@ -98,26 +117,36 @@ def main(argv=None):
     print(f"{len(trials)} trials ({draws} draws, {drawn:.1f} s) × "
           f"{len(safety.LAWS)} laws = {len(tasks)} trial runs",
           file=sys.stderr)
-    results = {}
-    for name in args.executors:
-        results[name] = measure(name, tasks, args.jobs, out)
-        r = results[name]
-        print(f"{name}: {r['wall_s']:.1f} s ({r['startup_s']:.1f} s "
-              f"start-up)", file=sys.stderr, flush=True)
+    rounds = {name: [] for name in args.executors}
+    for k in range(args.rounds):
+        # ABC, then CBA: a machine whose speed drifts during the run
+        # affects every executor alike.
+        order = args.executors if k % 2 == 0 else args.executors[::-1]
+        for name in order:
+            r = measure(name, tasks, args.jobs, out / f"round{k + 1}")
+            rounds[name].append(r)
+            print(f"round {k + 1}, {name}: {r['wall_s']:.1f} s "
+                  f"({r['startup_s']:.1f} s start-up)", file=sys.stderr,
+                  flush=True)
+    results = {name: combined(rs) for name, rs in rounds.items()}
     load_after = os.getloadavg()
     first = next(iter(results.values()))
     identical = all(_same(first["outcomes"], r["outcomes"])
-                    for r in results.values())
+                    for rs in rounds.values() for r in rs)
     failed = sum(not o.ok for r in results.values() for o in r["outcomes"])
 
     runs = len(tasks)
     lines = [
         "## Sweeps: one runner, three executors (issue 18)", "",
         f"Measured {machine()}; `benchmarks/sweeps.py --n {args.n} --jobs "
-        f"{args.jobs} --seed {args.seed}`: {len(trials)} safe-stop campaign "
-        f"trials × {len(safety.LAWS)} laws = {runs} trial runs (each a "
-        "simulation of up to 8–20 s), the same tasks on every executor, "
-        "streamed to a `trials.jsonl`. Load average (1 min) "
+        f"{args.jobs} --seed {args.seed} --rounds {args.rounds}`: "
+        f"{len(trials)} safe-stop campaign trials × {len(safety.LAWS)} laws "
+        f"= {runs} trial runs (each a simulation of up to 8–20 s), the same "
+        "tasks on every executor, streamed to a `trials.jsonl`, each "
+        f"executor run {args.rounds} times in alternating order (ABC, "
+        "CBA, …: this VM's speed drifts by tens of per cent within "
+        "minutes, and a drift then affects every executor alike); the "
+        "times below are the sums over the rounds. Load average (1 min) "
         f"{load_before[0]:.1f} before, {load_after[0]:.1f} after (1 ≈ one "
         "busy core; this machine has "
         f"{os.cpu_count()}): with other work on the cores the workers "
@@ -137,15 +166,15 @@ def main(argv=None):
             f"| {LABELS[name].format(jobs=args.jobs)} | {r['workers']} | "
             f"{r['wall_s']:.1f} | "
             f"{f'{r_startup:.1f}' if name == 'dask' else '—'} | "
-            f"{runs / r['wall_s']:.2f} | "
+            f"{r['runs'] / r['wall_s']:.2f} | "
             f"{'—' if speedup is None else f'{speedup:.2f}×'} | "
-            f"{len(r['builds'])} | {1e3 * r['build_s'] / runs:.1f} | "
-            f"{1e3 * (r['trial_s'] - r['build_s']) / runs:.0f} | "
+            f"{len(r['builds'])} | {1e3 * r['build_s'] / r['runs']:.1f} | "
+            f"{1e3 * (r['trial_s'] - r['build_s']) / r['runs']:.0f} | "
             f"{1e3 * r['dispatch_s']:.1f} |")
     all_builds = [b for r in results.values() for b in r["builds"]]
     if all_builds:
         typical = statistics.median(all_builds)
-        sim = statistics.mean((r["trial_s"] - r["build_s"]) / runs
+        sim = statistics.mean((r["trial_s"] - r["build_s"]) / r["runs"]
                               for r in results.values())
         lines += [
             "",
@@ -169,6 +198,12 @@ def main(argv=None):
     for name in ("local", "dask"):
         if base and name in results:
             speedup = base["wall_s"] / results[name]["wall_s"]
+            per_round = ", ".join(
+                f"{a / b:.2f}×" for a, b in zip(
+                    base["round_walls"], results[name]["round_walls"]))
+            lines.append(
+                f"| {args.jobs}-worker speed-up over this process, "
+                f"{name} executor, round by round | {per_round} | — |")
             lines.append(
                 f"| {args.jobs}-worker speed-up over this process ≥ {BAR}×, "
                 f"{name} executor | {speedup:.2f}× | "

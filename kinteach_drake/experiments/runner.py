@@ -384,9 +384,12 @@ def start_local_cluster(n_workers: int):
     ALLOWED_WORKER_LOSSES); close it when done. The cores are for the
     trials: the workers do not sample their threads' stacks (Dask's
     profiler, every 10 ms: about 3 % of a core per idle worker, and it
-    takes the GIL from the simulation), and the scheduler and nannies, in
-    this process, monitor every 2 s (tick 200 ms): their idle load falls
-    from about 6 % of a core to 2 %, the workers' from 3.5 % to 1 %."""
+    takes the GIL from the simulation); the scheduler and nannies, in
+    this process, monitor every 2 s (tick 200 ms) and the workers' memory
+    every 1 s (100 ms by default); and the scheduler does not look for
+    work to steal every 100 ms (the runner keeps one trial per worker
+    thread in flight: there is none). Their idle load falls from about 6 %
+    of a core to 1.3 %, the workers' from 3.5 % to 0.6 %."""
     import dask
     from distributed import LocalCluster
 
@@ -394,7 +397,9 @@ def start_local_cluster(n_workers: int):
                           ALLOWED_WORKER_LOSSES,
                           "distributed.worker.profile.enabled": False,
                           "distributed.admin.system-monitor.interval": "2s",
-                          "distributed.admin.tick.interval": "200ms"}):
+                          "distributed.admin.tick.interval": "200ms",
+                          "distributed.worker.memory.monitor-interval": "1s",
+                          "distributed.scheduler.work-stealing": False}):
         return LocalCluster(n_workers=n_workers, threads_per_worker=1,
                             processes=True, host="127.0.0.1",
                             dashboard_address=None,
