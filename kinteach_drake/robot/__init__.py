@@ -19,7 +19,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "kinematics": (
         "joint_velocity_for_tcp_velocity", "solve_tcp_pose", "tcp_jacobian"),
     "dynamics": (
-        "inverse_dynamics",),
+        "inverse_dynamics", "joint_damping"),
     "world": (
         "ENVIRONMENTS", "PIPE_AXIS_POINT", "PIPE_RADIUS", "SCENE_CONTACT",
         "SCENE_TRACKING_OMEGA", "TABLE_CENTER", "TABLE_TOP_HEIGHT",

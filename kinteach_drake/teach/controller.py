@@ -23,7 +23,7 @@ from pydrake.systems.framework import LeafSystem
 from scipy.linalg import lapack
 
 from kinteach_drake.robot import (NUM_JOINTS, Fr3Limits, GetTcpFrame,
-                                  MakeWeldMergedPlant, is_real)
+                                  MakeWeldMergedPlant, is_real, joint_damping)
 from kinteach_drake.teach.damping import (PROFILES, ForceProfile,
                                           closed_loop_damping)
 from kinteach_drake.teach.surfaces import SCENE_QUERIES, SceneQuery, Surface
@@ -699,14 +699,7 @@ class ImpactAwareComplianceController(LeafSystem):
                 params.inertia is None and self._held.any))
         # The model's joint viscous damping (N·m·s/rad), which the normal
         # decoupling accounts for.
-        self._joint_damping = np.zeros(NUM_JOINTS)
-        for index in plant.GetJointIndices():
-            joint = plant.get_joint(index)
-            if joint.num_velocities() > 0:
-                self._joint_damping[joint.velocity_start():
-                                    joint.velocity_start()
-                                    + joint.num_velocities()] = \
-                    joint.default_damping_vector()
+        self._joint_damping = joint_damping(plant)
         self.inertia_model = "constrained" if self._use_constrained \
             else "paper"
         self._inertia_basis = {}
