@@ -50,7 +50,7 @@ def inverse_dynamics(q, v, vdot, *, with_tool: bool = True, plant=None,
         forces.SetZero()
         plant.CalcForceElementsContribution(context, forces)
         out[k] = plant.CalcInverseDynamics(context, vdot[k], forces)
-    if not damping:  # the damping's applied −τ_d = D·v taken back out
+    if not damping:  # F held the damping torque −D·v: τ = rigid + D·v
         out -= joint_damping(plant) * v
     return out
 
