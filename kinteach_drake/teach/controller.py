@@ -1164,8 +1164,12 @@ class ImpactAwareComplianceController(LeafSystem):
         y = min(10.0 * (params.p_ths - zeta) / params.p_ths, 1.0)
         blend = y * y * (3.0 - 2.0 * y) * min(1.0, zeta_dot / params.v_ths)
         if cache[0] is None:
-            cache[0] = self._unforced_acceleration(*unforced)
-        zeta_ddot = float(np.dot(cache[0], n))
+            cache[0] = self._unforced_acceleration(*unforced).tolist()
+        # ζ̈ = nᵀẍ in floats (n an array, a list or a tuple): np.dot on a
+        # tuple costs 2 µs.
+        ax, ay, az = cache[0]
+        nx, ny, nz = n.tolist() if n.__class__ is np.ndarray else n
+        zeta_ddot = ax * nx + ay * ny + az * nz
         if zeta_ddot < 0.0 and blend > 0.0:
             f -= blend * rho * zeta_ddot
         return f
