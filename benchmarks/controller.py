@@ -373,11 +373,14 @@ def main():
             ImpactAwareParams(surfaces=(plane,), p_ths=0.2, inertia="paper",
                               **paper_law),
     }
-    rows = []
-    for name, params in configurations.items():
-        controller = ImpactAwareComplianceController(plant, params)
-        rows.append((name, median_update_us(controller, states)))
-        print(f"{name}: {rows[-1][1]:.1f} µs per update", flush=True)
+    # Timed in alternating blocks of states (12 rounds): a change of the
+    # machine's speed during the run affects every configuration alike.
+    medians = alternating_medians(
+        {name: ImpactAwareComplianceController(plant, params)
+         for name, params in configurations.items()}, states, rounds=12)
+    rows = list(medians.items())
+    for name, us in rows:
+        print(f"{name}: {us:.1f} µs per update", flush=True)
     drake_us = median_drake_calls_us(plant, states)
     drake3_us = median_drake_calls_us(plant, states, bias_points=3)
     print(f"Drake calls alone: {drake_us:.1f} µs (3 bias points: "
@@ -403,7 +406,9 @@ def main():
         f"Measured {machine()}; `benchmarks/controller.py`, "
         f"{len(states)} varied states near the plane (damping active, and "
         "with it the normal decoupling of the default law), median of one "
-        "update (`EvalUniquePeriodicDiscreteUpdate`, best of 3 passes). "
+        "update (`EvalUniquePeriodicDiscreteUpdate`; the configurations "
+        "timed in 12 alternating blocks of the states, so that a change of "
+        "the machine's speed during the run affects them alike). "
         f"Load average at the end: {load[0]:.1f} (1 min), {load[1]:.1f} "
         f"(5 min) on {os.cpu_count()} cores: above 1, other processes "
         "shared the cores and the times are longer than on a quiet "
