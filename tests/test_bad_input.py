@@ -999,8 +999,20 @@ BAG_CASES = [
             lambda i, o: robot.inverse_dynamics(
                 np.tile(Q0, (3, 1)), np.zeros((2, 7)), np.zeros((3, 7))),
             r"^v, vdot: expected the shape of q \(3, 7\)"),
+    ApiCase("joint-damping-not-a-plant", "model",
+            lambda i, o: robot.joint_damping("fr3"),
+            r"^plant: must be a finalized MultibodyPlant"),
+    ApiCase("controller-command-short-state", "thresholds",
+            lambda i, o: _calc_command(np.zeros(7)),
+            r"^x: expected the state \(q, v\), 14 values, got shape \(7,\)"),
 ]
 API_CASES += BAG_CASES
+
+
+def _calc_command(x):
+    controller = ImpactAwareComplianceController(_plant(),
+                                                 ImpactAwareParams())
+    return controller.CalcCommand(controller.CreateDefaultContext(), x)
 
 
 @functools.lru_cache(maxsize=None)

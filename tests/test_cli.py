@@ -64,3 +64,22 @@ def test_every_experiment_has_help_with_defaults(run_cli, name):
     code, out, err = run_cli("experiment", name, "--help")
     assert code == 0, err
     assert "--out" in out and "default" in out
+
+
+def test_the_teaching_commands_default_to_the_laws_parameters():
+    """kinteach teach and kinteach robot teach: --p-ths, --v-ths and
+    --profile default to ImpactAwareParams' own values."""
+    from kinteach_drake.commands import law_options
+    from kinteach_drake.teach import ImpactAwareParams
+
+    defaults = ImpactAwareParams()
+    assert (law_options.DEFAULT_P_THS, law_options.DEFAULT_V_THS,
+            law_options.DEFAULT_PROFILE) == \
+        (defaults.p_ths, defaults.v_ths, defaults.profile)
+    parser = cli.build_parser()
+    for command in (["teach", "--out", "r.npz"],
+                    ["robot", "teach", "--robot", "sim", "--surfaces",
+                     "s.json", "--out", "r.npz"]):
+        args = parser.parse_args(command)
+        assert (args.p_ths, args.v_ths, args.profile) == \
+            (defaults.p_ths, defaults.v_ths, defaults.profile)

@@ -7,6 +7,7 @@ Ctrl-C or the *Stop teaching* button ends it and saves the recording (every
 channel: q, dq, tau_J, O_F_ext_hat_K, tau_ext_hat_filtered); a robot error
 is reported in one line (exit 1), and what was recorded is saved too."""
 
+from kinteach_drake.commands.law_options import add_law_arguments
 from kinteach_drake.commands.recording_options import recording_output
 from kinteach_drake.commands.robot_options import (add_robot_arguments,
                                                    check_robot_argument,
@@ -26,12 +27,7 @@ def configure_parser(parser):
                              '"point": [..]}]}')
     parser.add_argument("--out", required=True,
                         help="recording to write (.npz or .csv)")
-    parser.add_argument("--p-ths", type=float, default=0.15,
-                        help="damping region thickness p_ths, m (> 0)")
-    parser.add_argument("--v-ths", type=float, default=-0.002,
-                        help="touch-down speed v_ths, m/s (< 0)")
-    parser.add_argument("--profile", default="h5",
-                        help="force profile h1..h5")
+    add_law_arguments(parser)
     parser.add_argument("--duration", type=float, default=None,
                         help="stop after this many seconds (none: the Stop "
                              "button or Ctrl-C ends it)")

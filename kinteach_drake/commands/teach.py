@@ -1,6 +1,7 @@
 """``kinteach teach --meshcat --out FILE``: teach in simulation from the
 browser (see kinteach_drake.teach.interactive)."""
 
+from kinteach_drake.commands.law_options import add_law_arguments
 from kinteach_drake.commands.recording_options import recording_output
 
 
@@ -17,12 +18,7 @@ def configure_parser(parser):
                         help="what the law brakes toward: the environment's "
                              "real geometry read from SceneGraph, or the "
                              "paper's plane tangent to its top")
-    parser.add_argument("--p-ths", type=float, default=0.15,
-                        help="damping region thickness p_ths, m (> 0)")
-    parser.add_argument("--v-ths", type=float, default=-0.002,
-                        help="touch-down speed v_ths, m/s (< 0)")
-    parser.add_argument("--profile", default="h5",
-                        help="force profile h1..h5")
+    add_law_arguments(parser)
     parser.add_argument("--max-duration", type=float, default=None,
                         help="stop after this many simulated seconds")
 

@@ -58,6 +58,10 @@ def inverse_dynamics(q, v, vdot, *, with_tool: bool = True, plant=None,
 def joint_damping(plant) -> np.ndarray:
     """The joints' viscous damping D of each velocity of ``plant``
     (N·m·s/rad; the damping torque is −D·v)."""
+    from pydrake.multibody.plant import MultibodyPlant
+
+    if not isinstance(plant, MultibodyPlant) or not plant.is_finalized():
+        raise ValueError("plant: must be a finalized MultibodyPlant")
     damping = np.zeros(plant.num_velocities())
     for index in plant.GetJointIndices():
         joint = plant.get_joint(index)

@@ -888,6 +888,12 @@ class ImpactAwareComplianceController(LeafSystem):
         state, including the fallback of a non-finite ``x`` (gravity
         compensation at the last valid q that an update stored), is not
         changed."""
+        if x.__class__ is not np.ndarray or x.shape != (2 * NUM_JOINTS,):
+            x = np.asarray(x, dtype=float)  # ≈ 0.1 µs when it already is
+            if x.shape != (2 * NUM_JOINTS,):
+                raise ValueError(f"x: expected the state (q, v), "
+                                 f"{2 * NUM_JOINTS} values, got shape "
+                                 f"{x.shape}")
         tau, diag, _, _ = self._command(context, x, tcp_state=False)
         return self._clip(tau, None, diag), diag
 
