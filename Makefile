@@ -1,6 +1,12 @@
 # Two commands on a fresh machine:  make demo  and  make test.
 # Each creates .venv when missing and installs the package into it.
-PYTHON ?= python3
+# The interpreter of .venv: the distribution's CPython 3.11 when it has
+# venv, else python3. Debian's links the interpreter statically; pyenv's
+# (--enable-shared: every call through libpython's PLT) ran the 1 kHz law,
+# mostly Python arithmetic, 10-15 % slower here (README, "Speed").
+# PYTHON=... overrides it; 3.11 because pylibfranka's wheel is for 3.11.
+PYTHON ?= $(shell /usr/bin/python3.11 -c 'import venv, ensurepip' \
+	2>/dev/null && echo /usr/bin/python3.11 || echo python3)
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
