@@ -148,7 +148,7 @@ def main(argv=None):
                 flush=True)
     calibration_after = law_alone_us()
     load = os.getloadavg()
-    best = min(runs, key=lambda r: r["median_us"])
+    worst_median = max(runs, key=lambda r: r["median_us"])
     worst = max(runs, key=lambda r: r["p99_us"])
     passed = max(r["median_us"] for r in runs) <= 150 and \
         max(r["p99_us"] for r in runs) <= 300
@@ -170,8 +170,8 @@ def main(argv=None):
         "`teach_loop` on the simulated FR3 with the pipe. The law alone, "
         "by `benchmarks/controller.py`'s method (the machine's yardstick): "
         f"{calibration:.1f} µs median before the runs, "
-        f"{calibration_after:.1f} µs after (about 96 µs on a quiet "
-        "machine, section *Controller*): this VM's speed drifts by tens "
+        f"{calibration_after:.1f} µs after (the same configuration's "
+        "row in section *Controller*): this VM's speed drifts by tens "
         "of per cent between runs minutes apart.", "",
         "| run | robot | cycles | median µs | p99 µs | p99.9 µs | max µs | "
         "CPU median µs | CPU p99 µs | damping active | in contact |",
@@ -188,8 +188,9 @@ def main(argv=None):
             f"{100 * r['in_contact']:.0f} % |")
     lines += [
         "", f"Bars (median ≤ 150 µs, p99 ≤ 300 µs in every run), wall clock: "
-        f"**{'met' if passed else 'NOT met'}** (best median "
-        f"{best['median_us']:.1f} µs, worst p99 {worst['p99_us']:.1f} µs); "
+        f"**{'met' if passed else 'NOT met'}** (worst median "
+        f"{worst_median['median_us']:.1f} µs, worst p99 "
+        f"{worst['p99_us']:.1f} µs); "
         f"in the thread's CPU time: **{'met' if cpu_passed else 'NOT met'}** "
         f"(worst median {max(r['cpu_median_us'] for r in runs):.1f} µs, "
         f"worst p99 {max(r['cpu_p99_us'] for r in runs):.1f} µs). The "
