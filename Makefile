@@ -3,7 +3,7 @@
 # The interpreter of .venv: the distribution's CPython 3.11 when it has
 # venv, else python3. Debian's links the interpreter statically; pyenv's
 # (--enable-shared: every call through libpython's PLT) ran the 1 kHz law,
-# mostly Python arithmetic, 10-15 % slower here (README, "Speed").
+# mostly Python arithmetic, 10-15 % slower here (README, Development).
 # PYTHON=... overrides it; 3.11 because pylibfranka's wheel is for 3.11.
 PYTHON ?= $(shell /usr/bin/python3.11 -c 'import venv, ensurepip' \
 	2>/dev/null && echo /usr/bin/python3.11 || echo python3)

@@ -29,6 +29,7 @@ from kinteach_drake import hardware, robot, teach
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
+
 def run_once(duration):
     from kinteach_drake.experiments import wiping
 
@@ -150,8 +151,7 @@ def main(argv=None):
     load = os.getloadavg()
     worst_median = max(runs, key=lambda r: r["median_us"])
     worst = max(runs, key=lambda r: r["p99_us"])
-    passed = max(r["median_us"] for r in runs) <= 150 and \
-        max(r["p99_us"] for r in runs) <= 300
+    passed = worst_median["median_us"] <= 150 and worst["p99_us"] <= 300
     cpu_passed = max(r["cpu_median_us"] for r in runs) <= 150 and \
         max(r["cpu_p99_us"] for r in runs) <= 300
     lines = [
