@@ -30,6 +30,16 @@ from kinteach_drake import hardware, robot, teach
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 
+MEDIAN_BAR_US, P99_BAR_US = 150.0, 300.0  # issue 19, item 6
+
+
+def meets_bars(rows, prefix):
+    """Whether every run of ``rows`` meets both bars, in wall-clock time
+    (``prefix`` "") or the thread's CPU time ("cpu_")."""
+    return all(r[prefix + "median_us"] <= MEDIAN_BAR_US
+               and r[prefix + "p99_us"] <= P99_BAR_US for r in rows)
+
+
 def run_once(duration):
     from kinteach_drake.experiments import wiping
 
@@ -151,9 +161,8 @@ def main(argv=None):
     load = os.getloadavg()
     worst_median = max(runs, key=lambda r: r["median_us"])
     worst = max(runs, key=lambda r: r["p99_us"])
-    passed = worst_median["median_us"] <= 150 and worst["p99_us"] <= 300
-    cpu_passed = max(r["cpu_median_us"] for r in runs) <= 150 and \
-        max(r["cpu_p99_us"] for r in runs) <= 300
+    passed = meets_bars(runs, "")
+    cpu_passed = meets_bars(runs, "cpu_")
     lines = [
         "## The teaching loop on the simulated FR3 (issue 19)", "",
         f"Measured {machine()}; `benchmarks/robot_loop.py --duration "
@@ -187,7 +196,8 @@ def main(argv=None):
             f"{100 * r['damping_active']:.0f} % | "
             f"{100 * r['in_contact']:.0f} % |")
     lines += [
-        "", f"Bars (median ≤ 150 µs, p99 ≤ 300 µs in every run), wall clock: "
+        "", f"Bars (median ≤ {MEDIAN_BAR_US:g} µs, p99 ≤ {P99_BAR_US:g} µs "
+        "in every run), wall clock: "
         f"**{'met' if passed else 'NOT met'}** (worst median "
         f"{worst_median['median_us']:.1f} µs, worst p99 "
         f"{worst['p99_us']:.1f} µs); "
@@ -203,12 +213,10 @@ def main(argv=None):
         "the process (as on a real FR3, whose loop process only waits for "
         "the network between cycles): the simulation step, though not "
         "timed, evicts the law's data and code from the caches.",
-        "", "Replay, the same bars: wall **" + ("met" if max(
-            r["median_us"] for r in replays) <= 150 and max(
-            r["p99_us"] for r in replays) <= 300 else "NOT met") +
-        "**, CPU time **" + ("met" if max(
-            r["cpu_median_us"] for r in replays) <= 150 and max(
-            r["cpu_p99_us"] for r in replays) <= 300 else "NOT met") + "**."]
+        "", "Replay, the same bars: wall **"
+        + ("met" if meets_bars(replays, "") else "NOT met")
+        + "**, CPU time **"
+        + ("met" if meets_bars(replays, "cpu_") else "NOT met") + "**."]
     text = "\n".join(lines)
     print(text)
     if not args.no_write:
