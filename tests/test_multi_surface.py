@@ -333,6 +333,20 @@ def test_moving_plate_relative_touch_down():
     assert metrics["gap_min"] <= 5e-3
 
 
+def test_moving_plate_slow_approach_is_carried_to_the_plate():
+    """The plate rising at 0.2 m/s, the tool coming down at only 0.1 m/s:
+    once braked, the TCP has to rise with the plate. What else
+    accelerates it away from the plate (the model's damping, the arm
+    turning fast) is cancelled too for a moving surface, so the relative
+    approach follows the 1-D analysis: touch-down at ≤ 3·|v_ths|, or a
+    stop within 5 mm (a static-surface decoupling, which cancels only
+    what pushes toward the surface, stopped this run 8.9 mm short)."""
+    case = cases.moving_plate_case(0.2)
+    metrics = run_case(case, 0.1)
+    assert metrics["safe"], metrics
+    assert metrics["gap_min"] <= 5e-3
+
+
 def test_moving_plate_ignored_is_hit():
     """The same plate, but the law told it is a plane at rest where the
     plate starts (the static law): the plate catches the tool fast."""

@@ -140,6 +140,7 @@ def test_scene_distance_and_normal_equal_closed_forms(kind, mode):
     np.testing.assert_allclose(n, grad, atol=1e-9)
     np.testing.assert_allclose([g[1] for g in got],
                                np.sum(grad * velocities, axis=1), atol=1e-9)
+    assert not any(g[3] for g in got)  # a fixed geometry
 
 
 def plate_motion_constant(speed):
@@ -173,6 +174,7 @@ def test_moving_plate_rate_is_relative(mode):
     np.testing.assert_allclose([g[0] for g in got], phi - TIP, atol=1e-12)
     np.testing.assert_allclose([g[1] for g in got], np.sum(
         grad * (velocities - 0.2 * normal), axis=1), atol=1e-9)
+    assert all(g[3] for g in got)  # on a body that moves
 
 
 def test_rotating_body_rate_against_finite_differences():
@@ -210,7 +212,7 @@ def test_rotating_body_rate_against_finite_differences():
 
     plant.SetPositions(plant_context, [angle])
     plant.SetVelocities(plant_context, [rate])
-    (zeta, zeta_dot, n), = scene.evaluate(
+    (zeta, zeta_dot, n, moving), = scene.evaluate(
         p, v, None, plant.GetPositionsAndVelocities(plant_context))
     h = 1e-6
     expected = (closed(angle + rate * h, p + v * h)[0]
@@ -218,6 +220,7 @@ def test_rotating_body_rate_against_finite_differences():
     assert zeta == pytest.approx(closed(angle, p)[0], abs=1e-12)
     np.testing.assert_allclose(n, closed(angle, p)[1], atol=1e-9)
     assert zeta_dot == pytest.approx(expected, abs=1e-7)
+    assert moving
 
 
 def test_far_geometries_are_not_returned():

@@ -109,7 +109,9 @@ class ImpactAwareParams:
             coupling Γẋ, the springs and dampers of the held directions,
             the model's joint damping — are cancelled where they push
             toward the surface (never where they push away: the term only
-            adds force along +n, so it only dissipates), blended in by a
+            adds force along +n, so it only dissipates; for a surface on a
+            moving body both ways, so that the relative approach is the
+            1-D system: see ``_decoupled``), blended in by a
             smooth step over the first tenth of the region and by the
             approach speed up to |v_ths|. Without it a persistent push of a
             few tenths of a newton along −n, which motion off the normal
@@ -1079,19 +1081,20 @@ class ImpactAwareComplianceController(LeafSystem):
         The default law brakes several surfaces within p_ths together
         (``_stacked_force``); every other surface, and every surface of
         the other laws, gets its own force (``_single_force``)."""
-        # (ζ, ζ̇, n, from the scene): n an array (analytic surfaces, whose
-        # inertia basis is cached per normal) or a tuple (the scene's).
+        # (ζ, ζ̇, n, from the scene, moving): n an array (analytic
+        # surfaces, whose inertia basis is cached per normal) or a tuple
+        # (the scene's); moving: on a body that moves.
         entries = []
         for i in self._analytic:
             surface = params.surfaces[i]
             zeta, zeta_dot, n = surface.evaluate(p_WT, v_WT)
             if offsets is not None:
                 zeta -= offsets[i]
-            entries.append((zeta, zeta_dot, n, False))
+            entries.append((zeta, zeta_dot, n, False, False))
         if self._scene is not None:
-            for zeta, zeta_dot, n in self._scene.evaluate(p_WT, v_WT,
-                                                          *scene):
-                entries.append((zeta, zeta_dot, n, True))
+            for zeta, zeta_dot, n, moving in self._scene.evaluate(
+                    p_WT, v_WT, *scene):
+                entries.append((zeta, zeta_dot, n, True, moving))
         cache = [None]  # the unforced acceleration, computed once
         F = None
         stacked = ()
@@ -1118,7 +1121,7 @@ class ImpactAwareComplianceController(LeafSystem):
         additions; or the baseline's); updates the nearest surface's
         diagnostics."""
         method = params.method
-        zeta, zeta_dot, n, from_scene = entry
+        zeta, zeta_dot, n, from_scene, moving = entry
         d_star = f = 0.0
         if from_scene:
             rho, reaction = self._scene_inertia(Lambda_inv, Lambda, n)
@@ -1137,7 +1140,7 @@ class ImpactAwareComplianceController(LeafSystem):
             if unforced is not None and zeta <= params.p_ths and \
                     zeta_dot < 0.0:
                 f = self._decoupled(params, f, zeta, zeta_dot, n, rho,
-                                    unforced, cache)
+                                    unforced, cache, moving)
         if f != 0.0:
             if reaction is not None:  # f·(n₆ + r): force and reaction
                 if from_scene:
@@ -1161,12 +1164,15 @@ class ImpactAwareComplianceController(LeafSystem):
         return F
 
     def _decoupled(self, params, f, zeta, zeta_dot, n, rho, unforced,
-                   cache):
+                   cache, moving=False):
         """f with the normal decoupling (while approaching within p_ths):
         minus what else accelerates the TCP toward the surface, so that
-        ϱ ζ̈ = −d*ζ̇ (the 1-D analysis). Blended in over the first tenth of
-        the region (a smooth step, no force jump at the entry) and by the
-        approach speed up to |v_ths|."""
+        ϱ ζ̈ = −d*ζ̇ (the 1-D analysis); for a ``moving`` surface also
+        what accelerates it away (the 1-D analysis of the relative
+        approach: the TCP has to be carried along with the surface).
+        Blended in over the first tenth of the region (a smooth step, no
+        force jump at the entry) and by the approach speed up to
+        |v_ths|."""
         y = min(10.0 * (params.p_ths - zeta) / params.p_ths, 1.0)
         blend = y * y * (3.0 - 2.0 * y) * min(1.0, zeta_dot / params.v_ths)
         if cache[0] is None:
@@ -1176,7 +1182,7 @@ class ImpactAwareComplianceController(LeafSystem):
         ax, ay, az = cache[0]
         nx, ny, nz = n.tolist() if n.__class__ is np.ndarray else n
         zeta_ddot = ax * nx + ay * ny + az * nz
-        if zeta_ddot < 0.0 and blend > 0.0:
+        if (zeta_ddot < 0.0 or moving) and blend > 0.0:
             f -= blend * rho * zeta_ddot
         return f
 
@@ -1236,7 +1242,7 @@ class ImpactAwareComplianceController(LeafSystem):
         G, LU, Z = self._stack_inertia(Lambda_inv, Lambda, normals)
         a, M, rows = [], [], []
         for i, j in enumerate(members):
-            zeta, zeta_dot, n, _ = entries[j]
+            zeta, zeta_dot, n, _, moving = entries[j]
             g_ii = G[i][i]
             rho = 1.0 / g_ii
             d_star = closed_loop_damping(
@@ -1245,7 +1251,7 @@ class ImpactAwareComplianceController(LeafSystem):
             f = -d_star * zeta_dot
             if unforced is not None and zeta_dot < 0.0:
                 f = self._decoupled(params, f, zeta, zeta_dot, normals[i],
-                                    rho, unforced, cache)
+                                    rho, unforced, cache, moving)
             a.append(f * g_ii)
             y = min(10.0 * (p_ths - zeta) / p_ths, 1.0)
             w = y * y * (3.0 - 2.0 * y)

@@ -306,11 +306,12 @@ class SceneQuery:
                 self._by_id[g.geometry_id] = g.body if g.moving else None
 
     def evaluate(self, p_WT, v_WT, query=None, state=None) -> list:
-        """[(ζ m, ζ̇ m/s, (n_x, n_y, n_z)), ...] of the marked geometries
-        within the threshold, for the TCP at ``p_WT`` (m) moving at
-        ``v_WT`` (m/s), world frame. ``query`` is the teaching scene's
-        QueryObject (shared mode), ``state`` the plant's state (when a
-        marked body moves)."""
+        """[(ζ m, ζ̇ m/s, (n_x, n_y, n_z), moving), ...] of the marked
+        geometries within the threshold, for the TCP at ``p_WT`` (m) moving
+        at ``v_WT`` (m/s), world frame; ``moving``: the geometry is on a
+        body that moves (ζ̇ is then the relative approach speed).
+        ``query`` is the teaching scene's QueryObject (shared mode),
+        ``state`` the plant's state (when a marked body moves)."""
         tip, threshold = self.tip_radius, self.threshold
         vx, vy, vz = v_WT.tolist()
         if self.mode == "private" and not self.moves:  # the common case
@@ -319,7 +320,8 @@ class SceneQuery:
                     p_WT, threshold):
                 nx, ny, nz = result.grad_W.tolist()
                 out.append((result.distance - tip,
-                            nx * vx + ny * vy + nz * vz, (nx, ny, nz)))
+                            nx * vx + ny * vy + nz * vz, (nx, ny, nz),
+                            False))
             return out
         out = []
         px, py, pz = p_WT.tolist()
@@ -340,7 +342,8 @@ class SceneQuery:
                     sx, sy, sz = self._point_velocity(
                         motion, body, px - d * nx, py - d * ny, pz - d * nz)
                 out.append((d - tip, nx * (vx - sx) + ny * (vy - sy)
-                            + nz * (vz - sz), (nx, ny, nz)))
+                            + nz * (vz - sz), (nx, ny, nz),
+                            body is not None))
             return out
         for body, query_object, _ in self._groups:
             if body is None:
@@ -348,7 +351,8 @@ class SceneQuery:
                         p_WT, threshold):
                     nx, ny, nz = result.grad_W.tolist()
                     out.append((result.distance - tip,
-                                nx * vx + ny * vy + nz * vz, (nx, ny, nz)))
+                                nx * vx + ny * vy + nz * vz, (nx, ny, nz),
+                                False))
                 continue
             R, p_WB, w, v_WB = self._motion(motion, body)
             # p_BT = R_WBᵀ(p_WT − p_WB)
@@ -369,7 +373,7 @@ class SceneQuery:
                 sy = v_WB[1] + w[2] * rx - w[0] * rz
                 sz = v_WB[2] + w[0] * ry - w[1] * rx
                 out.append((d - tip, nx * (vx - sx) + ny * (vy - sy)
-                            + nz * (vz - sz), (nx, ny, nz)))
+                            + nz * (vz - sz), (nx, ny, nz), True))
         return out
 
     def _motion(self, cache, body):
