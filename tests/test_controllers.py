@@ -21,6 +21,7 @@ from kinteach_drake.teach import (DIAGNOSTICS, Hyperplane,
                                   ImpactAwareComplianceController,
                                   ImpactAwareParams, damping,
                                   effective_inertia)
+from kinteach_drake.teach.controller import HOLD_AS_IS
 
 PLANE = Hyperplane([0.0, 0.0, 1.0], [0.0, 0.0, 0.1])
 
@@ -130,22 +131,37 @@ def reference_torque(plant, params, q, v, X_hold, q_posture):
             [np.eye(6)[:, 3 + i] for i in range(3)]
             if params.rotational_stiffness > 0 else [])
         S = np.array(S).T if S else None
-        if S is not None:  # held directions with (n, 0) projected out
-            n6 = np.concatenate([n, np.zeros(3)])
-            S = scipy.linalg.orth(S - np.outer(n6, n6 @ S))
-        rho = effective_inertia(Lambda_inv, n, S)
+        n6 = np.concatenate([n, np.zeros(3)])
+        # The held directions as they are, weight w (the free world axes
+        # reach n: HOLD_AS_IS), and with (n, 0) projected out, 1 − w.
+        w = 0.0
+        free = [i for i in range(3) if i not in held]
+        if S is not None and held and free:
+            lo, hi = HOLD_AS_IS
+            y = np.clip((np.linalg.norm(n[free]) - lo) / (hi - lo), 0, 1)
+            w = y * y * (3 - 2 * y)
+        models = []
+        for weight, S_m in ((w, S), (1.0 - w, None if S is None else
+                                     scipy.linalg.orth(
+                                         S - np.outer(n6, n6 @ S)))):
+            if weight == 0.0:
+                continue
+            direction = n6
+            if params.hold_reaction and S_m is not None:
+                # The constraint force of rigid constraints Sᵀẍ = 0 on a
+                # force f·n6: F = f·(n6 + Sλ), Sᵀ Λ⁻¹ F = 0.
+                lam = -np.linalg.solve(S_m.T @ Lambda_inv @ S_m,
+                                       S_m.T @ Lambda_inv @ n6)
+                direction = n6 + S_m @ lam
+            models.append((weight, effective_inertia(Lambda_inv, n, S_m),
+                           direction))
+        # Blended: the normal compliances 1/ϱ and the wrenches weighted.
+        rho = 1.0 / sum(weight / r for weight, r, _ in models)
+        direction = sum(weight * d for weight, _, d in models)
         d_star = damping.closed_loop_damping(
             zeta, zeta_dot, rho, params.p_ths, params.v_ths,
             damping.PROFILES[params.profile], eps=params.eps,
             d_max=params.d_max)
-        n6 = np.concatenate([n, np.zeros(3)])
-        direction = n6
-        if params.hold_reaction and S is not None:
-            # The constraint force of rigid constraints Sᵀẍ = 0 on a force
-            # f·n6: F = f·(n6 + Sλ), Sᵀ Λ⁻¹ F = 0.
-            lam = -np.linalg.solve(S.T @ Lambda_inv @ S,
-                                   S.T @ Lambda_inv @ n6)
-            direction = n6 + S @ lam
         D_imp += d_star * np.outer(direction, n6)  # eq. 13 (+ reaction)
     N_T = np.eye(7) - J.T @ Lambda @ J @ M_inv
     tau_null = N_T @ (-params.null_space_damping * v
@@ -180,12 +196,16 @@ def test_at_rest_with_no_stiffness_the_torque_is_gravity_compensation(
 @pytest.mark.parametrize("seed", range(4))
 @pytest.mark.parametrize("stiffness", [(0.0, 0.0, 0.0), (800.0, 600.0, 0.0),
                                        (0.0, 300.0, 0.0)])
+@pytest.mark.parametrize("normal", [(0.0, 0.6, 0.8), (0.0, 0.954, 0.3)])
 def test_law_equals_brute_force_equation_3(plant, q_start, seed, stiffness,
-                                           hold_reaction):
+                                           hold_reaction, normal):
     """Eq. 3 as in the paper (hold_reaction False) and with the hold's
     reaction, whose brute-force form is the constraint force of rigid
     constraints on the held directions (normal decoupling off: it is tested
-    against forward dynamics below)."""
+    against forward dynamics below). With x, y held the free z reaches the
+    first normal by 0.8 (held as they are) and the second by 0.3 (the two
+    models blended, HOLD_AS_IS)."""
+    normal = np.array(normal) / np.linalg.norm(normal)
     rng = np.random.default_rng(seed)
     q = q_start + 0.15 * rng.standard_normal(7)
     v = 0.4 * rng.standard_normal(7)
@@ -194,7 +214,7 @@ def test_law_equals_brute_force_equation_3(plant, q_start, seed, stiffness,
     p = robot.GetTcpFrame(plant).CalcPoseInWorld(context).translation()
     # A plane just below the TCP, so the damping term is active whenever
     # the TCP moves toward it.
-    plane = Hyperplane([0.0, 0.6, 0.8], p - 0.05 * np.array([0.0, 0.6, 0.8]))
+    plane = Hyperplane(normal, p - 0.05 * normal)
     params = ImpactAwareParams(
         surfaces=(plane,), p_ths=0.1, profile="h5",
         translational_stiffness=stiffness, rotational_stiffness=12.0,

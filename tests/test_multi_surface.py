@@ -88,8 +88,14 @@ OBLIQUE = ((0.3, 0.1, 1.0), (1.0, -0.2, 0.4))  # not ⊥ x or y
 
 @pytest.mark.parametrize("stiffness,rotation,normals", [
     ((0.0, 0.0, 0.0), 10.0, OBLIQUE),       # the teaching default
-    ((1000.0, 1000.0, 0.0), 50.0, OBLIQUE),  # Experiment A's holds
+    ((1000.0, 1000.0, 0.0), 50.0, OBLIQUE),  # Experiment A's holds (k > 1
+    # free axis: projected)
     ((1000.0, 1000.0, 0.0), 50.0, ((0.0, 0.0, 1.0),)),  # ⊥ held axes
+    # one normal, z reaching it by 0.5, 0.3 and 0.14: held as is,
+    # blended, projected
+    ((1000.0, 1000.0, 0.0), 50.0, ((-0.866, 0.0, 0.5),)),
+    ((1000.0, 1000.0, 0.0), 50.0, ((0.954, 0.0, 0.3),)),
+    ((1000.0, 1000.0, 0.0), 50.0, ((0.99, 0.0, 0.141),)),
     ((0.0, 800.0, 0.0), 50.0, ((0.3, 0.0, 1.0), (1.0, 0.0, 0.4))),  # ⊥ y
     ((0.0, 800.0, 0.0), 0.0, OBLIQUE),       # y held, rotation free
     ((0.0, 0.0, 0.0), 0.0, OBLIQUE),         # nothing held: eq. 11's
@@ -97,9 +103,13 @@ OBLIQUE = ((0.3, 0.1, 1.0), (1.0, -0.2, 0.4))  # not ⊥ x or y
 def test_stack_inertia_and_reaction_against_kkt(stiffness, rotation,
                                                 normals):
     """The controller's fast G = NᵀΦN and the wrenches R (Drake's order)
-    against the KKT solve with the held directions projected off span N;
-    R accelerates no held direction and has no force along the free
-    directions besides N."""
+    against the KKT solve with the held world axes held as they are
+    (weight w) and projected off span N (1 − w), w the smooth step of
+    HOLD_AS_IS in the smallest singular value of N's rows on the free
+    axes: G = w·G_as_is + (1 − w)·G_projected, R's normal accelerations
+    are G; in each pure model R accelerates no held direction and has no
+    force along the free directions besides N."""
+    from kinteach_drake.teach.controller import HOLD_AS_IS
     rng = np.random.default_rng(7)
     q = Q_START + 0.1 * rng.standard_normal(7)
     _, M, J, _ = kinematics(q)
@@ -115,17 +125,27 @@ def test_stack_inertia_and_reaction_against_kkt(stiffness, rotation,
     R = None if LU is None else LU @ np.array(Z).T
     G = np.array(G)
     held = [i for i in range(3) if stiffness[i] > 0]
+    free = [i for i in range(3) if i not in held]
     T = np.eye(3)[:, held]
+    w = 0.0
+    if held and len(free) >= N.shape[1] and np.any(np.abs(N[held]) > 0):
+        sigma = np.linalg.svd(N[free], compute_uv=False)[-1]
+        lo, hi = HOLD_AS_IS
+        y = np.clip((sigma - lo) / (hi - lo), 0, 1)
+        w = y * y * (3 - 2 * y)
     # S': the held axes projected off span N (a basis of their span).
     T_proj = scipy.linalg.orth(T - N @ np.linalg.solve(N.T @ N, N.T @ T)) \
         if held else T
-    rows = [T_proj[:, i] @ J[:3] for i in range(T_proj.shape[1])]
-    if rotation > 0:
-        rows += list(J[3:])
-    held_rows = np.array(rows).reshape(-1, 7)
-    np.testing.assert_allclose(G, mobility_by_kkt(M, J, N, held_rows),
-                               rtol=1e-9)
-    if not held_rows.shape[0]:  # nothing held: the pure forces (0, n_i)
+    models = []
+    for weight, T_m in ((w, T), (1.0 - w, T_proj)):
+        rows = [T_m[:, i] @ J[:3] for i in range(T_m.shape[1])]
+        if rotation > 0:
+            rows += list(J[3:])
+        models.append((weight, T_m, np.array(rows).reshape(-1, 7)))
+    expected = sum(weight * mobility_by_kkt(M, J, N, rows)
+                   for weight, _, rows in models if weight > 0)
+    np.testing.assert_allclose(G, expected, rtol=1e-9)
+    if not models[1][2].shape[0]:  # nothing held: the pure forces (0, n_i)
         np.testing.assert_allclose(R, np.vstack([np.zeros_like(N), N]),
                                    atol=1e-12)
         return
@@ -134,14 +154,17 @@ def test_stack_inertia_and_reaction_against_kkt(stiffness, rotation,
     for j in range(N.shape[1]):
         qdd = np.linalg.solve(M, J_drake.T @ R[:, j])
         a = J @ qdd  # paper order
-        np.testing.assert_allclose(held_rows @ qdd, 0.0, atol=1e-9)
         np.testing.assert_allclose(N.T @ a[:3], G[:, j], rtol=1e-9,
                                    atol=1e-12)
-        # No force along the free directions Q ⊥ span(N, S').
-        basis = np.column_stack([N, T_proj]) if held else N
-        u, sigma, _ = np.linalg.svd(basis)
-        Q = u[:, int(np.sum(sigma > 1e-9)):]
-        np.testing.assert_allclose(Q.T @ R[3:, j], 0.0, atol=1e-9)
+        for weight, T_m, held_rows in models:
+            if weight != 1.0:
+                continue
+            np.testing.assert_allclose(held_rows @ qdd, 0.0, atol=1e-9)
+            # No force along the free directions Q ⊥ span(N, S').
+            basis = np.column_stack([N, T_m]) if held else N
+            u, sigma, _ = np.linalg.svd(basis)
+            Q = u[:, int(np.sum(sigma > 1e-9)):]
+            np.testing.assert_allclose(Q.T @ R[3:, j], 0.0, atol=1e-9)
 
 
 def evaluate(controller, x):
@@ -320,6 +343,18 @@ def test_corner_approach_touches_down_as_the_1d_analysis_predicts():
     expected = predicted_touchdown(0.06, 0.4 * math.cos(math.pi / 4))
     assert metrics["touchdown_speed"] == pytest.approx(expected, rel=0.15)
     assert metrics["touchdown_speed"] <= 3 * 0.002
+
+
+def test_flank_approach_with_holds_not_orthogonal_to_the_normal():
+    """The pipe's flank 60° off its top, approached straight down at
+    0.8 m/s with Experiment A's x, y holds (60° from the normal at the
+    touch-down point): the law holds x, y as they are (the free z reaches
+    the normal by cos 60°), so the braking does not push the TCP into the
+    x hold; it stops within 5 mm (holding them projected off the normal,
+    it stopped 16.1 mm short)."""
+    metrics = run_case(cases.pipe_flank_case(60.0), 0.8)
+    assert metrics["safe"], metrics
+    assert metrics["gap_min"] <= 5e-3
 
 
 def test_moving_plate_relative_touch_down():

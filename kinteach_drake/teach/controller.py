@@ -55,6 +55,16 @@ _NO_SURFACE = [math.inf] + [0.0] * (_DIAG["n_x"] - 1) + [math.nan] * 3
 # far (sin 30°) from the span of the nearer stacked ones; a normal closer
 # to it is nearly redundant and would make the k×k problem ill-posed.
 STACK_INDEPENDENCE = 0.5
+# Held world axes that are not orthogonal to the normals N: while the free
+# axes reach every normal — the smallest singular value σ of N's rows on
+# the free axes (k ≤ their number) at least HOLD_AS_IS[1] — the virtual
+# constraints hold the held axes as they are, so that braking moves the
+# TCP along the free axes only and leaves the holds' springs unloaded; at
+# σ ≤ HOLD_AS_IS[0] (a normal nearly within the held span, which an
+# approach then has to push through the holds) they hold the held axes
+# projected off span N, so that n itself stays free; a smooth step in σ
+# blends the two in between (see ``_stack_inertia``).
+HOLD_AS_IS = (0.2, 0.4)
 # Drake's spatial vectors are (rotation, translation); the paper's task
 # vectors are (translation, rotation).
 _PAPER_ORDER = np.array([3, 4, 5, 0, 1, 2])
@@ -502,10 +512,11 @@ def effective_inertia(Lambda_inv, n, S=None) -> float:
 
     Without ``S`` it is eq. 11, ϱ = [(n,0)ᵀ Λ⁻¹ (n,0)]⁻¹: the inertia felt
     along n when every other task direction is free. With held directions
-    ``S`` (6×m, orthonormal columns orthogonal to (n, 0)) it is the Schur
-    complement ϱ_S = [nᵀΛ⁻¹n − nᵀΛ⁻¹S (SᵀΛ⁻¹S)⁻¹ SᵀΛ⁻¹n]⁻¹, the inertia felt
-    along n while the virtual constraints hold S (= Λ_nn when all five
-    other directions are held). Task order (v; ω), as in the paper.
+    ``S`` (6×m, orthonormal columns; (n, 0) not in their span; the paper's
+    S is orthogonal to it) it is the Schur complement
+    ϱ_S = [nᵀΛ⁻¹n − nᵀΛ⁻¹S (SᵀΛ⁻¹S)⁻¹ SᵀΛ⁻¹n]⁻¹, the inertia felt along n
+    while the virtual constraints hold S (= Λ_nn when all five other
+    directions are held). Task order (v; ω), as in the paper.
     """
     L_n = Lambda_inv[:, :3] @ n
     inverse = float(n @ L_n[:3])
@@ -518,8 +529,8 @@ def effective_inertia(Lambda_inv, n, S=None) -> float:
 def constrained_inertia(Lambda_inv, N, S=None) -> np.ndarray:
     """The k×k constrained task inertia Λ_N (kg) of the unit translational
     directions N (3×k, linearly independent; the normals of k surfaces)
-    while the virtual constraints hold ``S`` (6×m, orthonormal columns
-    orthogonal to every (n_i, 0); None: nothing held). Task order (v; ω).
+    while the virtual constraints hold ``S`` (6×m, orthonormal columns;
+    no (n_i, 0) in their span; None: nothing held). Task order (v; ω).
 
     A wrench F on the task coordinates, with the rigid constraints' reaction
     Sλ keeping Sᵀẍ = 0, accelerates them by ẍ = Φ_S F,
@@ -1291,11 +1302,15 @@ class ImpactAwareComplianceController(LeafSystem):
         columns of m floats; LU None: the pure forces (0, n_i)).
 
         Φ = Λ⁻¹ for eq. 11's free directions; with the virtual constraints
-        holding S' (the held directions with span N projected out),
-        Φ = U(UᵀΛU)⁻¹Uᵀ for a basis U of S'^⊥, and R = ΛΦN, so that R·α
-        has no component along the free directions besides N and
-        accelerates no held direction. The teaching default (orientation
-        held, translation free: U the translations) is done in floats."""
+        holding S', Φ = U(UᵀΛU)⁻¹Uᵀ for a basis U of S'^⊥, and R = ΛΦN,
+        so that R·α accelerates no held direction (and has no component
+        along the free directions besides N). S' is the held set with
+        span N projected out, or, for held world axes that are not
+        orthogonal to N while the free axes reach every normal, the held
+        set as it is (U the free axes: braking moves the TCP along them
+        only); ``HOLD_AS_IS`` blends the two (G and R weighted). The
+        teaching default (orientation held, translation free: U the
+        translations) is done in floats."""
         if not self._use_constrained:  # eq. 11: every other direction free
             Z = [_times3(Lambda_inv[3:, 3:].tolist(), n) for n in normals]
             return _gram(normals, Z), None, None
@@ -1326,7 +1341,41 @@ class ImpactAwareComplianceController(LeafSystem):
             return G, (Lambda[:, self._free_task_index]
                        if self._hold_reaction else None), Z
         N = np.array(normals, dtype=float).T  # 3×k
-        U_t = self._free_translations(N)  # None: all three
+        w = self._as_is_weight(N)
+        if w == 0.0:
+            return self._inertia_for(self._free_translations(N), N, Lambda)
+        as_is = self._inertia_for(np.eye(3)[:, self._free_axes], N, Lambda)
+        if w == 1.0:
+            return as_is
+        # Blended: G and the wrenches R = LU·Z of both models, weighted.
+        projected = self._inertia_for(self._free_translations(N), N, Lambda)
+        G = [[w * a + (1.0 - w) * b for a, b in zip(r1, r2)]
+             for r1, r2 in zip(as_is[0], projected[0])]
+        if as_is[1] is None:
+            return G, None, None
+        LU = np.hstack([as_is[1], projected[1]])
+        Z = [[w * c for c in z1] + [(1.0 - w) * c for c in z2]
+             for z1, z2 in zip(as_is[2], projected[2])]
+        return G, LU, Z
+
+    def _as_is_weight(self, N):
+        """The weight (0…1) of holding the held world axes as they are,
+        for the unit normals N (3×k) that are not all orthogonal to them
+        (``HOLD_AS_IS``)."""
+        free = self._free_axes
+        if len(free) < N.shape[1]:
+            return 0.0
+        if N.shape[1] == 1:  # one normal: the norm of its free part
+            sigma = math.sqrt(sum(N[i, 0] * N[i, 0] for i in free))
+        else:
+            sigma = float(np.linalg.svd(N[free, :], compute_uv=False)[-1])
+        lo, hi = HOLD_AS_IS
+        y = min(max((sigma - lo) / (hi - lo), 0.0), 1.0)
+        return y * y * (3.0 - 2.0 * y)
+
+    def _inertia_for(self, U_t, N, Lambda):
+        """(G, LU, Z) of ``_stack_inertia`` for the free translations U_t
+        (3×m, None: all three) and the normals N (3×k)."""
         if self._held.k_rot > 0:  # rotation held: U = translations only
             B = np.dot(U_t.T, N)
             Y = np.dot(U_t.T, np.dot(Lambda[3:, 3:], U_t))
@@ -1397,7 +1446,22 @@ class ImpactAwareComplianceController(LeafSystem):
         Λ(n₆ − Q·Λ_QQ⁻¹Λ_Qn)/ϱ_S − n₆. The wrench has normal component 1, none
         along Q, and gives no acceleration along S, so its normal
         acceleration is exactly 1/ϱ_S. ΛP comes from the same product
-        (rows Pᵀ ⊗ I of W)."""
+        (rows Pᵀ ⊗ I of W).
+
+        Where held world axes are not orthogonal to n and the free axes
+        reach it (``HOLD_AS_IS``), the held axes are held as they are:
+        ``_stack_inertia`` with k = 1, its wrench per newton LU·z as
+        (z, LUᵀ)."""
+        if self._use_constrained and self._held_axes and self._held.k_rot \
+                > 0:
+            nx, ny, nz = n.tolist()
+            held = self._held_axes
+            if any(abs((nx, ny, nz)[a]) > 1e-12 for a in held) and \
+                    self._as_is_weight(n.reshape(3, 1)) > 0.0:
+                G, LU, Z = self._stack_inertia(Lambda_inv, Lambda,
+                                               [(nx, ny, nz)])
+                return 1.0 / G[0][0], (None if LU is None
+                                       else (Z[0], LU.T))
         key = n.tobytes()
         basis = self._inertia_basis.get(key)
         if basis is None:
