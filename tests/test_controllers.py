@@ -197,8 +197,9 @@ def test_at_rest_with_no_stiffness_the_torque_is_gravity_compensation(
 @pytest.mark.parametrize("stiffness", [(0.0, 0.0, 0.0), (800.0, 600.0, 0.0),
                                        (0.0, 300.0, 0.0)])
 @pytest.mark.parametrize("normal", [(0.0, 0.6, 0.8), (0.0, 0.954, 0.3)])
+@pytest.mark.parametrize("rotation", [12.0, 0.0])
 def test_law_equals_brute_force_equation_3(plant, q_start, seed, stiffness,
-                                           hold_reaction, normal):
+                                           hold_reaction, normal, rotation):
     """Eq. 3 as in the paper (hold_reaction False) and with the hold's
     reaction, whose brute-force form is the constraint force of rigid
     constraints on the held directions (normal decoupling off: it is tested
@@ -217,7 +218,7 @@ def test_law_equals_brute_force_equation_3(plant, q_start, seed, stiffness,
     plane = Hyperplane(normal, p - 0.05 * normal)
     params = ImpactAwareParams(
         surfaces=(plane,), p_ths=0.1, profile="h5",
-        translational_stiffness=stiffness, rotational_stiffness=12.0,
+        translational_stiffness=stiffness, rotational_stiffness=rotation,
         null_space_damping=0.7, null_space_stiffness=3.0,
         normal_decoupling=False, hold_reaction=hold_reaction)
     X_hold = RigidTransform(RotationMatrix.MakeXRotation(0.1) @ RotationMatrix(

@@ -1452,8 +1452,7 @@ class ImpactAwareComplianceController(LeafSystem):
         reach it (``HOLD_AS_IS``), the held axes are held as they are:
         ``_stack_inertia`` with k = 1, its wrench per newton LU·z as
         (z, LUᵀ)."""
-        if self._use_constrained and self._held_axes and self._held.k_rot \
-                > 0:
+        if self._use_constrained and self._held_axes:
             nx, ny, nz = n.tolist()
             held = self._held_axes
             if any(abs((nx, ny, nz)[a]) > 1e-12 for a in held) and \
