@@ -26,10 +26,16 @@ Measures, in one process:
 
 Bars: hyperplane law ≤ 100 µs per update; scene law ≤ 120 µs with five
 marked geometries, two within p_ths; real-time factor of Experiment A ≥ 3
-(also with the scene law). Writes the "controller" section of
-benchmarks/RESULTS.md.
+(also with the scene law). They are judged together, first, in
+``--bar-rounds`` short rounds (the teaching default on one plane and the
+scene law timed in alternating blocks, then Experiment A with the scene
+law, both laws: about 10 s a round), since this machine's speed drifts by
+2× within minutes and the parts below run minutes apart; every round is
+reported, the bars are met in a round where all three hold. Writes the
+"controller" section of benchmarks/RESULTS.md.
 
     .venv/bin/python benchmarks/controller.py [--updates 12000]
+        [--bar-rounds 5]
 """
 
 import argparse
@@ -289,20 +295,58 @@ def corner_simulation(mode, v0=0.5, duration=4.0):
 def alternating_medians(controllers, states, rounds=6):
     """{name: median update µs} of standalone controllers timed in
     alternating blocks of states (so that a changing machine load affects
-    them alike)."""
+    them alike); ``states`` one array for all, or {name: array}."""
     contexts = {name: c.CreateDefaultContext()
                 for name, c in controllers.items()}
     times = {name: [] for name in controllers}
-    blocks = np.array_split(np.arange(len(states)), rounds)
-    for block in blocks:
+    own = states if isinstance(states, dict) else {
+        name: states for name in controllers}
+    blocks = {name: np.array_split(np.arange(len(own[name])), rounds)
+              for name in controllers}
+    for r in range(rounds):
         for name, controller in controllers.items():
             context, port = contexts[name], controller.get_input_port(0)
-            for x in states[block]:
+            for x in own[name][blocks[name][r]]:
                 port.FixValue(context, x)
                 start = time.perf_counter()
                 controller.EvalUniquePeriodicDiscreteUpdate(context)
                 times[name].append(time.perf_counter() - start)
     return {name: float(np.median(t)) * 1e6 for name, t in times.items()}
+
+
+HYPERPLANE_BAR_US, SCENE_BAR_US, RTF_BAR = 100.0, 120.0, 3.0
+
+
+def bar_rounds(plant, plane_states, rounds, n=3000):
+    """The three bars measured together, ``rounds`` times: per round
+    {"hyperplane", "scene"} (median update µs of the teaching default on
+    one plane, over ``plane_states``, and of the scene law over corner
+    states, in 6 alternating blocks), {"rtf paper", "rtf default"} (the
+    real-time factors of Experiment A with the plane a marked box) and
+    "met" (all three bars in this round)."""
+    corner = corner_states(plant, n, np.random.default_rng(1))
+    teaching = teach.MakeTeachingDiagram(params=scene_params("private"),
+                                         scene=marked_scene())
+    controllers = {
+        "hyperplane": ImpactAwareComplianceController(
+            plant, ImpactAwareParams(surfaces=(Hyperplane(
+                [0.0, 0.0, 1.0], [0.0, 0.0, 0.1]),), p_ths=0.2)),
+        "scene": ImpactAwareComplianceController(
+            teaching.plant, scene_params(),
+            scene_graph=teaching.scene_graph)}
+    out = []
+    for _ in range(rounds):
+        row = alternating_medians(controllers, {
+            "hyperplane": plane_states[:n], "scene": corner})
+        row["rtf paper"] = simulation(scene_law=True)[1]
+        row["rtf default"] = simulation(default_law=True, scene_law=True)[1]
+        row["met"] = bool(row["hyperplane"] <= HYPERPLANE_BAR_US
+                          and row["scene"] <= SCENE_BAR_US
+                          and min(row["rtf paper"], row["rtf default"])
+                          >= RTF_BAR)
+        print(f"bar round: {row}", flush=True)
+        out.append(row)
+    return out
 
 
 def scene_benchmarks(n):
@@ -349,10 +393,14 @@ def scene_benchmarks(n):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--updates", type=int, default=12000)
+    parser.add_argument("--bar-rounds", type=int, default=5)
     args = parser.parse_args()
+    if args.updates < 3000 or args.bar_rounds < 1:
+        parser.error("--updates: at least 3000; --bar-rounds: at least 1")
     rng = np.random.default_rng(0)
     plant = robot.MakeFr3Plant()
     states = varied_states(plant, args.updates, rng)
+    bars = bar_rounds(plant, states, args.bar_rounds)
     plane = Hyperplane([0.0, 0.0, 1.0], [0.0, 0.0, 0.1])
     paper_law = dict(normal_decoupling=False, hold_reaction=False)
     exp_a = dict(translational_stiffness=(1000.0, 1000.0, 0.0),
@@ -448,6 +496,33 @@ def main():
         "and the hold's reaction, closed-form square roots of the 2×2/3×3 "
         "inertia blocks in plain floats, and state output ports (copied in "
         "C++) for logging.",
+    ]
+    met = [i + 1 for i, row in enumerate(bars) if row["met"]]
+    lines += [
+        "",
+        "### The bars together (issues 4 and 17)",
+        "",
+        f"{len(bars)} rounds at the start of the run, each: the teaching "
+        "default on one plane (3000 of the states above) and the scene "
+        "law (3000 states in the corner below), timed in 6 alternating "
+        "blocks, then Experiment A with the plane a marked box of the "
+        "scene (the paper's law as the experiment runs it, and the default "
+        "law). Bars: ≤ 100 µs, ≤ 120 µs, real-time factor ≥ 3. A round "
+        "takes about 10 s; the tables further down run minutes later.",
+        "",
+        "| round | hyperplane law (µs) | scene law (µs) | Experiment A, "
+        "scene law, the paper's / the default law (real-time factor) | "
+        "all three met |",
+        "|---:|---:|---:|---|---|",
+        *[f"| {i + 1} | {row['hyperplane']:.1f} | {row['scene']:.1f} | "
+          f"{row['rtf paper']:.2f} / {row['rtf default']:.2f} | "
+          f"{'yes' if row['met'] else 'no'} |"
+          for i, row in enumerate(bars)],
+        "",
+        (f"All three bars met together in round(s) "
+         f"{', '.join(map(str, met))} of {len(bars)}." if met else
+         f"All three bars met together in none of the {len(bars)} "
+         "rounds."),
     ]
     stand = scene["standalone"]
     counts = scene["query"]["private"][1]
