@@ -315,6 +315,9 @@ def alternating_medians(controllers, states, rounds=6):
 
 
 HYPERPLANE_BAR_US, SCENE_BAR_US, RTF_BAR = 100.0, 120.0, 3.0
+# The plane of the hyperplane configurations and the teaching default on it.
+PLANE = Hyperplane([0.0, 0.0, 1.0], [0.0, 0.0, 0.1])
+TEACHING_DEFAULT = ImpactAwareParams(surfaces=(PLANE,), p_ths=0.2)
 
 
 def bar_rounds(plant, plane_states, rounds, n=3000):
@@ -329,8 +332,7 @@ def bar_rounds(plant, plane_states, rounds, n=3000):
                                          scene=marked_scene())
     controllers = {
         "hyperplane": ImpactAwareComplianceController(
-            plant, ImpactAwareParams(surfaces=(Hyperplane(
-                [0.0, 0.0, 1.0], [0.0, 0.0, 0.1]),), p_ths=0.2)),
+            plant, TEACHING_DEFAULT),
         "scene": ImpactAwareComplianceController(
             teaching.plant, scene_params(),
             scene_graph=teaching.scene_graph)}
@@ -369,8 +371,7 @@ def scene_benchmarks(n):
         "two planes": ImpactAwareComplianceController(
             arm, ImpactAwareParams(surfaces=walls, p_ths=0.15)),
         "one plane": ImpactAwareComplianceController(
-            arm, ImpactAwareParams(surfaces=(Hyperplane(
-                [0, 0, 1], [0, 0, 0.1]),), p_ths=0.2)),
+            arm, TEACHING_DEFAULT),
     }, states)
     plane_teaching = teach.MakeTeachingDiagram(
         params=ImpactAwareParams(surfaces=walls, p_ths=0.15),
@@ -401,24 +402,23 @@ def main():
     plant = robot.MakeFr3Plant()
     states = varied_states(plant, args.updates, rng)
     bars = bar_rounds(plant, states, args.bar_rounds)
-    plane = Hyperplane([0.0, 0.0, 1.0], [0.0, 0.0, 0.1])
     paper_law = dict(normal_decoupling=False, hold_reaction=False)
     exp_a = dict(translational_stiffness=(1000.0, 1000.0, 0.0),
                  rotational_stiffness=50.0)
     configurations = {
         "teaching default: orientation held, ϱ_S, hold reaction, normal "
         "decoupling":
-            ImpactAwareParams(surfaces=(plane,), p_ths=0.2),
+            TEACHING_DEFAULT,
         "the same with x, y held too (Experiment A's holds)":
-            ImpactAwareParams(surfaces=(plane,), p_ths=0.2, **exp_a),
+            ImpactAwareParams(surfaces=(PLANE,), p_ths=0.2, **exp_a),
         "the paper's law (eq. 3, 13), orientation held, ϱ_S":
-            ImpactAwareParams(surfaces=(plane,), p_ths=0.2, **paper_law),
+            ImpactAwareParams(surfaces=(PLANE,), p_ths=0.2, **paper_law),
         "the paper's law as Experiment A runs it (x, y, orientation held, "
         "ϱ_S)":
-            ImpactAwareParams(surfaces=(plane,), p_ths=0.2, **exp_a,
+            ImpactAwareParams(surfaces=(PLANE,), p_ths=0.2, **exp_a,
                               **paper_law),
         "the paper's law with eq. 11's ϱ, orientation held":
-            ImpactAwareParams(surfaces=(plane,), p_ths=0.2, inertia="paper",
+            ImpactAwareParams(surfaces=(PLANE,), p_ths=0.2, inertia="paper",
                               **paper_law),
     }
     # Timed in alternating blocks of states (12 rounds): a change of the

@@ -1341,7 +1341,12 @@ class ImpactAwareComplianceController(LeafSystem):
             return G, (Lambda[:, self._free_task_index]
                        if self._hold_reaction else None), Z
         N = np.array(normals, dtype=float).T  # 3×k
-        w = self._as_is_weight(N)
+        return self._held_inertia(N, Lambda, self._as_is_weight(N))
+
+    def _held_inertia(self, N, Lambda, w):
+        """(G, LU, Z) of ``_stack_inertia`` for the normals N (3×k) with
+        the held axes held as they are at weight ``w`` (``_as_is_weight``)
+        and projected off span N at 1 − w."""
         if w == 0.0:
             return self._inertia_for(self._free_translations(N), N, Lambda)
         as_is = self._inertia_for(np.eye(3)[:, self._free_axes], N, Lambda)
@@ -1450,17 +1455,17 @@ class ImpactAwareComplianceController(LeafSystem):
 
         Where held world axes are not orthogonal to n and the free axes
         reach it (``HOLD_AS_IS``), the held axes are held as they are:
-        ``_stack_inertia`` with k = 1, its wrench per newton LU·z as
+        ``_held_inertia`` with k = 1, its wrench per newton LU·z as
         (z, LUᵀ)."""
         if self._use_constrained and self._held_axes:
-            nx, ny, nz = n.tolist()
-            held = self._held_axes
-            if any(abs((nx, ny, nz)[a]) > 1e-12 for a in held) and \
-                    self._as_is_weight(n.reshape(3, 1)) > 0.0:
-                G, LU, Z = self._stack_inertia(Lambda_inv, Lambda,
-                                               [(nx, ny, nz)])
-                return 1.0 / G[0][0], (None if LU is None
-                                       else (Z[0], LU.T))
+            c = n.tolist()
+            if any(abs(c[a]) > 1e-12 for a in self._held_axes):
+                N = n.reshape(3, 1)
+                w = self._as_is_weight(N)
+                if w > 0.0:
+                    G, LU, Z = self._held_inertia(N, Lambda, w)
+                    return 1.0 / G[0][0], (None if LU is None
+                                           else (Z[0], LU.T))
         key = n.tobytes()
         basis = self._inertia_basis.get(key)
         if basis is None:
