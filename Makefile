@@ -41,6 +41,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/long_run.py
 	$(PY) benchmarks/bad_input.py
 	$(PY) benchmarks/safety.py
+	$(PY) benchmarks/surfaces.py
 	$(PY) benchmarks/sweeps.py
 	$(PY) benchmarks/robot_loop.py
 
