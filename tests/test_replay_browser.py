@@ -10,6 +10,7 @@ import os
 import pathlib
 import re
 import shutil
+import signal
 import subprocess
 
 import numpy as np
@@ -51,21 +52,40 @@ def chromium():
                 "test, " + INSTALL_CHROMIUM)
 
 
+# Chromium's --virtual-time-budget now and then never expires (a known
+# headless bug: the process neither screenshots nor exits; on this machine
+# 2 runs in 20, each otherwise done in 3-9 s). Such a run is killed
+# after HANG_S and the page rendered again, with a fresh profile, up to
+# ATTEMPTS times; a page that hangs every time fails the test.
+HANG_S, ATTEMPTS = 60, 3
+
+
 def render(chromium, html: pathlib.Path, png: pathlib.Path,
            profile: pathlib.Path):
     """Screenshot of ``html`` and the console messages Chromium logged."""
-    result = subprocess.run(
-        [chromium, "--headless=new", "--no-sandbox", "--disable-gpu",
-         "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
-         "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update",
-         "--disable-sync", f"--user-data-dir={profile}",
-         "--enable-logging=stderr", "--v=0", "--window-size=1000,700",
-         "--virtual-time-budget=8000", f"--screenshot={png}",
-         html.as_uri()], capture_output=True, text=True, timeout=180)
-    console = [line for line in result.stderr.splitlines()
-               if ":CONSOLE" in line]
-    return result.returncode, console
+    for attempt in range(ATTEMPTS):
+        process = subprocess.Popen(
+            [chromium, "--headless=new", "--no-sandbox", "--disable-gpu",
+             "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
+             "--disable-quic", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update",
+             "--disable-sync", f"--user-data-dir={profile}-{attempt}",
+             "--enable-logging=stderr", "--v=0", "--window-size=1000,700",
+             "--virtual-time-budget=8000", f"--screenshot={png}",
+             html.as_uri()], stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE, text=True, start_new_session=True)
+        try:
+            _, stderr = process.communicate(timeout=HANG_S)
+        except subprocess.TimeoutExpired:
+            # The browser and its renderer and GPU processes.
+            os.killpg(process.pid, signal.SIGKILL)
+            process.communicate()
+            continue
+        console = [line for line in stderr.splitlines()
+                   if ":CONSOLE" in line]
+        return process.returncode, console
+    pytest.fail(f"headless Chromium hung (no exit within {HANG_S} s) in "
+                f"all {ATTEMPTS} attempts to render {html}", pytrace=False)
 
 
 @pytest.fixture(scope="module")
