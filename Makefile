@@ -42,6 +42,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bad_input.py
 	$(PY) benchmarks/safety.py
 	$(PY) benchmarks/surfaces.py
+	$(PY) benchmarks/detection.py
 	$(PY) benchmarks/sweeps.py
 	$(PY) benchmarks/robot_loop.py
 

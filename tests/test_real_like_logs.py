@@ -118,8 +118,9 @@ def _on_ramps(found, truth, signals):
     within two samples (where between two samples the ramp starts, and a
     sample of noise) or, if longer, the time the ramp takes to climb 3 σ
     of the sensor noise (below that, noise and ramp look alike); a press
-    weaker than the level threshold, found on a noise peak, only has to
-    be overlapped. The bar of one sample is
+    weaker than the level threshold (found on a noise peak, or by the rest
+    test, whose timing the noise dominates: benchmarks/detection.py) only
+    has to be overlapped. The bar of one sample is
     test_every_transition_within_one_sample."""
     kinds = [c.kind for c in found]
     assert kinds == ["touchdown", "liftoff"] * (len(found) // 2), found
@@ -148,21 +149,23 @@ def _on_ramps(found, truth, signals):
 @pytest.mark.parametrize("seed", [0, 1])
 def test_board_presses_at_20_hz(seed):
     """The 20 Hz board log (presses of 8, 3, 15, 32 and 6 N in 1.3 N of
-    noise), two seeds: the four presses of 6 N and more are found, each
-    transition on its ramp (see _on_ramps), no other transition, none
-    placed by the band (no warning); the 3 N press is below
-    the level threshold (5 σ of the level-change noise, ≈ 4 N here) and is
-    not found."""
+    noise), two seeds: the four presses of 6 N and more are found by the
+    level departure, the 3 N press — below the level threshold (5 σ of the
+    level-change noise of two level windows, ≈ 4 N here) — by the rest
+    test (the arm stands while it presses), each transition of the four on
+    its ramp (see _on_ramps), no other transition, none placed by the band
+    (no warning)."""
     demo, truth = _board_demo(seed, 20.0)
     assert demo.rate_hz == pytest.approx(20.0, rel=0.01)
     signals = detection_signals(demo)
     assert 3.0 < signals.level_threshold < 6.0
+    assert signals.rest_sigmas is not None
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # nothing placed by the band either
         found = detect_contacts(demo, signals=signals)
     errors = _on_ramps(found, truth, signals)
-    assert sorted(truth["presses"][p] for p in errors) == [6.0, 8.0, 15.0,
-                                                           32.0], errors
+    assert sorted(truth["presses"][p] for p in errors) == [3.0, 6.0, 8.0,
+                                                           15.0, 32.0], errors
 
 
 @pytest.mark.parametrize("rate", [10, 15, 20, 50, 100, 250, 1000])
@@ -171,10 +174,10 @@ def test_board_presses_at_20_hz(seed):
 def test_board_press_at_every_rate(rate, seed, press):
     """One press of 3, 8 or 32 N (held 2 s) in 1.3 N of noise at each rate,
     two seeds, no options: 8 and 32 N are found, each transition on its
-    ramp, and nothing else; 3 N is found (overlapping its press, nothing
-    else) or not at all at 10–100 Hz, where it is near the level
-    threshold, and found on its ramps at 250 Hz and more, where the
-    threshold is ≤ 2.4 N."""
+    ramp, and nothing else; 3 N, below the level threshold at 10–100 Hz,
+    is found (overlapping its press, nothing else) or not at all at 10 and
+    15 Hz, found by the rest test at 20–100 Hz, and found on its ramps at
+    250 Hz and more, where the threshold is ≤ 2.4 N."""
     demo, truth = _board_demo(seed, float(rate), presses=(press,),
                               hold=(2.0, 2.0))
     signals = detection_signals(demo)
@@ -182,7 +185,7 @@ def test_board_press_at_every_rate(rate, seed, press):
         warnings.simplefilter("ignore")
         found = detect_contacts(demo, signals=signals)
     errors = _on_ramps(found, truth, signals)
-    if press > 5.0 or rate >= 250:
+    if press > 5.0 or rate >= 20:
         assert list(errors) == [0], found
 
 
@@ -201,6 +204,79 @@ def test_board_logs_have_no_false_contact(rate):
         errors = _on_ramps(found, truth, signals)
         assert {p for p, force in enumerate(truth["presses"])
                 if force > 5.0} <= set(errors), (seed, errors)
+
+
+# -- the rest test ------------------------------------------------------------
+
+def _standing_demo(force, rate_hz=20.0, duration=30.0, noise=1.3, seed=0,
+                   q=None):
+    """A recording of an arm standing at the ready posture (or moving along
+    ``q``, (N, 7)) with the wrench ``force(t)`` (N, 3) in white noise."""
+    from kinteach_drake.record import Demonstration
+
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(duration * rate_hz)) / rate_hz
+    if q is None:
+        q = np.tile(robot.FR3_READY_Q, (t.size, 1))
+    wrench = np.zeros((t.size, 6))
+    wrench[:, :3] = force(t) + rng.normal(0.0, noise, (t.size, 3))
+    return Demonstration.from_arrays(t, q, wrench=wrench)
+
+
+def _pulse(t, start, stop, force, ramp=0.15):
+    """A press of ``force`` (3-vector, N) with minimum-jerk ramps."""
+    up = real_like._min_jerk((t - start) / ramp)
+    down = real_like._min_jerk((t - (stop - ramp)) / ramp)
+    return (up - down)[:, None] * np.asarray(force)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_rest_test_finds_no_press_in_noise_alone(seed):
+    """An arm standing for 2 minutes at 20 Hz in 1.3 N of white noise: the
+    rest test runs (the level threshold follows the noise) and finds
+    nothing — its threshold, 5.5 σ of the scan's difference of means,
+    leaves white noise below 1e-3 false presses per stretch of ≤ 120
+    blocks."""
+    demo = _standing_demo(lambda t: np.zeros((t.size, 3)), duration=120.0,
+                          seed=seed)
+    signals = detection_signals(demo)
+    assert signals.rest_sigmas == 5.5 and signals.level_threshold > 3.0
+    assert detect_contacts(demo, signals=signals) == ()
+
+
+def test_rest_test_finds_two_weak_presses_at_one_posture():
+    """Two 3 N presses (below the level threshold, ≈ 4 N) while the arm
+    stands: both found (the scan is repeated either side of the first
+    press it takes), nothing else."""
+    presses = [(5.0, 7.0), (12.0, 13.5)]
+    push = np.array([0.0, 0.0, 3.0])
+    demo = _standing_demo(lambda t: sum(_pulse(t, a, b, push)
+                                        for a, b in presses))
+    signals = detection_signals(demo)
+    assert signals.level_threshold > 3.0
+    found = detect_contacts(demo, signals=signals)
+    truth = {"touchdowns": [a for a, _ in presses],
+             "liftoffs": [b for _, b in presses], "presses": [3.0, 3.0],
+             "rises": [0.15, 0.15], "falls": [0.15, 0.15]}
+    assert sorted(_on_ramps(found, truth, signals)) == [0, 1]
+
+
+def test_rest_test_needs_the_free_level_back():
+    """A 3 N step while the arm stands that stays until the arm moves away
+    (a load taken, not a press): the two sides of the step do not agree,
+    so the rest test finds no press; and an explicit force threshold
+    turns the rest test off."""
+    t = np.arange(int(20.0 * 20)) / 20.0
+    move = real_like._min_jerk((t - 14.0) / 2.0)
+    q = robot.FR3_READY_Q + move[:, None] * np.full(7, 0.3)
+    demo = _standing_demo(
+        lambda t: (t >= 8.0)[:, None] * np.array([0.0, 0.0, 3.0]),
+        duration=20.0, q=q)
+    assert detect_contacts(demo) == ()
+    press = _standing_demo(lambda t: _pulse(t, 5.0, 7.0, [0.0, 0.0, 3.0]))
+    assert len(detect_contacts(press)) == 2
+    assert detection_signals(press, force_threshold=6.0).rest_sigmas is None
+    assert detect_contacts(press, force_threshold=6.0) == ()
 
 
 @pytest.mark.xfail(strict=True, reason=(
@@ -258,7 +334,7 @@ def test_inspect_and_optimize_with_no_flags(logs, name, tmp_path,
     if name == "demo15":
         assert "not detected" in out and summary["contacts"] == []
     if name == "board":
-        assert len(inspected) == 8
+        assert len(inspected) == 10  # the five presses
     # The independent check (Drake's inverse dynamics over the 1 kHz
     # reference) against the FR3's limits, with the TOPP's documented
     # 0.5 % refinement tolerance.
@@ -319,7 +395,7 @@ def test_keep_dwell_holds_the_taught_press(logs, tmp_path,
     summary = json.loads((tmp_path / "plan" / "summary.json").read_text())
     traj = load_trajectory_csv(tmp_path / "plan" / "trajectory.csv")
     holds = summary["dwell"]["holds"]
-    assert len(holds) == 4  # the four detected presses (3 N is not)
+    assert len(holds) == 5  # the five presses
     # The 3.85 s press (the first, 8 N) is held for most of its taught
     # duration: the arm stands still from the end of its settling until
     # the release starts.
@@ -353,7 +429,7 @@ def test_contacts_from_a_hand_annotated_recording(logs, tmp_path,
     files, truth = logs
     demo = _quiet_load(files["board"])
     t_down, t_up = truth["board"]["touchdowns"][1], \
-        truth["board"]["liftoffs"][1]  # the 3 N press, too soft to detect
+        truth["board"]["liftoffs"][1]  # the 3 N press, the softest
     annotated = add_contact(add_contact(demo, t_down, "touchdown",
                                         normal=[0, 0, 1]), t_up, "liftoff")
     path = annotated.save(tmp_path / "annotated.npz")

@@ -71,11 +71,14 @@ def summary(demo, path, detected, signals) -> str:
                   f"rate peaks > {signals.rate_threshold:.4g} {unit}/s, "
                   f"else where the level leaves a band of "
                   f"{signals.band:.3g} {unit}")
+        rest = "" if signals.rest_sigmas is None else (
+            f", or while the arm stands a press's mean force departs by "
+            f"> {signals.rest_sigmas:g} σ of its mean's difference")
         lines.append(
             f"detected contacts: {len(detected)}  (from the {what}: the "
             f"level departs from the free-motion level by > "
             f"{signals.level_threshold:.4g} {unit}, back within "
-            f"{0.5 * signals.level_threshold:.4g} {unit}; timed by "
+            f"{0.5 * signals.level_threshold:.4g} {unit}{rest}; timed by "
             f"{timing})")
         lines.append(
             f"  settings  cutoff {o.cutoff_hz:.4g} Hz, timing cutoff "

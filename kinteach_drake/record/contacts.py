@@ -31,7 +31,27 @@ level** (:func:`detect_contacts`). With W the level window:
    impact's rebound, where the force dips and builds up again, is not a
    return). A new departure from near the free level before any return (a
    press after a return hidden by a drifted offset) ends the contact where
-   the level last came within θ of the free level.
+   the level last came within θ of the free level;
+3. *rest* (beyond the paper; a noisy wrench recording whose level
+   threshold follows the noise, :attr:`DetectionSignals.rest_sigmas`):
+   in the free motion between the contacts found so far, every stretch
+   where the arm stands — every joint within 0.02 rad, where the
+   estimate's offset, which follows the posture, cannot move — is scanned
+   for a press: the samples [i, j) (at least max(0.25 s, W) long, at least
+   W from either end of the stretch) whose mean force differs most from
+   the mean over the rest of the stretch, in σ of that difference (each
+   component's σ̂ over √(samples) of each mean; a stretch of more than 120
+   samples is scanned in 120 blocks). A press is taken when that is at
+   least 5.5 σ (white noise gives fewer than 1e-3 false presses per
+   stretch) and the two sides of it agree within half its change (a step
+   that stays until the arm moves, a load taken, is no press); the scan is
+   repeated either side of it. Both means cover many more samples than
+   the level windows, so a press held at rest is found well below θ (at
+   20 Hz in 1.3 N noise, a 3 N press held 0.8 s against θ ≈ 4 N). It is
+   timed by the least-squares ramps (below) from the stretch's start to
+   its middle and from there to the stretch's end (the free level does not
+   drift while the arm stands, so each fit takes its levels over the whole
+   part). A weak press made while the arm moves is not found this way.
 
 The result is a strict alternation in time (touchdown, liftoff, … at
 strictly increasing samples; it starts with a lift-off only when the
@@ -163,6 +183,17 @@ _BAND_FRACTION, _BAND_SIGMAS = 0.25, 3.0
 # level threshold of the free level, held for this long (s; at least one
 # level window): longer than an impact's rebound.
 _EXIT_FRACTION, _HELD_S = 0.5, 0.2
+# The rest test (noisy wrench recordings, see the module docstring): a
+# stretch where every joint stays within this range of positions stands
+# (rad; the estimate's offset, which follows the posture, moves by a few
+# hundredths of a newton over it), a press at rest is this many σ of the
+# difference of its mean from the free level's, and a stretch is tested
+# in at most this many blocks of samples (the scan's false alarms on white
+# noise stay below 1e-3 per stretch up to that length).
+_REST_RANGE, _REST_SIGMAS, _REST_BLOCKS = 0.02, 5.5, 120
+# A press at rest lasts at least this long (s; or a level window), as does
+# the free level on either side of it (a level window).
+_REST_PRESS_S = 0.25
 SOURCES = ("auto", "wrench", "external", "torque")
 
 
@@ -345,6 +376,10 @@ class DetectionSignals:
         timing: how transitions are timed: "ramp" (least-squares ramps
             through the raw samples: the noise, 3·‖level_noise‖, is wider
             than θ/4) or "rate" (on the rate events, else the band).
+        rest_sigmas: the rest test's threshold, in σ of the difference of
+            a press's mean force from the free level's (None: no rest
+            test — it runs on a noisy wrench recording whose level
+            threshold follows the noise).
     """
 
     t: np.ndarray
@@ -361,6 +396,7 @@ class DetectionSignals:
     level_noise: np.ndarray | None = None
     band: float | None = None
     timing: str | None = None
+    rest_sigmas: float | None = None
 
 
 def _options(options, overrides) -> ContactDetectionOptions:
@@ -528,10 +564,12 @@ def detection_signals(demo, options: ContactDetectionOptions | None = None,
     if rate_threshold is None:
         floor = _RATE_FLOOR_PER_HZ[source] * options.cutoff_hz
         rate_threshold = max(floor, options.noise_factor * rate_noise)
+    follows_noise = False
     if level_threshold is None:
         jump = _LEVEL_SIGMAS * _jump_noise_gain(
             demo.rate_hz, options, demo.num_samples) * float(np.max(noise))
         level_threshold = max(_LEVEL_FLOOR[source], jump)
+        follows_noise = jump > _LEVEL_FLOOR[source]
     resolved = dataclasses.replace(options, **(
         {"rate_threshold": rate_threshold, "force_threshold": level_threshold}
         if source == "wrench" else
@@ -544,7 +582,9 @@ def detection_signals(demo, options: ContactDetectionOptions | None = None,
                             level_threshold=float(level_threshold), unit=unit,
                             options=resolved, noise=noise,
                             rate_noise=rate_noise, level_noise=level_noise,
-                            band=band, timing="ramp" if noisy else "rate")
+                            band=band, timing="ramp" if noisy else "rate",
+                            rest_sigmas=_REST_SIGMAS if noisy and
+                            follows_noise and source == "wrench" else None)
 
 
 def _transition_time(t, level, quiet, loud, peak, lo, hi, *, rising):
@@ -716,7 +756,10 @@ class _Segmentation:
             k = self._liftoff_without_free_level()
             if k is None:
                 return self.found.items
+        self.free_from = None  # the last free motion's start (_contacts)
         contacts = self._contacts(k)
+        if self.sig.rest_sigmas is not None:
+            contacts = self._with_rest_presses(contacts)
         for i, contact in enumerate(contacts):
             following = contacts[i + 1] if i + 1 < len(contacts) else None
             if not self._time_contact(contact, following):
@@ -749,6 +792,7 @@ class _Segmentation:
         while True:
             departure = self._departure(k, known)
             if departure is None:
+                self.free_from = k
                 break
             t_d, ref = departure
             free, event = self._mean(self.sums, ref), None
@@ -867,6 +911,71 @@ class _Segmentation:
                                   axis=1)
         return int(s[int(np.argmin(distance))])
 
+    # -- presses at rest (noisy wrench recordings) ---------------------------
+
+    def _with_rest_presses(self, contacts):
+        """``contacts`` with the presses that the rest test finds in the
+        free motion between them (see the module docstring), in time
+        order."""
+        window, n = self.window, self.n
+        gaps = [(c["k"], min(n, c["ref"] + window)) for c in contacts]
+        if self.free_from is not None:
+            gaps.append((self.free_from, n))
+        self.rest_press = max(window, int(round(_REST_PRESS_S
+                                                * self.demo.rate_hz)))
+        shortest = self.rest_press + 2 * window
+        found = []
+        for start, stop in gaps:
+            for a, b in _rest_stretches(self.demo.q, start, stop, shortest):
+                found += self._rest_scan(a, b)
+        return sorted(contacts + found, key=lambda c: c["t_d"])
+
+    def _rest_scan(self, a, b):
+        """The presses in the stretch [a, b) where the arm stands: the
+        samples [i, j) whose mean force differs most, in σ of the
+        difference, from the mean over the rest of the stretch (i, j:
+        at least a level window from the ends, j − i at least the shortest
+        press at rest), taken when that is at least the rest
+        threshold and the two sides agree within half the press's change;
+        then the parts either side of it are scanned again."""
+        window = self.window
+        if b - a < self.rest_press + 2 * window:
+            return []
+        raw = self.sig.raw[a:b] / np.maximum(self.sig.noise, 1e-300)
+        block = max(1, -(-(b - a) // _REST_BLOCKS))
+        m = (b - a) // block
+        blocks = raw[:m * block].reshape(m, block, -1).mean(axis=1)
+        side, inner = -(-window // block), -(-self.rest_press // block)
+        if m < inner + 2 * side:
+            return []
+        sums = _cumulative(blocks)
+        i, j = np.meshgrid(np.arange(side, m - inner - side + 1),
+                           np.arange(side + inner, m - side + 1),
+                           indexing="ij")
+        keep = j - i >= inner
+        i, j = i[keep], j[keep]
+        inside, total = sums[j] - sums[i], sums[m]
+        press = inside / (j - i)[:, None]
+        free = (total - inside) / (m - j + i)[:, None]
+        # The σ of the difference of the two means (of unit-σ samples,
+        # ``block`` in each block).
+        scale = np.sqrt((1.0 / (j - i) + 1.0 / (m - j + i)) / block)
+        z = np.linalg.norm(press - free, axis=1) / scale
+        best = int(np.argmax(z))
+        if z[best] < self.sig.rest_sigmas:
+            return []
+        i, j = int(i[best]), int(j[best])
+        before, after = sums[i] / i, (total - sums[j]) / (m - j)
+        if np.linalg.norm(before - after) > 0.5 * np.linalg.norm(
+                press[best] - free[best]):
+            return []
+        t_d, t_r = a + i * block, a + j * block
+        contact = dict(k=a, t_d=t_d, ref=max(a, t_d - self.lag - window),
+                       free=free[best] * self.sig.noise, event=None, t_r=t_r,
+                       rest=(a, b, press[best] * self.sig.noise))
+        return self._rest_scan(a, t_d) + [contact] + \
+            self._rest_scan(t_r, b)
+
     # -- a recording that starts in contact: its rate events decide ----------
 
     def _auto(self):
@@ -912,6 +1021,8 @@ class _Segmentation:
         them; False when nothing more can be added."""
         t_d, t_r, free = contact["t_d"], contact["t_r"], contact["free"]
         n, t = self.n, self.demo.t
+        if "rest" in contact:
+            return self._time_rest_press(contact)
         middle = (t_d + t_r) // 2 if t_r is not None else n - 1
         if self.noise_limited:
             # The ramp from the free level's window (after the last
@@ -977,6 +1088,27 @@ class _Segmentation:
             "add_contact)", stacklevel=4)
         return self.found.append((index, "liftoff", self.level[index],
                                   float(t[index])))
+
+    def _time_rest_press(self, contact):
+        """Times a press found at rest (_rest_scan) and adds it: the
+        least-squares ramps (_ramp_fit) through the raw samples projected
+        on its change, from the stretch's start to the press's middle (the
+        touch-down: the ramp's first sample) and from there to the
+        stretch's end (the lift-off: its last) — the free level does not
+        drift while the arm stands, so each fit takes its levels over the
+        whole part."""
+        a, b, level = contact["rest"]
+        free, t = contact["free"], self.demo.t
+        change = level - free
+        y = (self.sig.raw[a:b] - free) @ (change / max(
+            float(np.linalg.norm(change)), 1e-300))
+        middle = (contact["t_d"] + contact["t_r"]) // 2 - a
+        down = a + _ramp_fit(t[a:a + middle], y[:middle], self.lag,
+                             rising=True)[0]
+        up = a + middle + _ramp_fit(t[a + middle:b], y[middle:], self.lag,
+                                    rising=False)[1]
+        return self.found.append((down, "touchdown", free, float(t[down]))) \
+            and self.found.append((up, "liftoff", free, float(t[up])))
 
     def _fitted(self, start, stop, free, *, rising):
         """A transition in [start, stop) timed by the least-squares ramp
@@ -1075,6 +1207,32 @@ class _Segmentation:
             time = _transition_time(t, timing, after, before, peak, peak,
                                     min(end, self.n - 1), rising=False)
         return self.demo.nearest_index(time)
+
+
+def _rest_stretches(q, start, stop, shortest):
+    """Stretches [a, b) of [start, stop), each at least ``shortest``
+    samples, over which every joint position of ``q`` (N, 7), rad, stays
+    within _REST_RANGE: each the longest from its first sample, the next
+    one searched from its end (and, after a shorter run, from halfway
+    along it)."""
+    stretches, a = [], start
+    while stop - a >= shortest:
+        length = 4 * shortest
+        while True:
+            part = q[a:min(stop, a + length)]
+            spread = np.max(np.maximum.accumulate(part, axis=0)
+                            - np.minimum.accumulate(part, axis=0), axis=1)
+            out = np.flatnonzero(spread > _REST_RANGE)
+            if out.size or a + length >= stop:
+                break
+            length *= 2
+        b = a + int(out[0]) if out.size else stop
+        if b - a >= shortest:
+            stretches.append((a, b))
+            a = b
+        else:
+            a += max(1, (b - a) // 2)
+    return stretches
 
 
 def _cumulative(x):
