@@ -2,8 +2,9 @@
 the task-board log of tests/real_like.py (presses of 8, 3, 15, 32, 6 N with
 a human's minimum-jerk ramps of 0.1–0.25 s, 1.3 N white noise per force
 component, an offset that follows the posture, ±2 ms jitter below 100 Hz)
-at 10 Hz to 1 kHz, 40 seeds each, and the 1 kHz FR3 free-motion logs
-(10 seeds), through ``detect_contacts`` with no options.
+at 10 Hz to 1 kHz, 40 seeds each (and at 20 and 50 Hz with presses that
+start as the arm's move ends), and the 1 kHz FR3 free-motion logs (10
+seeds), through ``detect_contacts`` with no options.
 
 Against the generator's truth (the start of each force rise, the end of
 each fall): which presses are found (a detected contact overlapping
@@ -35,8 +36,8 @@ RATES = (10, 15, 20, 30, 50, 100, 250, 1000)
 PRESSES = (8.0, 3.0, 15.0, 32.0, 6.0)
 
 
-def board(seed, rate_hz):
-    columns, truth = real_like.board_log(seed, rate_hz=rate_hz)
+def board(seed, rate_hz, **kwargs):
+    columns, truth = real_like.board_log(seed, rate_hz=rate_hz, **kwargs)
     q = np.column_stack([columns[f"q_{j}"] for j in range(7)])
     wrench = np.column_stack([columns[f"O_F_ext_hat_K_{j}"]
                               for j in range(6)])
@@ -61,13 +62,13 @@ def score(found, truth, step):
     return matched, false + (len(found) % 2)
 
 
-def run_rate(rate, seeds):
+def run_rate(rate, seeds, **kwargs):
     found = {f: 0 for f in PRESSES}
     errors = {f: [] for f in PRESSES}
     false = thresholds = 0
     rest = []
     for seed in seeds:
-        demo, truth = board(seed, float(rate))
+        demo, truth = board(seed, float(rate), **kwargs)
         signals = detection_signals(demo)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -112,6 +113,9 @@ def main(argv=None):
     for rate in RATES:
         rows.append(run_rate(rate, seeds))
         print(f"{rate} Hz done", flush=True)
+    unsettled = [(rate, wait, run_rate(rate, seeds, settle=(0.0, 0.1),
+                                       wait=wait))
+                 for rate in (20, 50) for wait in ((0.4, 0.8), (0.0, 0.1))]
     free = free_motion(range(10))
     wall = time.perf_counter() - start
     n = len(seeds)
@@ -157,6 +161,16 @@ def main(argv=None):
                    and row["false"] == 0 and max(every) <= 1.0)
             found20 = sum(row["found"].values())
             share20 = np.mean(np.asarray(every) <= 1.0)
+    lines += [
+        "", "Presses that start as the move ends (the arm stands 0–0.1 s "
+        "before them; after them 0.4–0.8 s or 0–0.1 s), the same seeds:",
+        "", "| rate | stands after | found 3 / 6 / 8 / 15 / 32 N | false |",
+        "|---:|---|---|---:|",
+        *[f"| {rate} Hz | {wait[0]:g}–{wait[1]:g} s | "
+          + " / ".join(str(row["found"][f])
+                       for f in (3.0, 6.0, 8.0, 15.0, 32.0))
+          + f" of {n} | {row['false']} |" for rate, wait, row in unsettled],
+    ]
     lines += [
         "",
         f"FR3 free-motion logs (1 kHz, 0.45–4 ms steps, 9–14 % repeated "

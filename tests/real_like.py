@@ -55,8 +55,11 @@ def write_csv(path, columns: dict, *, integer_time=False):
 
 
 def board_log(seed=0, *, rate_hz=20.0, presses=(8.0, 3.0, 15.0, 32.0, 6.0),
-              noise=1.3, hold=(0.8, 3.85), jitter=0.002):
-    """A task-board session (see the module docstring).
+              noise=1.3, hold=(0.8, 3.85), jitter=0.002, settle=(0.3, 0.6),
+              wait=(0.4, 0.8)):
+    """A task-board session (see the module docstring). Before each press
+    the arm stands for ``settle`` s and after it for ``wait`` s (uniform
+    in the ranges; (0, 0.1): the press starts as the move ends).
 
     Returns (columns, truth): columns ``time`` (s), ``q_0..q_6``,
     ``O_F_ext_hat_K_0..5``; truth {"touchdowns", "liftoffs": times s (the
@@ -65,22 +68,22 @@ def board_log(seed=0, *, rate_hz=20.0, presses=(8.0, 3.0, 15.0, 32.0, 6.0),
     the durations of each press's minimum-jerk ramps, s}.
     """
     rng = np.random.default_rng(seed)
-    # Segments: move (1.5–2.5 s), settle (0.3–0.6 s), press (ramp up
-    # 0.1–0.25 s, hold, ramp down 0.1–0.2 s), wait (0.4–0.8 s).
+    # Segments: move (1.5–2.5 s), settle, press (ramp up 0.1–0.25 s,
+    # hold, ramp down 0.1–0.2 s), wait.
     plan, t = [], 1.0
     postures = [_posture(rng) for _ in range(len(presses) + 1)]
     for i, force in enumerate(presses):
         move = rng.uniform(1.5, 2.5)
-        settle = rng.uniform(0.3, 0.6)
+        settle_s = rng.uniform(*settle)
         rise, fall = rng.uniform(0.1, 0.25), rng.uniform(0.1, 0.2)
         duration = hold[0] if i else hold[1]
         if i > 1:
             duration = rng.uniform(*hold)
-        start = t + move + settle
+        start = t + move + settle_s
         plan.append(dict(move=(t, t + move), a=postures[i],
                          b=postures[i + 1], press=(start, rise, duration,
                                                    fall), force=force))
-        t = start + rise + duration + fall + rng.uniform(0.4, 0.8)
+        t = start + rise + duration + fall + rng.uniform(*wait)
     end = t + 1.0
     n = int(end * rate_hz)
     times = np.arange(n) / rate_hz + rng.uniform(-jitter, jitter, n) * (

@@ -109,7 +109,7 @@ def _board_demo(seed, rate_hz, **kwargs):
         truth
 
 
-def _on_ramps(found, truth, signals):
+def _on_ramps(found, truth, signals, *, timed=True):
     """{press index: (touch-down error, lift-off error) in samples} of the
     detected contacts, each matched to the press it overlaps; asserts that
     the transitions alternate, that each contact overlaps exactly one press
@@ -120,8 +120,8 @@ def _on_ramps(found, truth, signals):
     of the sensor noise (below that, noise and ramp look alike); a press
     weaker than the level threshold (found on a noise peak, or by the rest
     test, whose timing the noise dominates: benchmarks/detection.py) only
-    has to be overlapped. The bar of one sample is
-    test_every_transition_within_one_sample."""
+    has to be overlapped (and every press, unless ``timed``). The bar of
+    one sample is test_every_transition_within_one_sample."""
     kinds = [c.kind for c in found]
     assert kinds == ["touchdown", "liftoff"] * (len(found) // 2), found
     dt = float(np.median(np.diff(signals.t)))
@@ -137,7 +137,7 @@ def _on_ramps(found, truth, signals):
         rise, fall = truth["rises"][p], truth["falls"][p]
         force = truth["presses"][p]
         errors[p] = ((down.time - start) / dt, (up.time - end) / dt)
-        if force < signals.level_threshold:
+        if force < signals.level_threshold or not timed:
             continue
         slack = max(2 * dt, noise / force * rise)
         assert start - slack <= down.time <= start + rise + slack, (p, down)
@@ -202,6 +202,26 @@ def test_board_logs_have_no_false_contact(rate):
             warnings.simplefilter("ignore")
             found = detect_contacts(demo, signals=signals)
         errors = _on_ramps(found, truth, signals)
+        assert {p for p, force in enumerate(truth["presses"])
+                if force > 5.0} <= set(errors), (seed, errors)
+
+
+@pytest.mark.parametrize("wait", [(0.4, 0.8), (0.0, 0.1)])
+def test_board_presses_without_settling(wait):
+    """Board logs at 20 Hz whose presses start as the arm's move ends (no
+    settling) and, in the second case, whose moves start as the press
+    ends, ten seeds: every press of 6 N and more found, no false contact —
+    a steep press whose departure is seen early in its rise is not ended
+    there (the level starts below a fraction of the contact's median
+    level). (Timing as in the logs with settling:
+    benchmarks/detection.py.)"""
+    for seed in range(30, 40):
+        demo, truth = _board_demo(seed, 20.0, settle=(0.0, 0.1), wait=wait)
+        signals = detection_signals(demo)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            found = detect_contacts(demo, signals=signals)
+        errors = _on_ramps(found, truth, signals, timed=False)
         assert {p for p, force in enumerate(truth["presses"])
                 if force > 5.0} <= set(errors), (seed, errors)
 

@@ -29,7 +29,8 @@ level** (:func:`detect_contacts`). With W the level window:
    contact's median level if that is more (an offset that drifted while
    in contact) —, as is the mean over the next ``held`` samples (an
    impact's rebound, where the force dips and builds up again, is not a
-   return). A new departure from near the free level before any return (a
+   return), after a window beyond it (a departure seen early in a steep
+   rise starts below a fraction of the median level). A new departure from near the free level before any return (a
    press after a return hidden by a drifted offset) ends the contact where
    the level last came within θ of the free level;
 3. *rest* (beyond the paper; a noisy wrench recording whose level
@@ -858,10 +859,11 @@ class _Segmentation:
         ``free``: (first sample back in free motion, whether the return was
         seen), or None (in contact to the end).
 
-        The return is the first window whose mean level is within the exit
-        level of ``free`` — half the threshold, or liftoff_fraction of the
-        contact's median level over its first lag if that is more (an
-        offset that drifted while in contact) —, as is the mean over the
+        The return is the first window, after one beyond it, whose mean
+        level is within the exit level of ``free`` — half the threshold,
+        or liftoff_fraction of the contact's median level over its first
+        lag if that is more (an offset that drifted while in contact) —,
+        as is the mean over the
         ``held`` samples from it (an impact's rebound, where the force dips
         and builds up again, is not a return). When, before that, the level
         departs by more than the threshold from a level window a lag
@@ -879,6 +881,11 @@ class _Segmentation:
         held = self._means(self.sums, s, self.held)
         back = np.flatnonzero((distance < exit_level) & (
             np.linalg.norm(held - free, axis=1) < exit_level))
+        # Not before the level has once been beyond the exit level (a
+        # departure seen early on a steep rise starts below a fraction of
+        # the contact's median level).
+        rose = np.flatnonzero(distance >= exit_level)
+        back = back[back > (int(rose[0]) if rose.size else -1)]
         returned = start + 1 + int(back[0]) if back.size else None
         stop = n - window + 1 if returned is None else returned
         if stop > start + 1 + window + self.lag:
