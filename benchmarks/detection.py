@@ -36,15 +36,6 @@ RATES = (10, 15, 20, 30, 50, 100, 250, 1000)
 PRESSES = (8.0, 3.0, 15.0, 32.0, 6.0)
 
 
-def board(seed, rate_hz, **kwargs):
-    columns, truth = real_like.board_log(seed, rate_hz=rate_hz, **kwargs)
-    q = np.column_stack([columns[f"q_{j}"] for j in range(7)])
-    wrench = np.column_stack([columns[f"O_F_ext_hat_K_{j}"]
-                              for j in range(6)])
-    return Demonstration.from_arrays(columns["time"], q, wrench=wrench), \
-        truth
-
-
 def score(found, truth, step):
     """({press: (touch-down error, lift-off error) in samples}, number of
     false contacts)."""
@@ -68,7 +59,8 @@ def run_rate(rate, seeds, **kwargs):
     false = thresholds = 0
     rest = []
     for seed in seeds:
-        demo, truth = board(seed, float(rate), **kwargs)
+        demo, truth = real_like.board_demo(seed, rate_hz=float(rate),
+                                           **kwargs)
         signals = detection_signals(demo)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

@@ -127,6 +127,19 @@ def board_log(seed=0, *, rate_hz=20.0, presses=(8.0, 3.0, 15.0, 32.0, 6.0),
     return columns, truth
 
 
+def board_demo(seed=0, **kwargs):
+    """:func:`board_log` (same arguments) as a Demonstration (q and the
+    wrench), with its truth."""
+    from kinteach_drake.record import Demonstration
+
+    columns, truth = board_log(seed, **kwargs)
+    q = np.column_stack([columns[f"q_{j}"] for j in range(7)])
+    wrench = np.column_stack([columns[f"O_F_ext_hat_K_{j}"]
+                              for j in range(6)])
+    return Demonstration.from_arrays(columns["time"], q, wrench=wrench), \
+        truth
+
+
 # dq noise (rad/s) per joint, chosen so that the unfiltered inverse-dynamics
 # residual spans 31–82 N·m peak to peak on joints 1–4 (checked in
 # test_real_like_logs).

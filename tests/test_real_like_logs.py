@@ -99,14 +99,7 @@ def test_free_motion_gives_no_contact(logs, seed, source):
 def _board_demo(seed, rate_hz, **kwargs):
     """A board log (real_like.board_log) as a Demonstration, with its
     truth."""
-    from kinteach_drake.record import Demonstration
-
-    columns, truth = real_like.board_log(seed, rate_hz=rate_hz, **kwargs)
-    q = np.column_stack([columns[f"q_{j}"] for j in range(7)])
-    wrench = np.column_stack([columns[f"O_F_ext_hat_K_{j}"]
-                              for j in range(6)])
-    return Demonstration.from_arrays(columns["time"], q, wrench=wrench), \
-        truth
+    return real_like.board_demo(seed, rate_hz=rate_hz, **kwargs)
 
 
 def _on_ramps(found, truth, signals, *, timed=True):
