@@ -19,6 +19,7 @@ sample". Writes the "detection" section of benchmarks/RESULTS.md.
 import argparse
 import pathlib
 import sys
+import tempfile
 import time
 import warnings
 
@@ -29,28 +30,11 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]
                        / "tests"))
 import real_like  # noqa: E402 (the generators of the test logs)
 
-from kinteach_drake.record import (Demonstration, detect_contacts,  # noqa
-                                   detection_signals)
+from kinteach_drake.record import (detect_contacts,  # noqa: E402
+                                   detection_signals, load_demonstration)
 
 RATES = (10, 15, 20, 30, 50, 100, 250, 1000)
 PRESSES = (8.0, 3.0, 15.0, 32.0, 6.0)
-
-
-def score(found, truth, step):
-    """({press: (touch-down error, lift-off error) in samples}, number of
-    false contacts)."""
-    matched, false = {}, 0
-    for down, up in zip(found[::2], found[1::2]):
-        hits = [p for p, (a, b) in enumerate(zip(truth["touchdowns"],
-                                                 truth["liftoffs"]))
-                if down.time < b and up.time > a]
-        if len(hits) != 1 or hits[0] in matched:
-            false += 1
-            continue
-        p = hits[0]
-        matched[p] = ((down.time - truth["touchdowns"][p]) / step,
-                      (up.time - truth["liftoffs"][p]) / step)
-    return matched, false + (len(found) % 2)
 
 
 def run_rate(rate, seeds, **kwargs):
@@ -66,32 +50,33 @@ def run_rate(rate, seeds, **kwargs):
             warnings.simplefilter("ignore")
             contacts = detect_contacts(demo, signals=signals)
         step = float(np.median(np.diff(demo.t)))
-        matched, wrong = score(contacts, truth, step)
+        matched, wrong = real_like.match_presses(contacts, truth)
         false += wrong
         thresholds += signals.level_threshold
         rest.append(signals.rest_sigmas is not None)
         for p, pair in matched.items():
             force = truth["presses"][p]
             found[force] += 1
-            errors[force] += [abs(e) for e in pair]
+            errors[force] += [abs(e) / step for e in pair]
     return dict(rate=rate, found=found, errors=errors, false=false,
                 threshold=thresholds / len(seeds), rest=np.mean(rest))
 
 
 def free_motion(seeds):
+    """Transitions found in the FR3 free-motion logs, written as a logger
+    writes them and loaded as the CLI loads them."""
     counts = {"external": 0, "torque": 0}
-    for seed in seeds:
-        columns, _ = real_like.fr3_free_motion_log(seed)
-        q, dq, tau, ext = (np.column_stack([columns[f"{k}_{j}"]
-                                            for j in range(7)])
-                           for k in ("q", "dq", "tau_J",
-                                     "tau_ext_hat_filtered"))
-        t = (columns["time"] - columns["time"][0]) * 1e-9
-        demo = Demonstration.from_arrays(t, q, dq=dq, tau=tau, tau_ext=ext)
-        for source in counts:
+    with tempfile.TemporaryDirectory() as folder:
+        for seed in seeds:
+            columns, _ = real_like.fr3_free_motion_log(seed)
+            path = real_like.write_csv(pathlib.Path(folder) / f"{seed}.csv",
+                                       columns, integer_time=True)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                counts[source] += len(detect_contacts(demo, source=source))
+                demo = load_demonstration(path)
+                for source in counts:
+                    counts[source] += len(detect_contacts(demo,
+                                                          source=source))
     return counts
 
 

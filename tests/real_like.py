@@ -140,6 +140,26 @@ def board_demo(seed=0, **kwargs):
         truth
 
 
+def match_presses(found, truth):
+    """The detected contacts ``found`` (transitions) matched to the board
+    log's presses: ({press index: (touch-down error, lift-off error), s —
+    detected minus true start of the rise, end of the fall}, the number of
+    false contacts: overlapping no press or one already matched, and an
+    unpaired transition)."""
+    matched, false = {}, len(found) % 2
+    for down, up in zip(found[::2], found[1::2]):
+        hits = [p for p, (a, b) in enumerate(zip(truth["touchdowns"],
+                                                 truth["liftoffs"]))
+                if down.time < b and up.time > a]
+        if len(hits) != 1 or hits[0] in matched:
+            false += 1
+            continue
+        p = hits[0]
+        matched[p] = (down.time - truth["touchdowns"][p],
+                      up.time - truth["liftoffs"][p])
+    return matched, false
+
+
 # dq noise (rad/s) per joint, chosen so that the unfiltered inverse-dynamics
 # residual spans 31–82 N·m peak to peak on joints 1–4 (checked in
 # test_real_like_logs).

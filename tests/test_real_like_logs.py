@@ -117,19 +117,17 @@ def _on_ramps(found, truth, signals, *, timed=True):
     one sample is test_every_transition_within_one_sample."""
     kinds = [c.kind for c in found]
     assert kinds == ["touchdown", "liftoff"] * (len(found) // 2), found
+    matched, false = real_like.match_presses(found, truth)
+    assert false == 0, found
     dt = float(np.median(np.diff(signals.t)))
     noise = 3.0 * float(np.max(signals.noise))
     errors = {}
-    for down, up in zip(found[::2], found[1::2]):
-        hits = [p for p, (a, b) in enumerate(zip(truth["touchdowns"],
-                                                 truth["liftoffs"]))
-                if down.time < b and up.time > a]
-        assert len(hits) == 1 and hits[0] not in errors, (down, up, hits)
-        p = hits[0]
+    for (p, pair), down, up in zip(matched.items(), found[::2],
+                                   found[1::2]):
         start, end = truth["touchdowns"][p], truth["liftoffs"][p]
         rise, fall = truth["rises"][p], truth["falls"][p]
         force = truth["presses"][p]
-        errors[p] = ((down.time - start) / dt, (up.time - end) / dt)
+        errors[p] = (pair[0] / dt, pair[1] / dt)
         if force < signals.level_threshold or not timed:
             continue
         slack = max(2 * dt, noise / force * rise)
@@ -206,7 +204,8 @@ def test_board_presses_without_settling(wait):
     ends, ten seeds: every press of 6 N and more found, no false contact —
     a steep press whose departure is seen early in its rise is not ended
     there (the level starts below a fraction of the contact's median
-    level). (Timing as in the logs with settling:
+    level; before that fix seed 34 had its 32 N press cut into two and a
+    false contact after it). (Timing as in the logs with settling:
     benchmarks/detection.py.)"""
     for seed in range(30, 40):
         demo, truth = _board_demo(seed, 20.0, settle=(0.0, 0.1), wait=wait)
@@ -274,11 +273,56 @@ def test_rest_test_finds_two_weak_presses_at_one_posture():
     assert sorted(_on_ramps(found, truth, signals)) == [0, 1]
 
 
+def test_rest_test_splits_a_double_press_at_one_posture():
+    """Two 3 N presses 1 s long with a release of 0.5 s between them, the
+    arm standing 1 s before and after them, five seeds: two contacts, each
+    on its own press — the interval over both presses differs from the
+    free level about as much as one press does, and when it is the one
+    taken, the release inside it splits it."""
+    for seed in range(5):
+        presses = [(5.0, 6.0), (6.5, 7.5)]
+        t_move = np.arange(int(12.0 * 20)) / 20.0
+        move = real_like._min_jerk((t_move - 8.5) / 2.0) \
+            - real_like._min_jerk((4.0 - t_move) / 2.0)
+        q = robot.FR3_READY_Q + move[:, None] * np.full(7, 0.3)
+        demo = _standing_demo(lambda t: sum(
+            _pulse(t, a, b, [0.0, 0.0, 3.0], ramp=0.1) for a, b in presses),
+            duration=12.0, seed=seed, q=q)
+        found = detect_contacts(demo)
+        truth = {"touchdowns": [a for a, _ in presses],
+                 "liftoffs": [b for _, b in presses],
+                 "presses": [3.0, 3.0], "rises": [0.1, 0.1],
+                 "falls": [0.1, 0.1]}
+        assert sorted(_on_ramps(found, truth, detection_signals(demo))) \
+            == [0, 1], (seed, found)
+
+
+def test_rest_press_timing():
+    """A 3 N press held 1.5 s at rest (straight ramps of 0.15 s, which the
+    ramp fit models exactly) in 1.3 N of noise at 20 Hz, 20 seeds: found
+    every time, and the touch-down and lift-off errors against the true
+    start of the rise and end of the fall have a median within one sample
+    (the issue's bar; single ones reach several samples, as the noise's
+    excursions over a few samples are as large as the press)."""
+    errors = []
+    for seed in range(20):
+        ramp = lambda x: np.clip(x, 0.0, 1.0)  # noqa: E731
+        demo = _standing_demo(lambda t: (ramp((t - 5.0) / 0.15) - ramp(
+            (t - 6.35) / 0.15))[:, None] * np.array([0.0, 0.0, 3.0]),
+            duration=12.0, seed=seed)
+        found = detect_contacts(demo)
+        assert len(found) == 2, (seed, found)
+        errors += [found[0].time - 5.0, found[1].time - 6.5]
+    errors = np.abs(errors)
+    assert np.median(errors) <= 0.05, np.round(errors, 3)
+
+
 def test_rest_test_needs_the_free_level_back():
     """A 3 N step while the arm stands that stays until the arm moves away
-    (a load taken, not a press): the two sides of the step do not agree,
-    so the rest test finds no press; and an explicit force threshold
-    turns the rest test off."""
+    (a load taken, not a press): the level after the step does not stand
+    out from the rest of the standing stretch after it, so the rest test
+    finds no press; and an explicit force threshold turns the rest test
+    off."""
     t = np.arange(int(20.0 * 20)) / 20.0
     move = real_like._min_jerk((t - 14.0) / 2.0)
     q = robot.FR3_READY_Q + move[:, None] * np.full(7, 0.3)

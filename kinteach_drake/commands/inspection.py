@@ -73,7 +73,7 @@ def summary(demo, path, detected, signals) -> str:
                   f"{signals.band:.3g} {unit}")
         rest = "" if signals.rest_sigmas is None else (
             f", or while the arm stands a press's mean force departs by "
-            f"> {signals.rest_sigmas:g} σ of its mean's difference")
+            f">= {signals.rest_sigmas:g} σ of its mean's difference")
         lines.append(
             f"detected contacts: {len(detected)}  (from the {what}: the "
             f"level departs from the free-motion level by > "

@@ -30,9 +30,10 @@ level** (:func:`detect_contacts`). With W the level window:
    in contact) —, as is the mean over the next ``held`` samples (an
    impact's rebound, where the force dips and builds up again, is not a
    return), after a window beyond it (a departure seen early in a steep
-   rise starts below a fraction of the median level). A new departure from near the free level before any return (a
-   press after a return hidden by a drifted offset) ends the contact where
-   the level last came within θ of the free level;
+   rise starts below a fraction of the median level). A new departure
+   from near the free level before any return (a press after a return
+   hidden by a drifted offset) ends the contact where the level last came
+   within θ of the free level;
 3. *rest* (beyond the paper; a noisy wrench recording whose level
    threshold follows the noise, :attr:`DetectionSignals.rest_sigmas`):
    in the free motion between the contacts found so far, every stretch
@@ -40,19 +41,27 @@ level** (:func:`detect_contacts`). With W the level window:
    estimate's offset, which follows the posture, cannot move — is scanned
    for a press: the samples [i, j) (at least max(0.25 s, W) long, at least
    W from either end of the stretch) whose mean force differs most from
-   the mean over the rest of the stretch, in σ of that difference (each
-   component's σ̂ over √(samples) of each mean; a stretch of more than 120
-   samples is scanned in 120 blocks). A press is taken when that is at
-   least 5.5 σ (white noise gives fewer than 1e-3 false presses per
-   stretch) and the two sides of it agree within half its change (a step
-   that stays until the arm moves, a load taken, is no press); the scan is
-   repeated either side of it. Both means cover many more samples than
+   the mean over the rest of the stretch, in σ of that difference (the
+   largest component's σ̂ over √(samples) of each mean; a stretch of more
+   than 120 samples is scanned in blocks of ⌈samples/120⌉, so that the
+   shortest press is at least a block). A press is taken when that is at
+   least 5.5 σ (on white noise, fewer than 1e-3 false presses per stretch
+   of up to 120 samples: in 2000–3000 simulated stretches, 0 above 5.5 σ
+   at 15–60 samples and 0.03–0.07 % at 120, against 0.1–1.5 % above
+   5 σ) and it differs
+   from the mean on each side of it by at least 3 σ of that difference (a
+   step that stays until the arm moves, a load taken, is no press; the
+   parts either side are still scanned); an interval inside it back
+   within half the change of the free level at the same threshold (a
+   release) splits it into two presses, and the scan is repeated either
+   side of it. Both means cover many more samples than
    the level windows, so a press held at rest is found well below θ (at
    20 Hz in 1.3 N noise, a 3 N press held 0.8 s against θ ≈ 4 N). It is
-   timed by the least-squares ramps (below) from the stretch's start to
-   its middle and from there to the stretch's end (the free level does not
-   drift while the arm stands, so each fit takes its levels over the whole
-   part). A weak press made while the arm moves is not found this way.
+   timed by the least-squares ramps (below) from the start of its part of
+   the stretch (after any press before it) to its middle and from there
+   to the part's end (the free level does not drift while the arm stands,
+   so each fit takes its levels over the whole part). A weak press made
+   while the arm moves is not found this way.
 
 The result is a strict alternation in time (touchdown, liftoff, … at
 strictly increasing samples; it starts with a lift-off only when the
@@ -186,15 +195,20 @@ _BAND_FRACTION, _BAND_SIGMAS = 0.25, 3.0
 _EXIT_FRACTION, _HELD_S = 0.5, 0.2
 # The rest test (noisy wrench recordings, see the module docstring): a
 # stretch where every joint stays within this range of positions stands
-# (rad; the estimate's offset, which follows the posture, moves by a few
-# hundredths of a newton over it), a press at rest is this many σ of the
-# difference of its mean from the free level's, and a stretch is tested
-# in at most this many blocks of samples (the scan's false alarms on white
-# noise stay below 1e-3 per stretch up to that length).
+# (rad; an offset that follows the posture by a few N/rad moves by less
+# than 0.1 N over it), a press at rest is this many σ of the difference
+# of its mean from the free level's, and a stretch is tested in at most
+# this many blocks of samples (the scan's false alarms on white noise stay
+# below 1e-3 per stretch up to that length).
 _REST_RANGE, _REST_SIGMAS, _REST_BLOCKS = 0.02, 5.5, 120
 # A press at rest lasts at least this long (s; or a level window), as does
 # the free level on either side of it (a level window).
 _REST_PRESS_S = 0.25
+# ... and differs from the mean on each side of it by this many σ of that
+# difference (a step, the same level on one side: noise alone takes a 3-D
+# normal beyond 3 σ in 3 % of cases, and the step must pass the 5.5 σ
+# too).
+_REST_SIDE_SIGMAS = 3.0
 SOURCES = ("auto", "wrench", "external", "torque")
 
 
@@ -720,6 +734,8 @@ class _Segmentation:
         self.window = window = max(1, int(round(options.level_window
                                                 * rate_hz)))
         self.lag = max(window, int(round(_lag_s(options) * rate_hz)))
+        # The shortest press of the rest test, samples.
+        self.rest_press = max(window, int(round(_REST_PRESS_S * rate_hz)))
         self.held = max(window, int(round(_HELD_S * rate_hz)))
         if sig.band is not None and sig.timing is not None:
             self.band, self.noise_limited = sig.band, sig.timing == "ramp"
@@ -924,37 +940,86 @@ class _Segmentation:
         """``contacts`` with the presses that the rest test finds in the
         free motion between them (see the module docstring), in time
         order."""
-        window, n = self.window, self.n
-        gaps = [(c["k"], min(n, c["ref"] + window)) for c in contacts]
+        window = self.window
+        gaps = [(c["k"], c["ref"] + window) for c in contacts]
         if self.free_from is not None:
-            gaps.append((self.free_from, n))
-        self.rest_press = max(window, int(round(_REST_PRESS_S
-                                                * self.demo.rate_hz)))
+            gaps.append((self.free_from, self.n))
         shortest = self.rest_press + 2 * window
         found = []
         for start, stop in gaps:
             for a, b in _rest_stretches(self.demo.q, start, stop, shortest):
-                found += self._rest_scan(a, b)
+                found += self._rest_contacts(a, b)
         return sorted(contacts + found, key=lambda c: c["t_d"])
 
-    def _rest_scan(self, a, b):
-        """The presses in the stretch [a, b) where the arm stands: the
-        samples [i, j) whose mean force differs most, in σ of the
-        difference, from the mean over the rest of the stretch (i, j:
-        at least a level window from the ends, j − i at least the shortest
-        press at rest), taken when that is at least the rest
-        threshold and the two sides agree within half the press's change;
-        then the parts either side of it are scanned again."""
-        window = self.window
-        if b - a < self.rest_press + 2 * window:
+    def _rest_contacts(self, a, b):
+        """The presses in the standing stretch [a, b) as contacts to time:
+        each with the free level (the mean force over the stretch outside
+        its presses) and the part of the stretch between its neighbours,
+        where it is timed (``rest``)."""
+        presses = self._rest_presses(a, b)
+        if not presses:
             return []
-        raw = self.sig.raw[a:b] / np.maximum(self.sig.noise, 1e-300)
+        raw = self.sig.raw
+        outside = np.ones(b - a, dtype=bool)
+        for i, j in presses:
+            outside[i - a:j - a] = False
+        free = raw[a:b][outside].mean(axis=0)
+        contacts = []
+        for k, (i, j) in enumerate(presses):
+            lo = presses[k - 1][1] if k else a
+            hi = presses[k + 1][0] if k + 1 < len(presses) else b
+            contacts.append(dict(t_d=i, t_r=j, ref=lo, free=free,
+                                 rest=(lo, hi, raw[i:j].mean(axis=0))))
+        return contacts
+
+    def _rest_presses(self, a, b):
+        """The presses [i, j) (samples, in time order) in the standing
+        stretch [a, b): the interval of _rest_best when it is at least the
+        rest threshold and it differs from the mean on each side of it by
+        at least _REST_SIDE_SIGMAS σ of that difference (else a step, no
+        press), split where it returns to the free level inside
+        (_rest_split); then the parts either side of it are scanned
+        again."""
+        best = self._rest_best(a, b)
+        if best is None or best["z"] < self.sig.rest_sigmas:
+            return []
+        i, j, change = best["i"], best["j"], best["press"] - best["free"]
+        inside = []
+        if best["sides"] >= _REST_SIDE_SIGMAS:
+            inside = self._rest_split(i, j, best["free"], change)
+        return self._rest_presses(a, i) + inside + self._rest_presses(j, b)
+
+    def _rest_split(self, i, j, free, change):
+        """The press [i, j) as the presses it holds: split where an
+        interval inside it (_rest_best over [i, j)) is back within half
+        the change of the free level at the rest threshold (a release
+        between two presses at one posture), each part split again."""
+        best = self._rest_best(i, j)
+        if best is None or best["z"] < self.sig.rest_sigmas or \
+                np.linalg.norm(best["press"] - free) > \
+                0.5 * np.linalg.norm(change):
+            return [(i, j)]
+        return self._rest_split(i, best["i"], free, change) + \
+            self._rest_split(best["j"], j, free, change)
+
+    def _rest_best(self, a, b):
+        """The interval [i, j) of [a, b) (at least the shortest press at
+        rest, at least a level window from either end) whose mean force
+        differs most from the mean over the rest of [a, b), in σ of that
+        difference (σ: the largest component's noise σ̂ over √samples of
+        each mean; more than _REST_BLOCKS samples are scanned in blocks of
+        ⌈(b − a)/_REST_BLOCKS⌉): {"z", "i", "j", the mean forces "press"
+        and "free" (N), and "sides": the smaller of the press's differences
+        from the mean before it and after it, in σ of each}, or None when
+        [a, b) is too short."""
+        window = self.window
         block = max(1, -(-(b - a) // _REST_BLOCKS))
         m = (b - a) // block
-        blocks = raw[:m * block].reshape(m, block, -1).mean(axis=1)
         side, inner = -(-window // block), -(-self.rest_press // block)
         if m < inner + 2 * side:
-            return []
+            return None
+        blocks = self.sig.raw[a:a + m * block].reshape(m, block, -1).mean(
+            axis=1)
         sums = _cumulative(blocks)
         i, j = np.meshgrid(np.arange(side, m - inner - side + 1),
                            np.arange(side + inner, m - side + 1),
@@ -964,24 +1029,18 @@ class _Segmentation:
         inside, total = sums[j] - sums[i], sums[m]
         press = inside / (j - i)[:, None]
         free = (total - inside) / (m - j + i)[:, None]
-        # The σ of the difference of the two means (of unit-σ samples,
-        # ``block`` in each block).
-        scale = np.sqrt((1.0 / (j - i) + 1.0 / (m - j + i)) / block)
-        z = np.linalg.norm(press - free, axis=1) / scale
-        best = int(np.argmax(z))
-        if z[best] < self.sig.rest_sigmas:
-            return []
-        i, j = int(i[best]), int(j[best])
+        sigma = float(np.max(self.sig.noise)) * np.sqrt(
+            (1.0 / (j - i) + 1.0 / (m - j + i)) / block)
+        z = np.linalg.norm(press - free, axis=1) / np.maximum(sigma, 1e-300)
+        k = int(np.argmax(z))
+        i, j = int(i[k]), int(j[k])
         before, after = sums[i] / i, (total - sums[j]) / (m - j)
-        if np.linalg.norm(before - after) > 0.5 * np.linalg.norm(
-                press[best] - free[best]):
-            return []
-        t_d, t_r = a + i * block, a + j * block
-        contact = dict(k=a, t_d=t_d, ref=max(a, t_d - self.lag - window),
-                       free=free[best] * self.sig.noise, event=None, t_r=t_r,
-                       rest=(a, b, press[best] * self.sig.noise))
-        return self._rest_scan(a, t_d) + [contact] + \
-            self._rest_scan(t_r, b)
+        noise = float(np.max(self.sig.noise))
+        sides = min(np.linalg.norm(press[k] - mean) / max(1e-300, noise * (
+            (1.0 / (j - i) + 1.0 / count) / block) ** 0.5)
+            for mean, count in ((before, i), (after, m - j)))
+        return dict(z=float(z[k]), i=a + i * block, j=a + j * block,
+                    press=press[k], free=free[k], sides=float(sides))
 
     # -- a recording that starts in contact: its rate events decide ----------
 
@@ -1097,13 +1156,13 @@ class _Segmentation:
                                   float(t[index])))
 
     def _time_rest_press(self, contact):
-        """Times a press found at rest (_rest_scan) and adds it: the
+        """Times a press found at rest (_rest_contacts) and adds it: the
         least-squares ramps (_ramp_fit) through the raw samples projected
-        on its change, from the stretch's start to the press's middle (the
-        touch-down: the ramp's first sample) and from there to the
-        stretch's end (the lift-off: its last) — the free level does not
-        drift while the arm stands, so each fit takes its levels over the
-        whole part."""
+        on its change, from the start of its part of the standing stretch
+        (after the press before it) to its middle (the touch-down: the
+        ramp's first sample) and from there to the part's end (the
+        lift-off: its last) — the free level does not drift while the arm
+        stands, so each fit takes its levels over the whole part."""
         a, b, level = contact["rest"]
         free, t = contact["free"], self.demo.t
         change = level - free
