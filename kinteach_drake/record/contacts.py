@@ -1029,16 +1029,21 @@ class _Segmentation:
         inside, total = sums[j] - sums[i], sums[m]
         press = inside / (j - i)[:, None]
         free = (total - inside) / (m - j + i)[:, None]
-        sigma = float(np.max(self.sig.noise)) * np.sqrt(
-            (1.0 / (j - i) + 1.0 / (m - j + i)) / block)
-        z = np.linalg.norm(press - free, axis=1) / np.maximum(sigma, 1e-300)
+        noise = float(np.max(self.sig.noise))
+
+        def z_of(difference, blocks_1, blocks_2):
+            """A difference of two means (N) over these many blocks, in σ
+            of that difference."""
+            sigma = noise * np.sqrt((1.0 / blocks_1 + 1.0 / blocks_2) / block)
+            return np.linalg.norm(difference, axis=-1) / np.maximum(sigma,
+                                                                    1e-300)
+
+        z = z_of(press - free, j - i, m - j + i)
         k = int(np.argmax(z))
         i, j = int(i[k]), int(j[k])
         before, after = sums[i] / i, (total - sums[j]) / (m - j)
-        noise = float(np.max(self.sig.noise))
-        sides = min(np.linalg.norm(press[k] - mean) / max(1e-300, noise * (
-            (1.0 / (j - i) + 1.0 / count) / block) ** 0.5)
-            for mean, count in ((before, i), (after, m - j)))
+        sides = min(z_of(press[k] - before, j - i, i),
+                    z_of(press[k] - after, j - i, m - j))
         return dict(z=float(z[k]), i=a + i * block, j=a + j * block,
                     press=press[k], free=free[k], sides=float(sides))
 
@@ -1165,9 +1170,7 @@ class _Segmentation:
         stands, so each fit takes its levels over the whole part."""
         a, b, level = contact["rest"]
         free, t = contact["free"], self.demo.t
-        change = level - free
-        y = (self.sig.raw[a:b] - free) @ (change / max(
-            float(np.linalg.norm(change)), 1e-300))
+        y = _projected(self.sig.raw[a:b], free, level)
         middle = (contact["t_d"] + contact["t_r"]) // 2 - a
         down = a + _ramp_fit(t[a:a + middle], y[:middle], self.lag,
                              rising=True)[0]
@@ -1190,9 +1193,7 @@ class _Segmentation:
                                                 stop - self.window))) \
             if rising else self._mean(self.sums, min(start,
                                                      n - self.window))
-        change = loud - free
-        direction = change / max(float(np.linalg.norm(change)), 1e-300)
-        y = (raw[start:stop] - free) @ direction
+        y = _projected(raw[start:stop], free, loud)
         i, j = _ramp_fit(t[start:stop], y, self.lag, rising=rising)
         margin = max(self.window, j - i)
         lo, hi = max(0, i - margin), min(stop - start, j + margin + 1)
@@ -1273,6 +1274,14 @@ class _Segmentation:
             time = _transition_time(t, timing, after, before, peak, peak,
                                     min(end, self.n - 1), rising=False)
         return self.demo.nearest_index(time)
+
+
+def _projected(raw, free, loud):
+    """The samples ``raw`` (N, m) relative to the level ``free``,
+    projected on the direction of the change from ``free`` to ``loud``."""
+    change = loud - free
+    return (raw - free) @ (change / max(float(np.linalg.norm(change)),
+                                        1e-300))
 
 
 def _rest_stretches(q, start, stop, shortest):
